@@ -1,0 +1,1 @@
+//! Cable nets: net files, generator, form finding, tension-only equilibrium (issue 3).
