@@ -1,8 +1,15 @@
-//! The `meshdeploy` command line.
+//! The `meshdeploy` command line: thin adapters over [`crate::engine`].
+//!
+//! Exit status: 0 success, 1 a failure while computing or writing, 2 bad input (the
+//! message names the file and the field).
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+
+pub mod plot;
+pub mod progress;
+pub mod run;
 
 /// Deployment dynamics of mesh reflector antennas.
 #[derive(Debug, Parser)]
@@ -13,9 +20,64 @@ pub struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Run one analysis from a JSON job file.
+    Run(run::RunArgs),
+}
+
+/// A failure of a command, with the exit status it maps to.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// Bad input (exit 2).
+    #[error("{0}")]
+    Input(String),
+    /// A failure while computing or writing (exit 1).
+    #[error("{0}")]
+    Failure(String),
+}
+
+impl CliError {
+    fn exit_code(&self) -> ExitCode {
+        match self {
+            Self::Input(_) => ExitCode::from(2),
+            Self::Failure(_) => ExitCode::from(1),
+        }
+    }
+}
 
 pub fn main() -> ExitCode {
-    let _cli = Cli::parse();
-    ExitCode::SUCCESS
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(args) => run::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+/// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a
+/// rename), so that a failure never leaves a half-written result.
+pub fn write_atomically(path: &std::path::Path, bytes: &[u8]) -> Result<(), CliError> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| CliError::Input(format!("{}: not a file path", path.display())))?;
+    let tmp = dir.join(format!(
+        ".{}.{}.tmp",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let fail = |e: std::io::Error| CliError::Failure(format!("{}: {e}", path.display()));
+    std::fs::write(&tmp, bytes).map_err(fail)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        fail(e)
+    })
 }

@@ -137,3 +137,114 @@ impl<'de> Deserialize<'de> for Series {
         d.deserialize_map(V)
     }
 }
+
+/// A value of a series at one time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Extremum {
+    /// The value (unit of the quantity).
+    pub value: f64,
+    /// When [s].
+    pub t: f64,
+    /// At which angle [rad].
+    pub phi: f64,
+}
+
+/// Energies at the end of the motion [J].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Energies {
+    pub kinetic: f64,
+    pub elastic: f64,
+    pub gravity: f64,
+    /// Dissipated in the hinges since the start.
+    pub dissipated: f64,
+    /// Work done by the drive since the start.
+    pub drive_work: f64,
+}
+
+/// A time interval of the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Interval {
+    /// Start and end [s].
+    pub t_start: f64,
+    pub t_end: f64,
+    /// Angles at start and end [rad].
+    pub phi_start: f64,
+    pub phi_end: f64,
+    /// Least driving force inside [N] (infeasible intervals).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_driving_force: Option<f64>,
+}
+
+/// Whether a cable that can only pull can follow the predesigned motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Feasibility {
+    /// Driving force >= `min_tension` at every sample.
+    pub feasible: bool,
+    /// The threshold used [N].
+    pub min_tension: f64,
+    /// Intervals where the force is below `min_tension` ("ideal but not feasible").
+    pub infeasible_intervals: Vec<Interval>,
+    /// A sentence for people.
+    pub verdict: String,
+}
+
+/// The actual motion under a cable that cannot push.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActualSummary {
+    /// When the truss latches [s].
+    pub latch_time: f64,
+    /// How much earlier than planned [s].
+    pub latch_early_by: f64,
+    /// Angular speed at latching [rad/s].
+    pub latch_phi_dot: f64,
+    /// Kinetic energy at latching [J] (what the latches must absorb).
+    pub latch_kinetic_energy: f64,
+    /// Largest lead over the schedule [rad] and when [s].
+    pub max_lead: f64,
+    pub max_lead_time: f64,
+    /// Intervals with the cable slack.
+    pub slack_intervals: Vec<Interval>,
+    /// The cable snapping taut on a truss slower than the schedule.
+    pub snaps: Vec<crate::model::actual::Snap>,
+    /// Accepted steps of the adaptive integrator.
+    pub integrator_steps: usize,
+}
+
+/// The summary of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// The job's label, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Engine model version (part of the parameter hash).
+    pub model_version: String,
+    /// Number of bays n.
+    pub bays: usize,
+    /// Number of output samples.
+    pub samples: usize,
+    /// Largest and least driving force [N].
+    pub peak_driving_force: Extremum,
+    pub min_driving_force: Extremum,
+    /// Largest kinetic energy [J].
+    pub peak_kinetic_energy: Extremum,
+    /// Energies at the end.
+    pub final_energies: Energies,
+    /// `drive_work - (dT + dE_c + dE_g + dissipated)` at the end [J].
+    pub energy_balance_residual: f64,
+    /// The same relative to the largest of those terms.
+    pub energy_balance_relative: f64,
+    /// Feasibility of the predesigned motion.
+    pub feasibility: Feasibility,
+    /// The actual motion, when asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actual_motion: Option<ActualSummary>,
+    /// Things a designer should know (e.g. an elastic energy that jumps).
+    pub warnings: Vec<String>,
+}
+
+/// What a run produces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunOutput {
+    pub summary: Summary,
+    pub series: Series,
+}

@@ -8,9 +8,18 @@
 //! - [`motion`]: predesigned motions `phi(t)` (Eq. 32 generalised, tabulated splines).
 //! - [`dynamics`]: the Lagrange equation (Eq. 30), driving force (Eq. 31), and the actual
 //!   motion under a cable that can only pull.
+//! - [`actual`]: what really happens when the predesigned motion needs the cable to push.
+//! - [`ode`]: the adaptive Dormand-Prince integrator with event location used there.
+//! - [`net`]: cable nets (tension-only springs), their equilibrium over the deployment.
 
+pub mod actual;
+pub mod dynamics;
 pub mod elastic;
+pub mod gravity;
+pub mod inertia;
+pub mod motion;
 pub mod net;
+pub mod ode;
 pub mod truss;
 
 /// An invalid model parameter: the JSON path of the field (relative to the object that

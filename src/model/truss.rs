@@ -72,7 +72,7 @@ impl TrussParams {
 
     /// Checks every field; errors name the field by its JSON path below `truss`.
     pub fn validate(&self) -> Result<(), ModelError> {
-        if self.bays < 4 || self.bays % 2 != 0 {
+        if self.bays < 4 || !self.bays.is_multiple_of(2) {
             return Err(ModelError::new(
                 "bays",
                 format!("must be an even number >= 4, got {}", self.bays),
@@ -256,7 +256,7 @@ impl Truss {
     pub fn node_form(&self, node: NodeRef) -> NodeForm {
         let j = self.wrap(node.batten);
         let r2 = self.r2();
-        let even = if j % 2 == 0 { 1.0 } else { 0.0 };
+        let even = if j.is_multiple_of(2) { 1.0 } else { 0.0 };
         let p = Vector3::new(r2 * self.a[j - 1], 0.0, -r2 * self.b[j - 1]);
         let q = Vector3::new(0.0, even * r2, 0.0);
         let c = match node.end {

@@ -1,0 +1,99 @@
+//! `meshdeploy run JOB.json`: one analysis, JSON or CSV out, an optional SVG plot.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+
+use super::{CliError, progress::Reporter, write_atomically};
+use crate::engine::{self, RunContext, RunOutput};
+
+/// Output format of `run`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    /// `{"summary": {...}, "series": {"t": [...], ...}}`.
+    Json,
+    /// The series, with a header of the series names.
+    Csv,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The job file (JSON).
+    pub job: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Json)]
+    pub format: Format,
+    /// Write the result here instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Also draw the driving force and the energies into this SVG file.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// No progress on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Reads and validates a job file; errors name the file and the field.
+pub fn load_job(path: &std::path::Path) -> Result<engine::JobSpec, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", path.display())))?;
+    engine::parse_job(&text).map_err(|e| {
+        if e.path.is_empty() {
+            CliError::Input(format!("{}: {}", path.display(), e.message))
+        } else {
+            CliError::Input(format!("{}: {e}", path.display()))
+        }
+    })
+}
+
+/// Runs a job with progress on stderr.
+pub fn compute(job: &engine::JobSpec, quiet: bool) -> Result<RunOutput, CliError> {
+    let reporter = Reporter::new(quiet);
+    let report = |p| reporter.report(p);
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let ctx = RunContext {
+        progress: &report,
+        cancel: &cancel,
+    };
+    let out = engine::run(job, &ctx).map_err(|e| match e {
+        engine::EngineError::Invalid(e) => CliError::Input(e.to_string()),
+        other => CliError::Failure(other.to_string()),
+    });
+    reporter.finish();
+    out
+}
+
+pub fn run(args: &RunArgs) -> Result<(), CliError> {
+    let job = load_job(&args.job)?;
+    let out = compute(&job, args.quiet)?;
+    let bytes = match args.format {
+        Format::Json => {
+            let mut b = serde_json::to_vec(&out)
+                .map_err(|e| CliError::Failure(format!("serialising the result: {e}")))?;
+            b.push(b'\n');
+            b
+        }
+        Format::Csv => {
+            let mut b = Vec::new();
+            out.series
+                .write_csv(&mut b)
+                .map_err(|e| CliError::Failure(format!("writing CSV: {e}")))?;
+            b
+        }
+    };
+    // The plot first: a failing plot leaves no result behind either.
+    if let Some(p) = &args.plot {
+        let svg = super::plot::svg(&out).map_err(CliError::Failure)?;
+        write_atomically(p, svg.as_bytes())?;
+    }
+    match &args.out {
+        Some(p) => write_atomically(p, &bytes),
+        None => {
+            use std::io::Write;
+            std::io::stdout()
+                .write_all(&bytes)
+                .map_err(|e| CliError::Failure(format!("stdout: {e}")))
+        }
+    }
+}
