@@ -392,3 +392,54 @@ fn the_gravity_deployment_runs_ahead_and_latches_early() {
         assert!(*y >= x - 1e-7 && *y <= std::f64::consts::FRAC_PI_2 + 1e-12);
     }
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+        /// Any truss, any three-stage motion, gravity in any direction: the closed-form
+        /// inertia matches finite differences of positions and the energy balance holds.
+        #[test]
+        fn random_trusses_balance_their_energy(
+            half_bays in 2usize..40,
+            r1 in 0.2f64..3.0,
+            r2 in 0.2f64..3.0,
+            masses in proptest::array::uniform6(0.0f64..2.0),
+            g in proptest::array::uniform3(-10.0f64..10.0),
+            duration in 1.0f64..5000.0,
+            start_deg in 0.5f64..30.0,
+            end_deg in 60.0f64..90.0,
+            ramp in 0.05f64..0.5,
+            xi in 0.0f64..100.0,
+            diagonals in 1u32..4,
+        ) {
+            let job = serde_json::json!({
+                "truss": {"bays": 2 * half_bays, "batten_length": r1, "longeron_length": r2,
+                    "masses": {"batten": masses[0], "longeron": masses[1],
+                        "diagonal": masses[2], "hinge_3d": masses[3], "hinge_5d": masses[4],
+                        "sleeve": masses[5]}},
+                "gravity": g,
+                "elastic": {"polynomial": {"coefficients": [0.0, 0.0, 5.0], "onset": 1.0}},
+                "damping": {"hinge": xi},
+                "motion": {"three_stage": {"duration": duration, "start_deg": start_deg,
+                    "end_deg": end_deg, "ramp_fraction": ramp}},
+                "drive": {"diagonals": diagonals},
+                "samples": 401
+            });
+            let job = parse_job(&job.to_string()).unwrap();
+            let t = Truss::new(job.truss.clone()).unwrap();
+            let inertia = Inertia::new(&t, Kinetics::RigidRod);
+            for phi in [start_deg.to_radians(), 0.8, end_deg.to_radians()] {
+                let (trans, rot) = inertia_by_differences(&t, phi);
+                let m = inertia.eval(phi).0;
+                prop_assert!((m - trans - rot).abs() <= 1e-6 * m.max(1e-9), "{} vs {}", m, trans + rot);
+            }
+            let out = engine::run(&job, &RunContext::silent()).unwrap();
+            prop_assert!(out.summary.energy_balance_relative.abs() < 1e-6,
+                "residual {}", out.summary.energy_balance_relative);
+        }
+    }
+}
