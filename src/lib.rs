@@ -5,6 +5,9 @@
 //! turns a job into a result with progress and cancellation; the command line in [`cli`]
 //! is a thin adapter over both.
 
+pub mod api;
 pub mod cli;
 pub mod engine;
 pub mod model;
+pub mod service;
+pub mod store;

@@ -1,0 +1,1 @@
+SELECT hash, summary, series, samples FROM results WHERE hash = ?1

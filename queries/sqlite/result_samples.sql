@@ -1,0 +1,1 @@
+SELECT samples FROM results WHERE hash = ?1

@@ -1,0 +1,476 @@
+//! The analysis service core, shared by the REST and gRPC front ends: submission with
+//! validation, parameter-hash caching and attachment, the queue limit, the worker pool,
+//! progress, cancellation, per-job time limits, event streams and shutdown.
+//!
+//! - Submission validates the job with the engine (an invalid job never reaches the
+//!   store), hashes it, and hands it to the [`Store`]: a hash with a stored result is a
+//!   cache hit (`cached: true`, a job record that is already `succeeded`, nothing
+//!   computed); a hash with a queued or running job attaches to that job (same id); any
+//!   other job is queued, unless `queue_limit` jobs are already queued or running.
+//! - Workers are plain OS threads ([`worker`]); each claims a job from the store, runs the
+//!   engine on its own thread, renews its lease and records progress from a heartbeat
+//!   task on the runtime, and stores the result fenced by its lease.
+//! - Cancellation raises the running job's flag at once when it runs in this process, and
+//!   is recorded in the store for a worker elsewhere, which sees it on its next heartbeat.
+//! - Shutdown stops claiming, raises every running job's flag with the reason
+//!   "checkpoint", and puts those jobs back in the queue; the next start takes them again.
+
+pub mod engine;
+pub mod events;
+pub mod metrics;
+mod worker;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use tokio::sync::{Notify, broadcast, watch};
+
+use crate::store::{JobRecord, JobStatus, NewJob, Store, StoreError, StoredResult, Submission};
+pub use engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks};
+pub use metrics::Metrics;
+
+/// Settings of the service (the `serve` flags map onto these).
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    /// Worker threads; 0 accepts jobs but computes none (useful to inspect a queue).
+    pub workers: usize,
+    /// Queued plus running jobs beyond which submissions are refused (HTTP 429).
+    pub queue_limit: i64,
+    /// Per-job time limit of the computation.
+    pub job_timeout: Duration,
+    /// How long a claimed job stays leased without a heartbeat.
+    pub lease: Duration,
+    /// Heartbeat period: lease renewal, progress write, cancel check.
+    pub heartbeat: Duration,
+    /// How often an idle worker looks at the store for work submitted elsewhere.
+    pub poll: Duration,
+    /// Claims of one job (each start of a computation) before it fails instead.
+    pub max_attempts: i64,
+    /// Retry hint for refused submissions [s].
+    pub retry_after_secs: u64,
+    /// Test hook (fault injection): when set, a claimed job waits, marked running, until
+    /// this file exists. Lets a test kill the server while a job is known to be running.
+    pub hold_file: Option<PathBuf>,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        Self {
+            workers: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            queue_limit: 1000,
+            job_timeout: Duration::from_secs(600),
+            lease: Duration::from_secs(30),
+            heartbeat: Duration::from_millis(250),
+            poll: Duration::from_secs(1),
+            max_attempts: 3,
+            retry_after_secs: 5,
+            hold_file: None,
+        }
+    }
+}
+
+/// Errors of the service, mapped once to HTTP statuses (`api::rest`) and once to gRPC
+/// codes (`api::grpc`).
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// Not JSON at all (or not UTF-8): HTTP 400.
+    #[error("malformed JSON: {0}")]
+    Malformed(String),
+    /// JSON, but not a valid job: HTTP 422, naming the field.
+    #[error("{0}")]
+    Invalid(InvalidJob),
+    #[error(
+        "queue full: {active} jobs queued or running (limit {limit}); retry in {retry_after_secs} s"
+    )]
+    QueueFull {
+        active: i64,
+        limit: i64,
+        retry_after_secs: u64,
+    },
+    #[error("{0} not found")]
+    NotFound(String),
+    /// The job exists but has no result (yet): HTTP 409.
+    #[error("{0}")]
+    NoResult(String),
+    #[error("the server is shutting down")]
+    ShuttingDown,
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+/// Why a running job's cancel flag was raised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub(crate) enum StopReason {
+    None = 0,
+    User = 1,
+    Timeout = 2,
+    Checkpoint = 3,
+    LeaseLost = 4,
+}
+
+/// A job running in this process.
+pub(crate) struct Running {
+    pub cancel: AtomicBool,
+    reason: AtomicU8,
+    /// Latest progress reported by the engine: (phase, fraction).
+    pub progress: Mutex<Option<(String, f64)>>,
+}
+
+impl Running {
+    fn new() -> Self {
+        Self {
+            cancel: AtomicBool::new(false),
+            reason: AtomicU8::new(StopReason::None as u8),
+            progress: Mutex::new(None),
+        }
+    }
+    /// Raises the flag; the first reason given stays.
+    pub fn stop(&self, reason: StopReason) {
+        let _ = self.reason.compare_exchange(
+            StopReason::None as u8,
+            reason as u8,
+            Ordering::SeqCst,
+            Ordering::SeqCst,
+        );
+        self.cancel.store(true, Ordering::SeqCst);
+    }
+    pub fn reason(&self) -> StopReason {
+        match self.reason.load(Ordering::SeqCst) {
+            1 => StopReason::User,
+            2 => StopReason::Timeout,
+            3 => StopReason::Checkpoint,
+            4 => StopReason::LeaseLost,
+            _ => StopReason::None,
+        }
+    }
+}
+
+/// The service: cloneable handle over shared state.
+pub struct Service {
+    pub(crate) store: Arc<dyn Store>,
+    pub(crate) engine: Arc<dyn Engine>,
+    pub(crate) config: ServiceConfig,
+    pub metrics: Metrics,
+    /// Ids of jobs that changed (status or progress), for event streams.
+    pub(crate) changes: broadcast::Sender<String>,
+    /// Wakes an idle worker when a job was queued.
+    pub(crate) work: Notify,
+    pub(crate) running: Mutex<HashMap<String, Arc<Running>>>,
+    pub(crate) stopping: watch::Sender<bool>,
+    /// This process's name in `locked_by`.
+    pub(crate) instance: String,
+    workers: Mutex<Vec<std::thread::JoinHandle<()>>>,
+}
+
+/// A submission's answer.
+#[derive(Debug, Clone)]
+pub struct Submitted {
+    pub job: JobRecord,
+    /// The result came from the cache.
+    pub cached: bool,
+    /// An identical job was already queued or running; this is that job.
+    pub attached: bool,
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+}
+
+impl Service {
+    /// Recovers the store (jobs left running by a crash go back to the queue on SQLite)
+    /// and starts the worker threads. Must be called within a tokio runtime.
+    pub async fn start(
+        store: Arc<dyn Store>,
+        engine: Arc<dyn Engine>,
+        config: ServiceConfig,
+    ) -> Result<Arc<Self>, ServiceError> {
+        let recovered = store.recover().await?;
+        if recovered > 0 {
+            tracing::info!(
+                recovered,
+                "jobs left running by a previous process requeued"
+            );
+        }
+        let (changes, _) = broadcast::channel(1024);
+        let service = Arc::new(Self {
+            store,
+            engine,
+            metrics: Metrics::new(),
+            changes,
+            work: Notify::new(),
+            running: Mutex::new(HashMap::new()),
+            stopping: watch::channel(false).0,
+            instance: format!("{}-{}", hostname(), uuid::Uuid::new_v4().simple()),
+            workers: Mutex::new(Vec::new()),
+            config,
+        });
+        let handle = tokio::runtime::Handle::current();
+        let mut threads = Vec::new();
+        for n in 0..service.config.workers {
+            let svc = Arc::clone(&service);
+            let handle = handle.clone();
+            let thread = std::thread::Builder::new()
+                .name(format!("meshdeploy-worker-{n}"))
+                .spawn(move || worker::run(svc, handle, n))
+                .map_err(|e| ServiceError::Internal(format!("cannot start a worker: {e}")))?;
+            threads.push(thread);
+        }
+        *lock(&service.workers) = threads;
+        Ok(service)
+    }
+
+    pub fn store(&self) -> &Arc<dyn Store> {
+        &self.store
+    }
+
+    pub fn config(&self) -> &ServiceConfig {
+        &self.config
+    }
+
+    /// Not shutting down.
+    pub fn accepting(&self) -> bool {
+        !*self.stopping.borrow()
+    }
+
+    /// Validates and submits one job.
+    pub async fn submit(&self, job_json: &str) -> Result<Submitted, ServiceError> {
+        let prepared = self.prepare(job_json)?;
+        self.check_queue(1).await?;
+        self.submit_prepared(job_json, prepared, None).await
+    }
+
+    /// Validates every job (nothing is submitted if one is invalid; the error path is
+    /// prefixed `jobs[i]`), then submits them all as one batch.
+    pub async fn submit_batch(
+        &self,
+        jobs: &[String],
+    ) -> Result<(String, Vec<Submitted>), ServiceError> {
+        let mut prepared = Vec::with_capacity(jobs.len());
+        for (i, job) in jobs.iter().enumerate() {
+            prepared.push(self.prepare(job).map_err(|e| match e {
+                ServiceError::Invalid(mut inv) => {
+                    inv.path = if inv.path.is_empty() {
+                        format!("jobs[{i}]")
+                    } else {
+                        format!("jobs[{i}].{}", inv.path)
+                    };
+                    ServiceError::Invalid(inv)
+                }
+                ServiceError::Malformed(m) => ServiceError::Malformed(format!("jobs[{i}]: {m}")),
+                other => other,
+            })?);
+        }
+        self.check_queue(i64::try_from(jobs.len()).unwrap_or(i64::MAX))
+            .await?;
+        let batch_id = uuid::Uuid::new_v4().to_string();
+        let mut out = Vec::with_capacity(jobs.len());
+        for (job, prep) in jobs.iter().zip(prepared) {
+            out.push(self.submit_prepared(job, prep, Some(&batch_id)).await?);
+        }
+        let ids: Vec<String> = out.iter().map(|s| s.job.id.clone()).collect();
+        self.store.add_batch(&batch_id, &ids).await?;
+        Ok((batch_id, out))
+    }
+
+    fn prepare(&self, job_json: &str) -> Result<Prepared, ServiceError> {
+        if !self.accepting() {
+            return Err(ServiceError::ShuttingDown);
+        }
+        if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(job_json) {
+            if e.is_syntax() || e.is_eof() {
+                return Err(ServiceError::Malformed(e.to_string()));
+            }
+        }
+        self.engine.prepare(job_json).map_err(ServiceError::Invalid)
+    }
+
+    async fn check_queue(&self, adding: i64) -> Result<(), ServiceError> {
+        let active = self.store.count_active().await?;
+        if active + adding > self.config.queue_limit {
+            return Err(ServiceError::QueueFull {
+                active,
+                limit: self.config.queue_limit,
+                retry_after_secs: self.config.retry_after_secs,
+            });
+        }
+        Ok(())
+    }
+
+    async fn submit_prepared(
+        &self,
+        job_json: &str,
+        prepared: Prepared,
+        batch_id: Option<&str>,
+    ) -> Result<Submitted, ServiceError> {
+        let new = NewJob {
+            id: uuid::Uuid::new_v4().to_string(),
+            hash: prepared.hash,
+            name: prepared.name,
+            batch_id: batch_id.map(str::to_string),
+            spec: job_json.to_string(),
+            timeout_ms: i64::try_from(self.config.job_timeout.as_millis()).unwrap_or(i64::MAX),
+        };
+        self.metrics.submitted.inc();
+        let submission = self.store.submit(&new, now_ms()).await?;
+        let (cached, attached) = match &submission {
+            Submission::Queued(_) => {
+                self.work.notify_one();
+                (false, false)
+            }
+            Submission::Attached(_) => {
+                self.metrics.attached.inc();
+                (false, true)
+            }
+            Submission::Cached(_) => {
+                self.metrics.cache_hits.inc();
+                (true, false)
+            }
+        };
+        Ok(Submitted {
+            job: submission.into_job(),
+            cached,
+            attached,
+        })
+    }
+
+    pub async fn job(&self, id: &str) -> Result<JobRecord, ServiceError> {
+        self.store
+            .get_job(id)
+            .await?
+            .ok_or_else(|| ServiceError::NotFound(format!("job {id}")))
+    }
+
+    pub async fn batch(&self, id: &str) -> Result<Vec<JobRecord>, ServiceError> {
+        let jobs = self.store.batch_jobs(id).await?;
+        if jobs.is_empty() {
+            return Err(ServiceError::NotFound(format!("batch {id}")));
+        }
+        Ok(jobs)
+    }
+
+    /// A page of jobs, newest first, and the cursor of the next page.
+    pub async fn list(
+        &self,
+        status: Option<JobStatus>,
+        cursor: Option<&str>,
+        limit: Option<u32>,
+    ) -> Result<(Vec<JobRecord>, Option<String>), ServiceError> {
+        let limit = i64::from(limit.unwrap_or(100));
+        if !(1..=1000).contains(&limit) {
+            return Err(ServiceError::Invalid(InvalidJob {
+                path: "limit".into(),
+                message: format!("must be in 1..=1000, got {limit}"),
+            }));
+        }
+        let before = match cursor.filter(|c| !c.is_empty()) {
+            None => None,
+            Some(c) => Some(c.parse::<i64>().map_err(|_| {
+                ServiceError::Invalid(InvalidJob {
+                    path: "cursor".into(),
+                    message: format!("not a cursor returned by this server: {c:?}"),
+                })
+            })?),
+        };
+        let jobs = self.store.list_jobs(status, before, limit).await?;
+        let next = if i64::try_from(jobs.len()).unwrap_or(0) == limit {
+            jobs.last().map(|j| j.seq.to_string())
+        } else {
+            None
+        };
+        Ok((jobs, next))
+    }
+
+    /// Cancels a job: a queued one at once, a running one as soon as its worker sees the
+    /// flag (at once in this process). A finished job is returned unchanged.
+    pub async fn cancel(&self, id: &str) -> Result<JobRecord, ServiceError> {
+        let job = self.job(id).await?;
+        if job.status().is_terminal() {
+            return Ok(job);
+        }
+        self.store.cancel(id, now_ms()).await?;
+        if let Some(running) = lock(&self.running).get(id) {
+            running.stop(StopReason::User);
+        }
+        let _ = self.changes.send(id.to_string());
+        self.job(id).await
+    }
+
+    /// The stored result of a parameter hash.
+    pub async fn result(&self, hash: &str) -> Result<StoredResult, ServiceError> {
+        self.store
+            .get_result(hash)
+            .await?
+            .ok_or_else(|| ServiceError::NotFound(format!("result {hash}")))
+    }
+
+    /// The result of a succeeded job.
+    pub async fn job_result(&self, id: &str) -> Result<(JobRecord, StoredResult), ServiceError> {
+        let job = self.job(id).await?;
+        if job.status() != JobStatus::Succeeded {
+            return Err(ServiceError::NoResult(format!(
+                "job {id} is {}, it has no series{}",
+                job.status().as_str(),
+                job.error
+                    .as_deref()
+                    .map(|e| format!(" ({e})"))
+                    .unwrap_or_default()
+            )));
+        }
+        let result = self.result(&job.hash).await?;
+        Ok((job, result))
+    }
+
+    /// Database reachable and not shutting down.
+    pub async fn ready(&self) -> Result<(), String> {
+        if !self.accepting() {
+            return Err("shutting down".into());
+        }
+        self.store.ping().await.map_err(|e| e.to_string())
+    }
+
+    /// Prometheus text exposition, with the job gauges read from the store.
+    pub async fn render_metrics(&self) -> Result<String, ServiceError> {
+        let counts = self.store.count_by_status().await?;
+        Ok(self.metrics.render(&counts))
+    }
+
+    /// Graceful shutdown: refuse submissions, stop claiming, checkpoint running jobs back
+    /// to the queue, and wait for the worker threads.
+    pub async fn shutdown(&self) {
+        self.stopping.send_replace(true);
+        for running in lock(&self.running).values() {
+            running.stop(StopReason::Checkpoint);
+        }
+        self.work.notify_waiters();
+        let threads = std::mem::take(&mut *lock(&self.workers));
+        let joined = tokio::task::spawn_blocking(move || {
+            for t in threads {
+                let _ = t.join();
+            }
+        });
+        let _ = joined.await;
+    }
+}
+
+/// Locks a mutex, recovering the data if a panicking thread poisoned it (the data here are
+/// maps and progress values that stay consistent at every step).
+pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "meshdeploy".into())
+}

@@ -1,0 +1,271 @@
+//! One worker: an OS thread that claims jobs from the store and runs the engine on itself,
+//! so CPU-bound work never runs on the async runtime. Store calls are made through the
+//! runtime handle (`block_on` from this non-runtime thread); the lease renewal, progress
+//! writes, cancel checks and the time limit run in a heartbeat task on the runtime.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use tokio::runtime::Handle;
+use tokio::sync::oneshot;
+
+use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, now_ms};
+use crate::store::{Claimed, Ending, Heartbeat, StoredResult};
+
+pub(super) fn run(svc: Arc<Service>, rt: Handle, n: usize) {
+    let worker = format!("{}/{n}", svc.instance);
+    let mut stop = svc.stopping.subscribe();
+    let lease_ms = ms(svc.config.lease);
+    loop {
+        if *stop.borrow() {
+            break;
+        }
+        match rt.block_on(svc.store.claim(&worker, now_ms(), lease_ms)) {
+            Ok(Some(job)) => run_job(&svc, &rt, &worker, job),
+            Ok(None) => {
+                let poll = svc.config.poll;
+                rt.block_on(async {
+                    tokio::select! {
+                        () = svc.work.notified() => {}
+                        _ = stop.changed() => {}
+                        () = tokio::time::sleep(poll) => {}
+                    }
+                });
+            }
+            Err(e) => {
+                tracing::error!(%worker, error = %e, "claiming a job failed; retrying");
+                rt.block_on(tokio::time::sleep(svc.config.poll));
+            }
+        }
+    }
+    tracing::debug!(%worker, "worker stopped");
+}
+
+fn ms(d: Duration) -> i64 {
+    i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
+}
+
+#[tracing::instrument(name = "job", skip_all, fields(job = %job.id, attempt = job.attempts))]
+fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
+    let changed = || {
+        let _ = svc.changes.send(job.id.clone());
+    };
+    let finish = |ending: Ending, error: &str| {
+        match rt.block_on(svc.store.finish(&job.id, worker, ending, error, now_ms())) {
+            Ok(true) => svc.metrics.finished(ending_label(ending)),
+            Ok(false) => tracing::warn!("lease lost before the job could be finished"),
+            Err(e) => tracing::error!(error = %e, "recording the end of a job failed"),
+        }
+        changed();
+    };
+    changed();
+    if job.attempts > svc.config.max_attempts {
+        finish(
+            Ending::Failed,
+            &format!(
+                "abandoned after {} attempts: the job was interrupted (worker crash or lost lease) every time",
+                svc.config.max_attempts
+            ),
+        );
+        return;
+    }
+    if job.cancel_requested {
+        finish(Ending::Cancelled, "cancelled by request");
+        return;
+    }
+    // An identical job may have finished between this one's submission and its claim.
+    match rt.block_on(svc.store.result_samples(&job.hash)) {
+        Ok(Some(samples)) => {
+            let result = StoredResult {
+                hash: job.hash.clone(),
+                summary: String::new(),
+                series: String::new(),
+                samples,
+            };
+            if let Ok(true) =
+                rt.block_on(svc.store.complete(&job.id, worker, &result, true, now_ms()))
+            {
+                svc.metrics.cache_hits.inc();
+                svc.metrics.finished("succeeded");
+            }
+            changed();
+            return;
+        }
+        Ok(None) => {}
+        Err(e) => tracing::error!(error = %e, "looking up the result cache failed"),
+    }
+
+    let running = Arc::new(Running::new());
+    lock(&svc.running).insert(job.id.clone(), Arc::clone(&running));
+    let (done_tx, done_rx) = oneshot::channel::<()>();
+    let beat = rt.spawn(heartbeat(
+        Arc::clone(svc),
+        worker.to_string(),
+        job.id.clone(),
+        Arc::clone(&running),
+        Duration::from_millis(u64::try_from(job.timeout_ms).unwrap_or(0)),
+        done_rx,
+    ));
+
+    let held = hold(svc, &running);
+    let started = Instant::now();
+    let outcome = if held {
+        let progress = |phase: &str, fraction: f64| {
+            *lock(&running.progress) = Some((phase.to_string(), fraction.clamp(0.0, 1.0)));
+        };
+        let hooks = RunHooks {
+            progress: &progress,
+            cancel: &running.cancel,
+        };
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            svc.engine.run(&job.spec, &hooks)
+        }))
+        .unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(RunFailure::Failed(format!("the engine panicked: {what}")))
+        })
+    } else {
+        Err(RunFailure::Cancelled)
+    };
+    let elapsed = started.elapsed();
+    let _ = done_tx.send(());
+    let _ = rt.block_on(beat);
+    lock(&svc.running).remove(&job.id);
+
+    // A cancel flag wins over a result that raced it only if the engine stopped.
+    match outcome {
+        Ok(computed) => {
+            svc.metrics.computed.inc();
+            svc.metrics.duration.observe(elapsed.as_secs_f64());
+            let stored = serde_json::to_string(&computed.summary).and_then(|summary| {
+                Ok(StoredResult {
+                    hash: job.hash.clone(),
+                    summary,
+                    series: serde_json::to_string(&computed.series)?,
+                    samples: i64::try_from(computed.series.len()).unwrap_or(i64::MAX),
+                })
+            });
+            match stored {
+                Ok(result) => {
+                    match rt.block_on(
+                        svc.store
+                            .complete(&job.id, worker, &result, false, now_ms()),
+                    ) {
+                        Ok(true) => svc.metrics.finished("succeeded"),
+                        Ok(false) => {
+                            tracing::warn!("lease lost: result of a job taken over dropped")
+                        }
+                        Err(e) => tracing::error!(error = %e, "storing a result failed"),
+                    }
+                    changed();
+                }
+                Err(e) => finish(
+                    Ending::Failed,
+                    &format!("the result could not be encoded: {e}"),
+                ),
+            }
+        }
+        Err(RunFailure::Failed(message)) => finish(Ending::Failed, &message),
+        Err(RunFailure::Cancelled) => match running.reason() {
+            StopReason::Timeout => finish(
+                Ending::Failed,
+                &format!(
+                    "exceeded the time limit of {:.3} s",
+                    Duration::from_millis(u64::try_from(job.timeout_ms).unwrap_or(0)).as_secs_f64()
+                ),
+            ),
+            StopReason::Checkpoint => {
+                match rt.block_on(svc.store.requeue(&job.id, worker)) {
+                    Ok(true) => tracing::info!("checkpointed back to the queue"),
+                    Ok(false) => tracing::warn!("lease lost before the checkpoint"),
+                    Err(e) => tracing::error!(error = %e, "requeueing failed"),
+                }
+                changed();
+            }
+            StopReason::LeaseLost => tracing::warn!("stopped: the lease was lost"),
+            StopReason::User | StopReason::None => {
+                finish(Ending::Cancelled, "cancelled by request")
+            }
+        },
+    }
+}
+
+fn ending_label(ending: Ending) -> &'static str {
+    match ending {
+        Ending::Failed => "failed",
+        Ending::Cancelled => "cancelled",
+    }
+}
+
+/// The fault-injection hold of [`super::ServiceConfig::hold_file`]: waits until the file
+/// exists or the job is stopped. True when the job may run.
+fn hold(svc: &Service, running: &Running) -> bool {
+    let Some(path) = &svc.config.hold_file else {
+        return true;
+    };
+    while !path.exists() {
+        if running.cancel.load(Ordering::SeqCst) {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    true
+}
+
+/// Renews the lease and writes progress every heartbeat period, turns a stored cancel
+/// request or a lost lease into the cancel flag, and enforces the time limit.
+async fn heartbeat(
+    svc: Arc<Service>,
+    worker: String,
+    id: String,
+    running: Arc<Running>,
+    timeout: Duration,
+    mut done: oneshot::Receiver<()>,
+) {
+    let deadline = tokio::time::Instant::now() + timeout;
+    let mut tick = tokio::time::interval(svc.config.heartbeat);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut last: Option<(String, f64)> = None;
+    loop {
+        tokio::select! {
+            _ = &mut done => return,
+            () = tokio::time::sleep_until(deadline) => {
+                running.stop(StopReason::Timeout);
+                // Wait for the engine to stop; keep the lease meanwhile.
+                let _ = (&mut done).await;
+                return;
+            }
+            _ = tick.tick() => {
+                let progress = lock(&running.progress).clone();
+                let fresh = progress != last;
+                let beat = svc
+                    .store
+                    .heartbeat(
+                        &id,
+                        &worker,
+                        now_ms() + ms(svc.config.lease),
+                        progress.as_ref().filter(|_| fresh).map(|(p, f)| (p.as_str(), *f)),
+                    )
+                    .await;
+                match beat {
+                    Ok(Heartbeat::Held { cancel_requested }) => {
+                        if cancel_requested {
+                            running.stop(StopReason::User);
+                        }
+                        if fresh {
+                            last = progress;
+                            let _ = svc.changes.send(id.clone());
+                        }
+                    }
+                    Ok(Heartbeat::Lost) => running.stop(StopReason::LeaseLost),
+                    Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
+                }
+            }
+        }
+    }
+}

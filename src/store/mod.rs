@@ -1,0 +1,286 @@
+//! The persisted job queue and result cache: one [`Store`] trait, with SQLite (the
+//! single-instance default) and PostgreSQL (shared by several instances) behind it.
+//!
+//! Jobs are rows of `jobs` with a status (`queued`, `running`, `succeeded`, `failed`,
+//! `cancelled`); results are rows of `results` keyed by the parameter hash, so they outlive
+//! the job records that produced them. The queue semantics are those of a lease queue:
+//!
+//! - a worker claims the oldest queued job (or a running one whose lease expired) and holds
+//!   it until `lease_until`, renewing the lease with every [`Store::heartbeat`];
+//! - completing, failing, requeueing and progress updates are fenced by the lease holder
+//!   (`WHERE id = ? AND locked_by = ?`): zero rows means the worker lost the job;
+//! - submission is idempotent by parameter hash through the unique partial index
+//!   `jobs_active_hash` (one queued-or-running job per hash), not a check-then-insert;
+//! - attempts are counted at every claim.
+//!
+//! The SQL lives in `queries/{sqlite,postgres}/*.sql`, one file per operation, next to the
+//! migrations in `migrations/{sqlite,postgres}/`.
+
+mod backend;
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+pub use backend::{PostgresStore, SqliteStore};
+
+/// Status of a job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobStatus {
+    pub const ALL: [JobStatus; 5] = [
+        Self::Queued,
+        Self::Running,
+        Self::Succeeded,
+        Self::Failed,
+        Self::Cancelled,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Queued => "queued",
+            Self::Running => "running",
+            Self::Succeeded => "succeeded",
+            Self::Failed => "failed",
+            Self::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|v| v.as_str() == s)
+    }
+
+    /// Succeeded, failed or cancelled: nothing will change any more.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, Self::Succeeded | Self::Failed | Self::Cancelled)
+    }
+}
+
+/// A job row (with the summary and sample count of its result once it succeeded).
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct JobRecord {
+    /// Submission order; the list cursor.
+    pub seq: i64,
+    pub id: String,
+    pub hash: String,
+    pub name: Option<String>,
+    pub batch_id: Option<String>,
+    #[sqlx(try_from = "String")]
+    pub status: StatusColumn,
+    pub cached: bool,
+    pub phase: Option<String>,
+    pub progress: f64,
+    pub error: Option<String>,
+    pub attempts: i64,
+    pub cancel_requested: bool,
+    pub timeout_ms: i64,
+    pub created_at: i64,
+    pub started_at: Option<i64>,
+    pub finished_at: Option<i64>,
+    /// Engine summary (JSON text), only from [`Store::get_job`] of a succeeded job.
+    pub summary: Option<String>,
+    pub samples: Option<i64>,
+}
+
+impl JobRecord {
+    pub fn status(&self) -> JobStatus {
+        self.status.0
+    }
+}
+
+/// The `status` column, decoded from its text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StatusColumn(pub JobStatus);
+
+impl TryFrom<String> for StatusColumn {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        JobStatus::parse(&s)
+            .map(StatusColumn)
+            .ok_or_else(|| format!("unknown job status {s:?} in the database"))
+    }
+}
+
+/// What a submission inserts.
+#[derive(Debug, Clone)]
+pub struct NewJob {
+    pub id: String,
+    pub hash: String,
+    pub name: Option<String>,
+    pub batch_id: Option<String>,
+    /// The job JSON as submitted.
+    pub spec: String,
+    /// Per-job time limit [ms].
+    pub timeout_ms: i64,
+}
+
+/// How a submission was taken.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Submission {
+    /// A new queued job.
+    Queued(JobRecord),
+    /// An identical job was already queued or running; this is that job.
+    Attached(JobRecord),
+    /// The result was already stored: a new job record, succeeded and `cached`.
+    Cached(JobRecord),
+}
+
+impl Submission {
+    pub fn job(&self) -> &JobRecord {
+        match self {
+            Self::Queued(j) | Self::Attached(j) | Self::Cached(j) => j,
+        }
+    }
+    pub fn into_job(self) -> JobRecord {
+        match self {
+            Self::Queued(j) | Self::Attached(j) | Self::Cached(j) => j,
+        }
+    }
+}
+
+/// A job leased to a worker.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct Claimed {
+    pub id: String,
+    pub hash: String,
+    pub spec: String,
+    pub timeout_ms: i64,
+    /// Attempts including this one.
+    pub attempts: i64,
+    pub cancel_requested: bool,
+}
+
+/// A stored result.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct StoredResult {
+    pub hash: String,
+    /// Engine summary, JSON text.
+    pub summary: String,
+    /// Series, JSON text `{"t": [...], ...}`.
+    pub series: String,
+    pub samples: i64,
+}
+
+/// Outcome of a heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Heartbeat {
+    /// The worker still holds the job; `cancel_requested` tells it to stop.
+    Held { cancel_requested: bool },
+    /// The lease was lost (expired and taken by another worker, or the job was finished).
+    Lost,
+}
+
+/// How a job ended, for [`Store::finish`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    Failed,
+    Cancelled,
+}
+
+/// A database failure (connection, SQL, migration).
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("database: {0}")]
+    Sql(#[from] sqlx::Error),
+    #[error("database migration: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error("unsupported database URL {0:?}: expected sqlite:PATH, a file path, or postgres://...")]
+    Url(String),
+}
+
+/// The job queue and result cache.
+#[async_trait::async_trait]
+pub trait Store: Send + Sync + 'static {
+    /// `"sqlite"` or `"postgres"`.
+    fn backend(&self) -> &'static str;
+    /// The database answers.
+    async fn ping(&self) -> Result<(), StoreError>;
+    /// Start-up recovery. SQLite (one instance owns the file): jobs left running by a
+    /// crashed process go back to the queue; returns how many. PostgreSQL: nothing, since
+    /// other instances may be running them; expired leases are reclaimed by `claim`.
+    async fn recover(&self) -> Result<u64, StoreError>;
+    /// Submits a job: a cache hit if the hash has a result, an attachment if an identical
+    /// job is active, a new queued job otherwise.
+    async fn submit(&self, job: &NewJob, now_ms: i64) -> Result<Submission, StoreError>;
+    /// Records that `job_ids` form batch `batch_id`, in this order.
+    async fn add_batch(&self, batch_id: &str, job_ids: &[String]) -> Result<(), StoreError>;
+    async fn batch_jobs(&self, batch_id: &str) -> Result<Vec<JobRecord>, StoreError>;
+    async fn get_job(&self, id: &str) -> Result<Option<JobRecord>, StoreError>;
+    /// Newest first; `before_seq` is the cursor (seq of the last job of the previous page).
+    async fn list_jobs(
+        &self,
+        status: Option<JobStatus>,
+        before_seq: Option<i64>,
+        limit: i64,
+    ) -> Result<Vec<JobRecord>, StoreError>;
+    /// Queued plus running.
+    async fn count_active(&self) -> Result<i64, StoreError>;
+    async fn count_by_status(&self) -> Result<Vec<(JobStatus, i64)>, StoreError>;
+    /// Cancels a queued job (returns true) or flags a running one for its worker (false).
+    async fn cancel(&self, id: &str, now_ms: i64) -> Result<bool, StoreError>;
+    /// Leases the next job to `worker` for `lease_ms`.
+    async fn claim(
+        &self,
+        worker: &str,
+        now_ms: i64,
+        lease_ms: i64,
+    ) -> Result<Option<Claimed>, StoreError>;
+    /// Renews the lease to `lease_until_ms` and records progress.
+    async fn heartbeat(
+        &self,
+        id: &str,
+        worker: &str,
+        lease_until_ms: i64,
+        progress: Option<(&str, f64)>,
+    ) -> Result<Heartbeat, StoreError>;
+    /// Stores the result (first one per hash wins) and marks the job succeeded; false
+    /// (and nothing written) if the worker no longer holds the job.
+    async fn complete(
+        &self,
+        id: &str,
+        worker: &str,
+        result: &StoredResult,
+        cached: bool,
+        now_ms: i64,
+    ) -> Result<bool, StoreError>;
+    /// Marks a held job failed or cancelled with `error`; false if not held.
+    async fn finish(
+        &self,
+        id: &str,
+        worker: &str,
+        ending: Ending,
+        error: &str,
+        now_ms: i64,
+    ) -> Result<bool, StoreError>;
+    /// Puts a held job back in the queue (shutdown checkpoint); false if not held.
+    async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
+    async fn get_result(&self, hash: &str) -> Result<Option<StoredResult>, StoreError>;
+    /// Sample count of the stored result of `hash`, if any.
+    async fn result_samples(&self, hash: &str) -> Result<Option<i64>, StoreError>;
+}
+
+/// Opens the store named by `url` (`postgres://...` or `postgresql://...` for PostgreSQL;
+/// `sqlite:PATH`, `sqlite://PATH` or a plain file path for SQLite, created if missing) and
+/// applies its migrations.
+pub async fn connect(url: &str) -> Result<Arc<dyn Store>, StoreError> {
+    if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+        Ok(Arc::new(PostgresStore::connect(url, None).await?))
+    } else if let Some(path) = url
+        .strip_prefix("sqlite://")
+        .or(url.strip_prefix("sqlite:"))
+    {
+        Ok(Arc::new(SqliteStore::open(path).await?))
+    } else if url.contains("://") {
+        Err(StoreError::Url(url.to_string()))
+    } else {
+        Ok(Arc::new(SqliteStore::open(url).await?))
+    }
+}
