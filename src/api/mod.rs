@@ -3,3 +3,4 @@
 
 pub mod grpc;
 pub mod rest;
+pub mod server;

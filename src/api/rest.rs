@@ -325,13 +325,6 @@ async fn submit_job(
     Ok(res)
 }
 
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum BatchBody {
-    List(Vec<Box<RawValue>>),
-    Object { jobs: Vec<Box<RawValue>> },
-}
-
 /// Submit several jobs: a JSON array of jobs, or `{"jobs": [...]}`. Every job is validated
 /// before any is queued.
 #[utoipa::path(post, path = "/v1/batches",
@@ -347,15 +340,18 @@ async fn submit_batch(
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult<(StatusCode, Json<BatchView>)> {
     let body = body?;
-    let parsed: BatchBody = serde_json::from_str(utf8(&body)?).map_err(|e| {
-        ServiceError::Malformed(format!(
-            "expected a JSON array of jobs or {{\"jobs\": [...]}}: {e}"
-        ))
-    })?;
+    let expected = "expected a JSON array of jobs or {\"jobs\": [...]}";
+    let parsed: serde_json::Value = serde_json::from_str(utf8(&body)?)
+        .map_err(|e| ServiceError::Malformed(format!("{expected}: {e}")))?;
     let jobs = match parsed {
-        BatchBody::List(j) | BatchBody::Object { jobs: j } => j,
+        serde_json::Value::Array(jobs) => jobs,
+        serde_json::Value::Object(mut o) => match o.remove("jobs") {
+            Some(serde_json::Value::Array(jobs)) => jobs,
+            _ => return Err(ServiceError::Malformed(expected.into()).into()),
+        },
+        _ => return Err(ServiceError::Malformed(expected.into()).into()),
     };
-    let jobs: Vec<String> = jobs.into_iter().map(|j| j.get().to_string()).collect();
+    let jobs: Vec<String> = jobs.iter().map(serde_json::Value::to_string).collect();
     let (batch_id, submitted) = svc.submit_batch(&jobs).await?;
     Ok((
         StatusCode::ACCEPTED,

@@ -3,6 +3,8 @@
 //! Exit status: 0 success, 1 a failure while computing or writing, 2 bad input (the
 //! message names the file and the field).
 
+pub mod submit;
+
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};

@@ -45,6 +45,7 @@ impl Service {
         let poll = Duration::from_millis(500);
         async_stream::try_stream! {
             let mut changes = svc.changes.subscribe();
+            let mut stopping = svc.stopping.subscribe();
             let mut last: Option<(JobStatus, Option<String>, u64)> = None;
             let job = loop {
                 let job = svc.job(&id).await?;
@@ -58,13 +59,22 @@ impl Service {
                 if job.status().is_terminal() {
                     break job;
                 }
+                if !svc.accepting() {
+                    Err(ServiceError::ShuttingDown)?;
+                }
                 let _ = tokio::time::timeout(poll, async {
                     loop {
-                        match changes.recv().await {
-                            Ok(changed) if changed == id => return,
-                            Ok(_) => {}
-                            Err(RecvError::Lagged(_)) => return,
-                            Err(RecvError::Closed) => std::future::pending::<()>().await,
+                        tokio::select! {
+                            changed = changes.recv() => match changed {
+                                Ok(changed) if changed == id => return,
+                                Ok(_) => {}
+                                Err(RecvError::Lagged(_)) => return,
+                                Err(RecvError::Closed) => {
+                                    let _ = stopping.changed().await;
+                                    return;
+                                }
+                            },
+                            _ = stopping.changed() => return,
                         }
                     }
                 })

@@ -244,7 +244,15 @@ impl Service {
     /// Validates and submits one job.
     pub async fn submit(&self, job_json: &str) -> Result<Submitted, ServiceError> {
         let prepared = self.prepare(job_json)?;
-        self.check_queue(1).await?;
+        if let Err(full) = self.check_queue(1).await {
+            // A job that attaches or is answered from the cache adds nothing to the queue.
+            let hash = &prepared.hash;
+            if self.store.result_samples(hash).await?.is_none()
+                && self.store.active_job(hash).await?.is_none()
+            {
+                return Err(full);
+            }
+        }
         self.submit_prepared(job_json, prepared, None).await
     }
 

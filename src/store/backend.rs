@@ -411,6 +411,13 @@ macro_rules! impl_store {
                     .await?)
             }
 
+            async fn active_job(&self, hash: &str) -> Result<Option<JobRecord>, StoreError> {
+                Ok(sqlx::query_as($sql::ACTIVE_JOB_BY_HASH)
+                    .bind(hash)
+                    .fetch_optional(&self.read)
+                    .await?)
+            }
+
             async fn result_samples(&self, hash: &str) -> Result<Option<i64>, StoreError> {
                 Ok(sqlx::query_scalar($sql::RESULT_SAMPLES)
                     .bind(hash)

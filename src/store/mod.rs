@@ -263,6 +263,8 @@ pub trait Store: Send + Sync + 'static {
     /// Puts a held job back in the queue (shutdown checkpoint); false if not held.
     async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
     async fn get_result(&self, hash: &str) -> Result<Option<StoredResult>, StoreError>;
+    /// The queued or running job with this hash, if any.
+    async fn active_job(&self, hash: &str) -> Result<Option<JobRecord>, StoreError>;
     /// Sample count of the stored result of `hash`, if any.
     async fn result_samples(&self, hash: &str) -> Result<Option<i64>, StoreError>;
 }

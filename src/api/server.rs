@@ -1,0 +1,124 @@
+//! Assembly of a running server: the store, the service with its workers, the HTTP
+//! listener (REST) and the gRPC listener, and their orderly shutdown. `meshdeploy serve`
+//! and the integration tests both start servers through [`start`].
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
+
+use crate::service::{Engine, Service, ServiceConfig};
+
+/// What to start.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// HTTP (REST) listen address; port 0 picks a free port.
+    pub http: SocketAddr,
+    /// gRPC listen address; port 0 picks a free port.
+    pub grpc: SocketAddr,
+    /// `postgres://...`, `sqlite:PATH` or a file path.
+    pub database: String,
+    /// Request body limit (HTTP) and message size limit (gRPC) [bytes].
+    pub body_limit: usize,
+    pub service: ServiceConfig,
+}
+
+/// A started server.
+pub struct RunningServer {
+    pub http_addr: SocketAddr,
+    pub grpc_addr: SocketAddr,
+    pub service: Arc<Service>,
+    stop: watch::Sender<bool>,
+    http_task: JoinHandle<std::io::Result<()>>,
+    grpc_task: JoinHandle<Result<(), tonic::transport::Error>>,
+    health: tonic_health::server::HealthReporter,
+}
+
+/// Opens the store (migrating it), starts the workers and both listeners.
+pub async fn start(config: ServerConfig, engine: Arc<dyn Engine>) -> Result<RunningServer, String> {
+    let store = crate::store::connect(&config.database)
+        .await
+        .map_err(|e| format!("opening the database {}: {e}", config.database))?;
+    let service = Service::start(store, engine, config.service.clone())
+        .await
+        .map_err(|e| e.to_string())?;
+    let http = TcpListener::bind(config.http)
+        .await
+        .map_err(|e| format!("listening on {} (HTTP): {e}", config.http))?;
+    let grpc = TcpListener::bind(config.grpc)
+        .await
+        .map_err(|e| format!("listening on {} (gRPC): {e}", config.grpc))?;
+    let http_addr = http.local_addr().map_err(|e| e.to_string())?;
+    let grpc_addr = grpc.local_addr().map_err(|e| e.to_string())?;
+    let (stop, _) = watch::channel(false);
+
+    let router = crate::api::rest::router(Arc::clone(&service), config.body_limit);
+    let mut rx = stop.subscribe();
+    let http_task = tokio::spawn(async move {
+        axum::serve(http, router)
+            .with_graceful_shutdown(async move {
+                let _ = rx.wait_for(|s| *s).await;
+            })
+            .await
+    });
+
+    let (routes, health) =
+        crate::api::grpc::routes(Arc::clone(&service), config.body_limit).await?;
+    let mut rx = stop.subscribe();
+    let grpc_task = tokio::spawn(async move {
+        tonic::transport::Server::builder()
+            .add_routes(routes)
+            .serve_with_incoming_shutdown(
+                tokio_stream::wrappers::TcpListenerStream::new(grpc),
+                async move {
+                    let _ = rx.wait_for(|s| *s).await;
+                },
+            )
+            .await
+    });
+    tracing::info!(%http_addr, %grpc_addr, database = %config.database,
+        workers = config.service.workers, "meshdeploy serving");
+    Ok(RunningServer {
+        http_addr,
+        grpc_addr,
+        service,
+        stop,
+        http_task,
+        grpc_task,
+        health,
+    })
+}
+
+impl RunningServer {
+    /// Base URL of the REST API, `http://ADDR`.
+    pub fn http_url(&self) -> String {
+        format!("http://{}", self.http_addr)
+    }
+
+    /// Base URL of the gRPC API, `http://ADDR`.
+    pub fn grpc_url(&self) -> String {
+        format!("http://{}", self.grpc_addr)
+    }
+
+    /// Graceful shutdown: readiness and health go to "not serving", submissions are
+    /// refused, running jobs are checkpointed back to the queue, workers stop, then the
+    /// listeners close (open streams end; in-flight requests get up to 10 s).
+    pub async fn shutdown(self) {
+        self.health
+            .set_not_serving::<crate::api::grpc::pb::meshdeploy_server::MeshdeployServer<crate::api::grpc::GrpcApi>>()
+            .await;
+        self.service.shutdown().await;
+        self.stop.send_replace(true);
+        let grace = Duration::from_secs(10);
+        if tokio::time::timeout(grace, self.http_task).await.is_err() {
+            tracing::warn!("HTTP connections still open after the grace period");
+        }
+        if tokio::time::timeout(grace, self.grpc_task).await.is_err() {
+            tracing::warn!("gRPC connections still open after the grace period");
+        }
+        tracing::info!("meshdeploy stopped");
+    }
+}

@@ -1,0 +1,143 @@
+//! `meshdeploy serve`: the analysis service (REST and gRPC on a persisted job queue).
+//!
+//! Every flag has an environment twin; the defaults work on a fresh machine (HTTP on
+//! 127.0.0.1:8080, gRPC on 127.0.0.1:50051, SQLite file `meshdeploy.db` in the current
+//! directory, created and migrated on first start). SIGTERM or SIGINT: stop accepting,
+//! checkpoint running jobs back to the queue, exit 0.
+//!
+//! On start it prints one line to stdout, `listening http=ADDR grpc=ADDR`, with the bound
+//! addresses (useful with port 0).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use clap::Args;
+
+use crate::api::server::{ServerConfig, start};
+use crate::service::ServiceConfig;
+
+/// Options of `meshdeploy serve`.
+#[derive(Debug, Clone, Args)]
+pub struct ServeArgs {
+    /// HTTP (REST) listen address.
+    #[arg(long, env = "MESHDEPLOY_HTTP", default_value = "127.0.0.1:8080")]
+    pub http: SocketAddr,
+    /// gRPC listen address.
+    #[arg(long, env = "MESHDEPLOY_GRPC", default_value = "127.0.0.1:50051")]
+    pub grpc: SocketAddr,
+    /// Database: `postgres://USER@HOST:PORT/DB` for PostgreSQL, or `sqlite:PATH` / a file
+    /// path for SQLite (created if missing).
+    #[arg(long, env = "MESHDEPLOY_DATABASE", default_value = "sqlite:meshdeploy.db")]
+    pub database: String,
+    /// Worker threads computing jobs [default: the number of cores]. 0 queues jobs
+    /// without computing any.
+    #[arg(long, env = "MESHDEPLOY_WORKERS")]
+    pub workers: Option<usize>,
+    /// Queued plus running jobs beyond which submissions get HTTP 429 /
+    /// RESOURCE_EXHAUSTED.
+    #[arg(long, env = "MESHDEPLOY_QUEUE_LIMIT", default_value_t = 1000)]
+    pub queue_limit: i64,
+    /// Per-job time limit [s]; a job still computing then fails.
+    #[arg(long, env = "MESHDEPLOY_JOB_TIMEOUT", default_value_t = 600.0)]
+    pub job_timeout: f64,
+    /// Lease of a claimed job [s], renewed four times a second while it runs; a job whose
+    /// worker died is taken again after it expires (PostgreSQL; SQLite requeues at start).
+    #[arg(long, env = "MESHDEPLOY_LEASE", default_value_t = 30.0)]
+    pub lease: f64,
+    /// Request body / gRPC message size limit [bytes].
+    #[arg(long, env = "MESHDEPLOY_BODY_LIMIT", default_value_t = crate::api::rest::DEFAULT_BODY_LIMIT)]
+    pub body_limit: usize,
+    /// Test hook: claimed jobs wait, marked running, until this file exists.
+    #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
+    pub hold_file: Option<PathBuf>,
+}
+
+fn seconds(name: &str, v: f64) -> Result<Duration, String> {
+    if v.is_finite() && v > 0.0 && v < 1e9 {
+        Ok(Duration::from_secs_f64(v))
+    } else {
+        Err(format!("--{name}: must be a positive number of seconds, got {v}"))
+    }
+}
+
+impl ServeArgs {
+    /// The server configuration these options describe.
+    pub fn config(&self) -> Result<ServerConfig, String> {
+        let defaults = ServiceConfig::default();
+        if self.queue_limit < 1 {
+            return Err(format!("--queue-limit: must be at least 1, got {}", self.queue_limit));
+        }
+        Ok(ServerConfig {
+            http: self.http,
+            grpc: self.grpc,
+            database: self.database.clone(),
+            body_limit: self.body_limit,
+            service: ServiceConfig {
+                workers: self.workers.unwrap_or(defaults.workers),
+                queue_limit: self.queue_limit,
+                job_timeout: seconds("job-timeout", self.job_timeout)?,
+                lease: seconds("lease", self.lease)?,
+                hold_file: self.hold_file.clone(),
+                ..defaults
+            },
+        })
+    }
+}
+
+/// Runs the server until SIGTERM or SIGINT.
+pub fn run(args: &ServeArgs) -> ExitCode {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
+    let config = match args.config() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let rt = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    rt.block_on(async move {
+        let engine = Arc::new(crate::service::physics::PhysicsEngine);
+        let server = match start(config, engine).await {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
+        println!("listening http={} grpc={}", server.http_addr, server.grpc_addr);
+        wait_for_signal().await;
+        tracing::info!("shutting down");
+        server.shutdown().await;
+        ExitCode::SUCCESS
+    })
+}
+
+async fn wait_for_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    match (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) {
+        (Ok(mut term), Ok(mut int)) => {
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = int.recv() => {}
+            }
+        }
+        _ => {
+            let _ = tokio::signal::ctrl_c().await;
+        }
+    }
+}

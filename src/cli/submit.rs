@@ -1,0 +1,536 @@
+//! `meshdeploy submit` (batch submission to a running server, REST by default or gRPC)
+//! and `meshdeploy jobs list|get|cancel`.
+//!
+//! For scripts: results go to `OUT/NAME.json` (`{"summary": ..., "series": ...}`, as
+//! `meshdeploy run --format json`) or `OUT/NAME.csv` (the series), `NAME` being the job
+//! file's stem; stdout gets one JSON line per job (`file`, `id`, `hash`, `status`,
+//! `cached`, `output`, `error`) unless `--quiet`; progress bars go to stderr when it is a
+//! terminal. Exit status: 0 when every job succeeded; 1 when any job was rejected,
+//! failed or was cancelled (each named on stderr); 2 for a bad command line or an
+//! unreadable job file; 3 when the server cannot be reached or answers nonsense.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Args, Subcommand, ValueEnum};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde_json::{Value, json};
+
+use crate::api::grpc::pb;
+use crate::engine::output::{Column, Series};
+
+/// Output format of `submit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    Json,
+    Csv,
+}
+
+/// Options of `meshdeploy submit`.
+#[derive(Debug, Clone, Args)]
+pub struct SubmitArgs {
+    /// Server URL: the REST base URL, or with `--grpc` the gRPC one.
+    #[arg(
+        long,
+        env = "MESHDEPLOY_SERVER",
+        default_value = "http://127.0.0.1:8080"
+    )]
+    pub server: String,
+    /// Use gRPC (`Analyze`) instead of REST.
+    #[arg(long)]
+    pub grpc: bool,
+    /// Directory for the results (created if missing).
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = Format::Json)]
+    pub format: Format,
+    /// No progress bars and no per-job lines on stdout; errors still go to stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Job files (the JSON of `meshdeploy run`).
+    #[arg(required = true)]
+    pub jobs: Vec<PathBuf>,
+}
+
+/// Options of `meshdeploy jobs`.
+#[derive(Debug, Clone, Args)]
+pub struct JobsArgs {
+    /// REST base URL of the server.
+    #[arg(
+        long,
+        env = "MESHDEPLOY_SERVER",
+        default_value = "http://127.0.0.1:8080"
+    )]
+    pub server: String,
+    #[command(subcommand)]
+    pub action: JobsAction,
+}
+
+#[derive(Debug, Clone, Subcommand)]
+pub enum JobsAction {
+    /// One JSON line per job, newest first; the last line is `{"next_cursor": ...}` when
+    /// more pages exist.
+    List {
+        /// queued, running, succeeded, failed or cancelled.
+        #[arg(long)]
+        status: Option<String>,
+        #[arg(long, default_value_t = 100)]
+        limit: u32,
+        #[arg(long)]
+        cursor: Option<String>,
+    },
+    /// The job as JSON.
+    Get { id: String },
+    /// Cancels the job; prints it as JSON.
+    Cancel { id: String },
+}
+
+const EXIT_JOB_FAILED: u8 = 1;
+const EXIT_USAGE: u8 = 2;
+const EXIT_SERVER: u8 = 3;
+
+/// A failure of the whole command, with its exit status.
+struct Fatal(u8, String);
+
+fn server_error(e: impl std::fmt::Display) -> Fatal {
+    Fatal(EXIT_SERVER, format!("server: {e}"))
+}
+
+/// One job of the batch and how it ended.
+struct Outcome {
+    file: PathBuf,
+    id: Option<String>,
+    hash: Option<String>,
+    status: String,
+    cached: bool,
+    output: Option<PathBuf>,
+    error: Option<String>,
+}
+
+impl Outcome {
+    fn rejected(file: &Path, error: String) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            id: None,
+            hash: None,
+            status: "rejected".into(),
+            cached: false,
+            output: None,
+            error: Some(error),
+        }
+    }
+    fn line(&self) -> Value {
+        json!({
+            "file": self.file.display().to_string(),
+            "id": self.id, "hash": self.hash, "status": self.status, "cached": self.cached,
+            "output": self.output.as_ref().map(|p| p.display().to_string()),
+            "error": self.error,
+        })
+    }
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime, Fatal> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| Fatal(EXIT_SERVER, format!("cannot start the async runtime: {e}")))
+}
+
+fn finish(result: Result<ExitCode, Fatal>) -> ExitCode {
+    match result {
+        Ok(code) => code,
+        Err(Fatal(code, message)) => {
+            eprintln!("error: {message}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+/// Runs `meshdeploy submit`.
+pub fn submit(args: &SubmitArgs) -> ExitCode {
+    finish(runtime().and_then(|rt| rt.block_on(submit_all(args))))
+}
+
+/// Runs `meshdeploy jobs`.
+pub fn jobs(args: &JobsArgs) -> ExitCode {
+    finish(runtime().and_then(|rt| rt.block_on(jobs_command(args))))
+}
+
+fn style() -> ProgressStyle {
+    ProgressStyle::with_template("{prefix:>20} [{bar:30}] {percent:>3}% {msg}")
+        .map(|s| s.progress_chars("=> "))
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+}
+
+async fn submit_all(args: &SubmitArgs) -> Result<ExitCode, Fatal> {
+    let mut texts = Vec::new();
+    for file in &args.jobs {
+        let text = std::fs::read_to_string(file)
+            .map_err(|e| Fatal(EXIT_USAGE, format!("{}: {e}", file.display())))?;
+        texts.push(text);
+    }
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| Fatal(EXIT_USAGE, format!("{}: {e}", args.out.display())))?;
+    let bars = MultiProgress::with_draw_target(if args.quiet {
+        ProgressDrawTarget::hidden()
+    } else {
+        ProgressDrawTarget::stderr()
+    });
+    let mut tasks = Vec::new();
+    for (file, text) in args.jobs.iter().zip(texts) {
+        let bar = bars.add(ProgressBar::new(1000));
+        bar.set_style(style());
+        bar.set_prefix(stem(file));
+        let file = file.clone();
+        let args = args.clone();
+        tasks.push(tokio::spawn(async move {
+            let outcome = if args.grpc {
+                run_grpc(&args, &file, text, &bar).await
+            } else {
+                run_rest(&args, &file, text, &bar).await
+            };
+            match &outcome {
+                Ok(o) => bar.finish_with_message(o.status.clone()),
+                Err(_) => bar.abandon_with_message("error"),
+            }
+            outcome
+        }));
+    }
+    let mut failed = Vec::new();
+    for task in tasks {
+        let outcome = task
+            .await
+            .map_err(|e| Fatal(EXIT_SERVER, format!("a submission task died: {e}")))??;
+        if !args.quiet {
+            println!("{}", outcome.line());
+        }
+        if outcome.status != "succeeded" {
+            eprintln!(
+                "{}: {}{}",
+                outcome.file.display(),
+                outcome.status,
+                outcome
+                    .error
+                    .as_deref()
+                    .map(|e| format!(": {e}"))
+                    .unwrap_or_default()
+            );
+            failed.push(outcome.file.display().to_string());
+        }
+    }
+    if failed.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!(
+            "{} of {} jobs did not succeed: {}",
+            failed.len(),
+            args.jobs.len(),
+            failed.join(", ")
+        );
+        Ok(ExitCode::from(EXIT_JOB_FAILED))
+    }
+}
+
+fn stem(file: &Path) -> String {
+    file.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "job".into())
+}
+
+fn output_path(args: &SubmitArgs, file: &Path) -> PathBuf {
+    let ext = match args.format {
+        Format::Json => "json",
+        Format::Csv => "csv",
+    };
+    args.out.join(format!("{}.{ext}", stem(file)))
+}
+
+fn write_output(path: &Path, bytes: &[u8]) -> Result<(), Fatal> {
+    std::fs::write(path, bytes).map_err(|e| Fatal(EXIT_USAGE, format!("{}: {e}", path.display())))
+}
+
+fn show_progress(bar: &ProgressBar, status: &str, phase: Option<&str>, fraction: f64) {
+    bar.set_position((fraction.clamp(0.0, 1.0) * 1000.0).round() as u64);
+    bar.set_message(match phase {
+        Some(p) => format!("{status} ({p})"),
+        None => status.to_string(),
+    });
+}
+
+async fn run_rest(
+    args: &SubmitArgs,
+    file: &Path,
+    text: String,
+    bar: &ProgressBar,
+) -> Result<Outcome, Fatal> {
+    let client = reqwest::Client::new();
+    let base = args.server.trim_end_matches('/');
+    let res = client
+        .post(format!("{base}/v1/jobs"))
+        .header("content-type", "application/json")
+        .body(text)
+        .send()
+        .await
+        .map_err(server_error)?;
+    let code = res.status();
+    let body: Value = res.json().await.map_err(server_error)?;
+    if !code.is_success() {
+        let detail = body["detail"].as_str().unwrap_or("rejected").to_string();
+        return Ok(Outcome::rejected(file, format!("{code}: {detail}")));
+    }
+    let id = body["id"].as_str().unwrap_or_default().to_string();
+    let mut job = body;
+    loop {
+        let status = job["status"].as_str().unwrap_or("unknown").to_string();
+        show_progress(
+            bar,
+            &status,
+            job["progress"]["phase"].as_str(),
+            job["progress"]["fraction"].as_f64().unwrap_or(0.0),
+        );
+        if matches!(status.as_str(), "succeeded" | "failed" | "cancelled") {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        job = client
+            .get(format!("{base}/v1/jobs/{id}"))
+            .send()
+            .await
+            .map_err(server_error)?
+            .json()
+            .await
+            .map_err(server_error)?;
+    }
+    let mut outcome = Outcome {
+        file: file.to_path_buf(),
+        id: Some(id.clone()),
+        hash: job["hash"].as_str().map(str::to_string),
+        status: job["status"].as_str().unwrap_or("unknown").to_string(),
+        cached: job["cached"].as_bool().unwrap_or(false),
+        output: None,
+        error: job["error"].as_str().map(str::to_string),
+    };
+    if outcome.status == "succeeded" {
+        let path = output_path(args, file);
+        let format = match args.format {
+            Format::Json => "json",
+            Format::Csv => "csv",
+        };
+        let series = client
+            .get(format!("{base}/v1/jobs/{id}/series?format={format}"))
+            .send()
+            .await
+            .map_err(server_error)?
+            .error_for_status()
+            .map_err(server_error)?
+            .bytes()
+            .await
+            .map_err(server_error)?;
+        let bytes = match args.format {
+            Format::Csv => series.to_vec(),
+            Format::Json => {
+                let series: Value = serde_json::from_slice(&series).map_err(server_error)?;
+                let doc = json!({"summary": job["summary"], "series": series});
+                serde_json::to_vec_pretty(&doc).map_err(server_error)?
+            }
+        };
+        write_output(&path, &bytes)?;
+        outcome.output = Some(path);
+    }
+    Ok(outcome)
+}
+
+/// Appends a gRPC chunk to the series being assembled.
+pub fn append_chunk(
+    series: &mut Vec<(String, Column)>,
+    chunk: pb::SeriesChunk,
+) -> Result<(), String> {
+    let have = series.first().map_or(0, |(_, c)| c.len());
+    if chunk.offset as usize != have {
+        return Err(format!(
+            "chunk at offset {} after {have} rows",
+            chunk.offset
+        ));
+    }
+    for (i, col) in chunk.columns.into_iter().enumerate() {
+        let values = col
+            .values
+            .ok_or_else(|| format!("column {} without values", col.name))?;
+        if series.len() <= i {
+            series.push((
+                col.name.clone(),
+                match values {
+                    pb::column::Values::F64(_) => Column::F64(Vec::new()),
+                    pb::column::Values::Bool(_) => Column::Bool(Vec::new()),
+                },
+            ));
+        }
+        match (&mut series[i].1, values) {
+            (Column::F64(v), pb::column::Values::F64(more)) => v.extend(more.values),
+            (Column::Bool(v), pb::column::Values::Bool(more)) => v.extend(more.values),
+            _ => return Err(format!("column {} changed type", col.name)),
+        }
+    }
+    Ok(())
+}
+
+fn status_name(code: i32) -> &'static str {
+    match pb::JobStatus::try_from(code) {
+        Ok(pb::JobStatus::Queued) => "queued",
+        Ok(pb::JobStatus::Running) => "running",
+        Ok(pb::JobStatus::Succeeded) => "succeeded",
+        Ok(pb::JobStatus::Failed) => "failed",
+        Ok(pb::JobStatus::Cancelled) => "cancelled",
+        _ => "unknown",
+    }
+}
+
+fn phase_name(code: i32) -> Option<&'static str> {
+    match pb::Phase::try_from(code) {
+        Ok(pb::Phase::NetCurve) => Some("net_curve"),
+        Ok(pb::Phase::TimeSeries) => Some("time_series"),
+        Ok(pb::Phase::ActualMotion) => Some("actual_motion"),
+        _ => None,
+    }
+}
+
+async fn run_grpc(
+    args: &SubmitArgs,
+    file: &Path,
+    text: String,
+    bar: &ProgressBar,
+) -> Result<Outcome, Fatal> {
+    let mut client = pb::meshdeploy_client::MeshdeployClient::connect(args.server.clone())
+        .await
+        .map_err(server_error)?
+        .max_decoding_message_size(64 * 1024 * 1024);
+    let stream = client
+        .analyze(pb::AnalyzeRequest {
+            job_json: text,
+            chunk_rows: 0,
+        })
+        .await;
+    let mut stream = match stream {
+        Ok(s) => s.into_inner(),
+        Err(s)
+            if s.code() == tonic::Code::InvalidArgument
+                || s.code() == tonic::Code::ResourceExhausted =>
+        {
+            return Ok(Outcome::rejected(
+                file,
+                format!("{:?}: {}", s.code(), s.message()),
+            ));
+        }
+        Err(s) => return Err(server_error(s)),
+    };
+    let mut columns = Vec::new();
+    let mut last: Option<pb::Job> = None;
+    let mut done: Option<pb::Job> = None;
+    loop {
+        match stream.message().await {
+            Ok(Some(event)) => match event.event {
+                Some(pb::job_event::Event::Status(job)) => {
+                    let p = job.progress.unwrap_or_default();
+                    show_progress(
+                        bar,
+                        status_name(job.status),
+                        phase_name(p.phase),
+                        p.fraction,
+                    );
+                    last = Some(job);
+                }
+                Some(pb::job_event::Event::Chunk(chunk)) => {
+                    append_chunk(&mut columns, chunk).map_err(server_error)?;
+                }
+                Some(pb::job_event::Event::Done(job)) => done = Some(job),
+                None => {}
+            },
+            Ok(None) => break,
+            Err(s) if matches!(s.code(), tonic::Code::Aborted | tonic::Code::Cancelled) => break,
+            Err(s) => return Err(server_error(s)),
+        }
+    }
+    let job = done
+        .clone()
+        .or(last)
+        .ok_or_else(|| server_error("the stream ended without events"))?;
+    let mut outcome = Outcome {
+        file: file.to_path_buf(),
+        id: Some(job.id.clone()),
+        hash: Some(job.hash.clone()),
+        status: status_name(job.status).to_string(),
+        cached: job.cached,
+        output: None,
+        error: Some(job.error.clone()).filter(|e| !e.is_empty()),
+    };
+    if let Some(job) = done {
+        let mut series = Series::new();
+        for (name, column) in columns {
+            series.push(name, column);
+        }
+        let path = output_path(args, file);
+        let bytes = match args.format {
+            Format::Csv => {
+                let mut out = Vec::new();
+                series.write_csv(&mut out).map_err(server_error)?;
+                out
+            }
+            Format::Json => {
+                let summary: Value =
+                    serde_json::from_str(&job.summary_json).map_err(server_error)?;
+                serde_json::to_vec_pretty(&json!({"summary": summary, "series": series}))
+                    .map_err(server_error)?
+            }
+        };
+        write_output(&path, &bytes)?;
+        outcome.output = Some(path);
+        bar.set_position(1000);
+    }
+    Ok(outcome)
+}
+
+async fn jobs_command(args: &JobsArgs) -> Result<ExitCode, Fatal> {
+    let client = reqwest::Client::new();
+    let base = args.server.trim_end_matches('/');
+    let request = match &args.action {
+        JobsAction::List {
+            status,
+            limit,
+            cursor,
+        } => {
+            let mut query = vec![("limit", limit.to_string())];
+            if let Some(s) = status {
+                query.push(("status", s.clone()));
+            }
+            if let Some(c) = cursor {
+                query.push(("cursor", c.clone()));
+            }
+            client.get(format!("{base}/v1/jobs")).query(&query)
+        }
+        JobsAction::Get { id } => client.get(format!("{base}/v1/jobs/{id}")),
+        JobsAction::Cancel { id } => client.delete(format!("{base}/v1/jobs/{id}")),
+    };
+    let res = request.send().await.map_err(server_error)?;
+    let code = res.status();
+    let body: Value = res.json().await.map_err(server_error)?;
+    if !code.is_success() {
+        eprintln!(
+            "error: {code}: {}",
+            body["detail"].as_str().unwrap_or("request failed")
+        );
+        return Ok(ExitCode::from(EXIT_JOB_FAILED));
+    }
+    if let JobsAction::List { .. } = args.action {
+        for job in body["jobs"].as_array().into_iter().flatten() {
+            println!("{job}");
+        }
+        if let Some(next) = body["next_cursor"].as_str() {
+            println!("{}", json!({ "next_cursor": next }));
+        }
+    } else {
+        println!("{body}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
