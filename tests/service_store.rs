@@ -1,0 +1,423 @@
+//! The store's queue semantics, run against SQLite (always) and PostgreSQL (when
+//! `MESHDEPLOY_TEST_DATABASE_URL` is set; `.ci/run` sets it, so CI never skips them). Each
+//! PostgreSQL test works in a schema of its own, dropped at the end.
+
+use std::collections::HashSet;
+use std::sync::Arc;
+
+use meshdeploy::store::{
+    Ending, Heartbeat, JobStatus, NewJob, PostgresStore, SqliteStore, Store, StoredResult,
+    Submission,
+};
+
+struct Db {
+    store: Arc<dyn Store>,
+    _dir: Option<tempfile::TempDir>,
+    schema: Option<(String, String)>,
+}
+
+impl Db {
+    async fn cleanup(self) {
+        if let Some((url, schema)) = self.schema {
+            PostgresStore::drop_schema(&url, &schema).await.unwrap();
+        }
+    }
+}
+
+async fn sqlite() -> Db {
+    let dir = tempfile::tempdir().unwrap();
+    let store = SqliteStore::open(dir.path().join("s.db").to_str().unwrap())
+        .await
+        .unwrap();
+    Db {
+        store: Arc::new(store),
+        _dir: Some(dir),
+        schema: None,
+    }
+}
+
+async fn postgres() -> Option<Db> {
+    let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
+        eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: PostgreSQL store test skipped");
+        return None;
+    };
+    let schema = format!("meshdeploy_test_{}", uuid::Uuid::new_v4().simple());
+    let store = PostgresStore::connect(&url, Some(&schema)).await.unwrap();
+    Some(Db {
+        store: Arc::new(store),
+        _dir: None,
+        schema: Some((url, schema)),
+    })
+}
+
+fn new_job(hash: &str) -> NewJob {
+    NewJob {
+        id: uuid::Uuid::new_v4().to_string(),
+        hash: hash.into(),
+        name: Some(format!("job {hash}")),
+        batch_id: None,
+        spec: format!("{{\"h\":\"{hash}\"}}"),
+        timeout_ms: 60_000,
+    }
+}
+
+fn result(hash: &str, who: &str) -> StoredResult {
+    StoredResult {
+        hash: hash.into(),
+        summary: format!("{{\"by\":\"{who}\"}}"),
+        series: "{\"t\":[0.0,0.5]}".into(),
+        samples: 2,
+    }
+}
+
+macro_rules! store_tests {
+    ($($name:ident),* $(,)?) => {
+        mod on_sqlite {
+            $(#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn $name() {
+                let db = super::sqlite().await;
+                super::$name(&db.store).await;
+                db.cleanup().await;
+            })*
+        }
+        mod on_postgres {
+            $(#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn $name() {
+                if let Some(db) = super::postgres().await {
+                    super::$name(&db.store).await;
+                    db.cleanup().await;
+                }
+            })*
+        }
+    };
+}
+
+store_tests!(
+    submit_attaches_then_caches,
+    lease_fencing_protects_the_new_owner,
+    attempts_count_claims,
+    cancel_queued_and_running,
+    requeue_and_recover,
+    list_pages_and_counts,
+    concurrent_claims_take_each_job_once,
+    concurrent_identical_submissions_queue_one_job,
+);
+
+async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
+    let a = new_job("h1");
+    let Submission::Queued(first) = s.submit(&a, 1000).await.unwrap() else {
+        panic!("not queued")
+    };
+    assert_eq!(first.status(), JobStatus::Queued);
+    assert_eq!(first.name.as_deref(), Some("job h1"));
+    let Submission::Attached(same) = s.submit(&new_job("h1"), 1001).await.unwrap() else {
+        panic!("not attached")
+    };
+    assert_eq!(same.id, a.id);
+    assert_eq!(s.count_active().await.unwrap(), 1);
+
+    let claimed = s.claim("w1", 2000, 10_000).await.unwrap().unwrap();
+    assert_eq!((claimed.id.as_str(), claimed.attempts), (a.id.as_str(), 1));
+    assert_eq!(claimed.spec, "{\"h\":\"h1\"}");
+    // While running, an identical submission still attaches.
+    assert!(matches!(
+        s.submit(&new_job("h1"), 2001).await.unwrap(),
+        Submission::Attached(_)
+    ));
+    assert!(
+        s.heartbeat(&a.id, "w1", 13_000, Some(("time_series", 0.25)))
+            .await
+            .unwrap()
+            == Heartbeat::Held {
+                cancel_requested: false
+            }
+    );
+    let running = s.get_job(&a.id).await.unwrap().unwrap();
+    assert_eq!(
+        (running.phase.as_deref(), running.progress),
+        (Some("time_series"), 0.25)
+    );
+    assert!(
+        s.complete(&a.id, "w1", &result("h1", "w1"), false, 3000)
+            .await
+            .unwrap()
+    );
+
+    let done = s.get_job(&a.id).await.unwrap().unwrap();
+    assert_eq!(done.status(), JobStatus::Succeeded);
+    assert_eq!(
+        (done.progress, done.finished_at, done.samples),
+        (1.0, Some(3000), Some(2))
+    );
+    assert_eq!(done.summary.as_deref(), Some("{\"by\":\"w1\"}"));
+    let Submission::Cached(hit) = s.submit(&new_job("h1"), 4000).await.unwrap() else {
+        panic!("not cached")
+    };
+    assert_ne!(hit.id, a.id);
+    assert!(hit.cached);
+    assert_eq!(hit.status(), JobStatus::Succeeded);
+    assert_eq!(
+        s.get_job(&hit.id)
+            .await
+            .unwrap()
+            .unwrap()
+            .summary
+            .as_deref(),
+        Some("{\"by\":\"w1\"}")
+    );
+    assert_eq!(s.count_active().await.unwrap(), 0);
+    assert_eq!(s.result_samples("h1").await.unwrap(), Some(2));
+    assert_eq!(
+        s.get_result("h1").await.unwrap().unwrap().series,
+        "{\"t\":[0.0,0.5]}"
+    );
+    assert!(s.get_result("h2").await.unwrap().is_none());
+    assert!(s.get_job("nope").await.unwrap().is_none());
+}
+
+async fn lease_fencing_protects_the_new_owner(s: &Arc<dyn Store>) {
+    let a = new_job("h2");
+    s.submit(&a, 0).await.unwrap();
+    let first = s.claim("w1", 1000, 100).await.unwrap().unwrap();
+    assert_eq!(first.attempts, 1);
+    // Lease still valid at 1050: nothing to claim.
+    assert!(s.claim("w2", 1050, 100).await.unwrap().is_none());
+    // Expired at 2000: w2 takes it over.
+    let second = s.claim("w2", 2000, 100).await.unwrap().unwrap();
+    assert_eq!((second.id.as_str(), second.attempts), (a.id.as_str(), 2));
+    // The stalled w1 can neither renew, nor finish, nor complete.
+    assert_eq!(
+        s.heartbeat(&a.id, "w1", 5000, None).await.unwrap(),
+        Heartbeat::Lost
+    );
+    assert!(
+        !s.complete(&a.id, "w1", &result("h2", "w1"), false, 2050)
+            .await
+            .unwrap()
+    );
+    assert!(
+        !s.finish(&a.id, "w1", Ending::Failed, "stale", 2050)
+            .await
+            .unwrap()
+    );
+    assert!(!s.requeue(&a.id, "w1").await.unwrap());
+    assert!(
+        s.get_result("h2").await.unwrap().is_none(),
+        "the loser wrote nothing"
+    );
+    assert!(
+        s.complete(&a.id, "w2", &result("h2", "w2"), false, 2060)
+            .await
+            .unwrap()
+    );
+    assert_eq!(
+        s.get_result("h2").await.unwrap().unwrap().summary,
+        "{\"by\":\"w2\"}"
+    );
+    // Once finished, even the owner's late calls are no-ops.
+    assert!(
+        !s.complete(&a.id, "w2", &result("h2", "again"), false, 2070)
+            .await
+            .unwrap()
+    );
+    assert_eq!(
+        s.get_result("h2").await.unwrap().unwrap().summary,
+        "{\"by\":\"w2\"}"
+    );
+}
+
+async fn attempts_count_claims(s: &Arc<dyn Store>) {
+    let a = new_job("h3");
+    s.submit(&a, 0).await.unwrap();
+    for attempt in 1..=4 {
+        let c = s.claim("w", attempt * 1000, 10).await.unwrap().unwrap();
+        assert_eq!(c.attempts, attempt);
+    }
+    assert!(
+        s.finish(&a.id, "w", Ending::Failed, "gave up", 9000)
+            .await
+            .unwrap()
+    );
+    let j = s.get_job(&a.id).await.unwrap().unwrap();
+    assert_eq!(
+        (j.status(), j.attempts, j.error.as_deref()),
+        (JobStatus::Failed, 4, Some("gave up"))
+    );
+    // A failed job is not active: the same hash can be submitted anew.
+    assert!(matches!(
+        s.submit(&new_job("h3"), 9500).await.unwrap(),
+        Submission::Queued(_)
+    ));
+}
+
+async fn cancel_queued_and_running(s: &Arc<dyn Store>) {
+    let a = new_job("h4");
+    let b = new_job("h5");
+    s.submit(&a, 0).await.unwrap();
+    s.submit(&b, 1).await.unwrap();
+    let c = s.claim("w", 10, 10_000).await.unwrap().unwrap();
+    assert_eq!(c.id, a.id, "oldest first");
+    assert!(
+        s.cancel(&b.id, 20).await.unwrap(),
+        "queued: cancelled at once"
+    );
+    let jb = s.get_job(&b.id).await.unwrap().unwrap();
+    assert_eq!(
+        (jb.status(), jb.finished_at),
+        (JobStatus::Cancelled, Some(20))
+    );
+    assert!(
+        !s.cancel(&a.id, 30).await.unwrap(),
+        "running: flagged for its worker"
+    );
+    assert_eq!(
+        s.heartbeat(&a.id, "w", 20_000, None).await.unwrap(),
+        Heartbeat::Held {
+            cancel_requested: true
+        }
+    );
+    assert!(
+        s.finish(&a.id, "w", Ending::Cancelled, "cancelled by request", 40)
+            .await
+            .unwrap()
+    );
+    assert_eq!(
+        s.get_job(&a.id).await.unwrap().unwrap().status(),
+        JobStatus::Cancelled
+    );
+    assert!(
+        s.claim("w", 50, 10_000).await.unwrap().is_none(),
+        "a cancelled job is never claimed"
+    );
+}
+
+async fn requeue_and_recover(s: &Arc<dyn Store>) {
+    let a = new_job("h6");
+    s.submit(&a, 0).await.unwrap();
+    s.claim("w", 10, 60_000).await.unwrap().unwrap();
+    assert!(s.requeue(&a.id, "w").await.unwrap());
+    let j = s.get_job(&a.id).await.unwrap().unwrap();
+    assert_eq!(
+        (j.status(), j.attempts),
+        (JobStatus::Queued, 0),
+        "a checkpoint is not an attempt"
+    );
+    s.claim("w", 20, 60_000).await.unwrap().unwrap();
+    let recovered = s.recover().await.unwrap();
+    let j = s.get_job(&a.id).await.unwrap().unwrap();
+    if s.backend() == "sqlite" {
+        assert_eq!(recovered, 1);
+        assert_eq!((j.status(), j.attempts), (JobStatus::Queued, 1));
+    } else {
+        // PostgreSQL: other instances may own running jobs; only expired leases return.
+        assert_eq!(recovered, 0);
+        assert_eq!(j.status(), JobStatus::Running);
+        assert!(s.claim("other", 30, 1000).await.unwrap().is_none());
+        assert_eq!(
+            s.claim("other", 70_000, 1000)
+                .await
+                .unwrap()
+                .unwrap()
+                .attempts,
+            2
+        );
+    }
+}
+
+async fn list_pages_and_counts(s: &Arc<dyn Store>) {
+    let mut ids = Vec::new();
+    for k in 0..7 {
+        let j = new_job(&format!("L{k}"));
+        s.submit(&j, k).await.unwrap();
+        ids.push(j.id);
+    }
+    s.add_batch("B", &ids[2..5]).await.unwrap();
+    let batch: Vec<String> = s
+        .batch_jobs("B")
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|j| j.id)
+        .collect();
+    assert_eq!(batch, ids[2..5]);
+    let c = s.claim("w", 100, 10_000).await.unwrap().unwrap();
+    assert_eq!(c.id, ids[0]);
+    let page1 = s.list_jobs(None, None, 3).await.unwrap();
+    let got: Vec<&str> = page1.iter().map(|j| j.id.as_str()).collect();
+    assert_eq!(got, [ids[6].as_str(), ids[5].as_str(), ids[4].as_str()]);
+    let page2 = s.list_jobs(None, Some(page1[2].seq), 10).await.unwrap();
+    assert_eq!(page2.len(), 4);
+    assert_eq!(page2[3].id, ids[0]);
+    let running = s
+        .list_jobs(Some(JobStatus::Running), None, 10)
+        .await
+        .unwrap();
+    assert_eq!(running.len(), 1);
+    let counts = s.count_by_status().await.unwrap();
+    let count = |st| counts.iter().find(|(s, _)| *s == st).map_or(0, |(_, n)| *n);
+    assert_eq!(
+        (
+            count(JobStatus::Queued),
+            count(JobStatus::Running),
+            count(JobStatus::Succeeded)
+        ),
+        (6, 1, 0)
+    );
+    assert_eq!(s.count_active().await.unwrap(), 7);
+    s.ping().await.unwrap();
+}
+
+async fn concurrent_claims_take_each_job_once(s: &Arc<dyn Store>) {
+    let n = 24;
+    for k in 0..n {
+        s.submit(&new_job(&format!("C{k}")), k).await.unwrap();
+    }
+    let mut tasks = Vec::new();
+    for w in 0..6 {
+        let s = Arc::clone(s);
+        tasks.push(tokio::spawn(async move {
+            let mut mine = Vec::new();
+            while let Some(c) = s.claim(&format!("w{w}"), 1000, 60_000).await.unwrap() {
+                mine.push(c.id);
+            }
+            mine
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await.unwrap());
+    }
+    assert_eq!(all.len(), n as usize);
+    assert_eq!(
+        all.iter().collect::<HashSet<_>>().len(),
+        n as usize,
+        "no job claimed twice"
+    );
+}
+
+async fn concurrent_identical_submissions_queue_one_job(s: &Arc<dyn Store>) {
+    let mut tasks = Vec::new();
+    for _ in 0..10 {
+        let s = Arc::clone(s);
+        tasks.push(tokio::spawn(async move {
+            s.submit(&new_job("same"), 5).await.unwrap()
+        }));
+    }
+    let mut queued = 0;
+    let mut ids = HashSet::new();
+    for t in tasks {
+        match t.await.unwrap() {
+            Submission::Queued(j) => {
+                queued += 1;
+                ids.insert(j.id);
+            }
+            Submission::Attached(j) => {
+                ids.insert(j.id);
+            }
+            Submission::Cached(_) => panic!("nothing was computed"),
+        }
+    }
+    assert_eq!(queued, 1);
+    assert_eq!(ids.len(), 1, "everyone got the same job");
+    assert_eq!(s.count_active().await.unwrap(), 1);
+}
