@@ -3,8 +3,6 @@
 //! Exit status: 0 success, 1 a failure while computing or writing, 2 bad input (the
 //! message names the file and the field).
 
-pub mod submit;
-
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -12,6 +10,8 @@ use clap::{Parser, Subcommand};
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod serve;
+pub mod submit;
 
 /// Deployment dynamics of mesh reflector antennas.
 #[derive(Debug, Parser)]
@@ -25,6 +25,12 @@ pub struct Cli {
 pub enum Command {
     /// Run one analysis from a JSON job file.
     Run(run::RunArgs),
+    /// Serve the analysis over REST and gRPC on a persisted job queue.
+    Serve(serve::ServeArgs),
+    /// Submit job files to a running server and collect their results.
+    Submit(submit::SubmitArgs),
+    /// List, inspect or cancel jobs on a running server.
+    Jobs(submit::JobsArgs),
 }
 
 /// A failure of a command, with the exit status it maps to.
@@ -51,6 +57,9 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run::run(&args),
+        Command::Serve(args) => return serve::run(&args),
+        Command::Submit(args) => return submit::submit(&args),
+        Command::Jobs(args) => return submit::jobs(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

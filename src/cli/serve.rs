@@ -30,7 +30,11 @@ pub struct ServeArgs {
     pub grpc: SocketAddr,
     /// Database: `postgres://USER@HOST:PORT/DB` for PostgreSQL, or `sqlite:PATH` / a file
     /// path for SQLite (created if missing).
-    #[arg(long, env = "MESHDEPLOY_DATABASE", default_value = "sqlite:meshdeploy.db")]
+    #[arg(
+        long,
+        env = "MESHDEPLOY_DATABASE",
+        default_value = "sqlite:meshdeploy.db"
+    )]
     pub database: String,
     /// Worker threads computing jobs [default: the number of cores]. 0 queues jobs
     /// without computing any.
@@ -59,7 +63,9 @@ fn seconds(name: &str, v: f64) -> Result<Duration, String> {
     if v.is_finite() && v > 0.0 && v < 1e9 {
         Ok(Duration::from_secs_f64(v))
     } else {
-        Err(format!("--{name}: must be a positive number of seconds, got {v}"))
+        Err(format!(
+            "--{name}: must be a positive number of seconds, got {v}"
+        ))
     }
 }
 
@@ -68,7 +74,10 @@ impl ServeArgs {
     pub fn config(&self) -> Result<ServerConfig, String> {
         let defaults = ServiceConfig::default();
         if self.queue_limit < 1 {
-            return Err(format!("--queue-limit: must be at least 1, got {}", self.queue_limit));
+            return Err(format!(
+                "--queue-limit: must be at least 1, got {}",
+                self.queue_limit
+            ));
         }
         Ok(ServerConfig {
             http: self.http,
@@ -95,6 +104,7 @@ pub fn run(args: &ServeArgs) -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     let config = match args.config() {
         Ok(c) => c,
@@ -103,7 +113,10 @@ pub fn run(args: &ServeArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let rt = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
         Ok(rt) => rt,
         Err(e) => {
             eprintln!("error: cannot start the async runtime: {e}");
@@ -119,7 +132,10 @@ pub fn run(args: &ServeArgs) -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
-        println!("listening http={} grpc={}", server.http_addr, server.grpc_addr);
+        println!(
+            "listening http={} grpc={}",
+            server.http_addr, server.grpc_addr
+        );
         wait_for_signal().await;
         tracing::info!("shutting down");
         server.shutdown().await;
@@ -129,7 +145,10 @@ pub fn run(args: &ServeArgs) -> ExitCode {
 
 async fn wait_for_signal() {
     use tokio::signal::unix::{SignalKind, signal};
-    match (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) {
+    match (
+        signal(SignalKind::terminate()),
+        signal(SignalKind::interrupt()),
+    ) {
         (Ok(mut term), Ok(mut int)) => {
             tokio::select! {
                 _ = term.recv() => {}

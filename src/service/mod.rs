@@ -18,6 +18,7 @@
 pub mod engine;
 pub mod events;
 pub mod metrics;
+pub mod physics;
 mod worker;
 
 use std::collections::HashMap;

@@ -1,0 +1,133 @@
+//! [`PhysicsEngine`]: the service's [`Engine`] over [`crate::engine`], the engine of
+//! `meshdeploy run`, so a job means the same thing on the command line and in the service.
+//!
+//! - Validation is [`parse_job`] (JSON-path errors, then `validate()`); a job whose
+//!   `elastic` names a net file (`{"cable_net": {"file": ...}}`) is refused with its own
+//!   message, since a file path means nothing to a server on another machine.
+//! - The parameter hash is [`parameter_hash`] of `JobSpec::normalized()` and
+//!   [`MODEL_VERSION`].
+//! - The stored summary drops the job's label (`name`): results are shared by every job
+//!   with the same hash, whatever its label; the label stays on the job record.
+
+use serde_json::Value;
+
+use super::engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, parameter_hash};
+use crate::engine::{
+    self, EngineError, JobError, MODEL_VERSION, Phase, Progress, RunContext, parse_job,
+};
+
+/// The physics engine of `meshdeploy run`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PhysicsEngine;
+
+fn invalid(e: JobError) -> InvalidJob {
+    InvalidJob {
+        path: e.path,
+        message: e.message,
+    }
+}
+
+/// Refuses net files: the server cannot read the client's files.
+fn reject_net_file(job_json: &str) -> Result<(), InvalidJob> {
+    let Ok(v) = serde_json::from_str::<Value>(job_json) else {
+        return Ok(()); // parse_job reports the syntax error with its position
+    };
+    if v.pointer("/elastic/cable_net/file").is_some() {
+        return Err(InvalidJob {
+            path: "elastic.cable_net.file".into(),
+            message: "a net file can only be read by `meshdeploy run` on the machine that has \
+                      it; the service needs the net inline in the job"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
+/// The phase names of the service and its APIs.
+pub fn phase_name(phase: Phase) -> &'static str {
+    match phase {
+        Phase::NetCurve => "net_curve",
+        Phase::TimeSeries => "time_series",
+        Phase::ActualMotion => "actual_motion",
+    }
+}
+
+impl Engine for PhysicsEngine {
+    fn prepare(&self, job_json: &str) -> Result<Prepared, InvalidJob> {
+        reject_net_file(job_json)?;
+        let spec = parse_job(job_json).map_err(invalid)?;
+        let normalized = serde_json::to_value(spec.normalized()).map_err(|e| InvalidJob {
+            path: String::new(),
+            message: format!("the job cannot be normalised: {e}"),
+        })?;
+        Ok(Prepared {
+            hash: parameter_hash(&normalized, MODEL_VERSION),
+            name: spec.name,
+        })
+    }
+
+    fn run(&self, job_json: &str, hooks: &RunHooks) -> Result<Computed, RunFailure> {
+        let spec = parse_job(job_json).map_err(|e| RunFailure::Failed(e.to_string()))?;
+        let progress = |p: Progress| (hooks.progress)(phase_name(p.phase), p.fraction);
+        let ctx = RunContext {
+            progress: &progress,
+            cancel: hooks.cancel,
+        };
+        match engine::run(&spec, &ctx) {
+            Ok(mut out) => {
+                out.summary.name = None;
+                let summary = serde_json::to_value(&out.summary)
+                    .map_err(|e| RunFailure::Failed(format!("encoding the summary: {e}")))?;
+                Ok(Computed {
+                    summary,
+                    series: out.series,
+                })
+            }
+            Err(EngineError::Cancelled) => Err(RunFailure::Cancelled),
+            Err(e) => Err(RunFailure::Failed(e.to_string())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/paper-18-bay.json"
+        ))
+        .expect("example file")
+    }
+
+    #[test]
+    fn hash_ignores_label_and_damping_unit_spelling() {
+        let e = PhysicsEngine;
+        let a = e.prepare(&paper()).unwrap();
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["name"] = Value::String("another label".into());
+        // 1 N*m/(deg/s) = 180/pi N*m*s/rad: the same damping in SI.
+        v["damping"] =
+            serde_json::json!({"hinge": 180.0 / std::f64::consts::PI, "unit": "N*m*s/rad"});
+        let b = e.prepare(&v.to_string()).unwrap();
+        assert_eq!(a.hash, b.hash);
+        assert_eq!(b.name.as_deref(), Some("another label"));
+        v["samples"] = Value::from(1002);
+        assert_ne!(e.prepare(&v.to_string()).unwrap().hash, a.hash);
+    }
+
+    #[test]
+    fn net_files_and_bad_fields_are_refused_by_name() {
+        let e = PhysicsEngine;
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["elastic"] = serde_json::json!({"cable_net": {"file": "net.json"}});
+        assert_eq!(
+            e.prepare(&v.to_string()).unwrap_err().path,
+            "elastic.cable_net.file"
+        );
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["truss"]["bays"] = Value::from(17);
+        assert_eq!(e.prepare(&v.to_string()).unwrap_err().path, "truss.bays");
+    }
+}
