@@ -248,7 +248,7 @@ fn output_path(args: &SubmitArgs, file: &Path) -> PathBuf {
 }
 
 fn write_output(path: &Path, bytes: &[u8]) -> Result<(), Fatal> {
-    std::fs::write(path, bytes).map_err(|e| Fatal(EXIT_USAGE, format!("{}: {e}", path.display())))
+    super::write_atomically(path, bytes).map_err(|e| Fatal(EXIT_USAGE, e.to_string()))
 }
 
 fn show_progress(bar: &ProgressBar, status: &str, phase: Option<&str>, fraction: f64) {
@@ -333,7 +333,9 @@ async fn run_rest(
             Format::Json => {
                 let series: Value = serde_json::from_slice(&series).map_err(server_error)?;
                 let doc = json!({"summary": job["summary"], "series": series});
-                serde_json::to_vec_pretty(&doc).map_err(server_error)?
+                let mut b = serde_json::to_vec(&doc).map_err(server_error)?;
+                b.push(b'\n');
+                b
             }
         };
         write_output(&path, &bytes)?;
@@ -480,8 +482,10 @@ async fn run_grpc(
             Format::Json => {
                 let summary: Value =
                     serde_json::from_str(&job.summary_json).map_err(server_error)?;
-                serde_json::to_vec_pretty(&json!({"summary": summary, "series": series}))
-                    .map_err(server_error)?
+                let mut b = serde_json::to_vec(&json!({"summary": summary, "series": series}))
+                    .map_err(server_error)?;
+                b.push(b'\n');
+                b
             }
         };
         write_output(&path, &bytes)?;
