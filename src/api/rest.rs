@@ -153,20 +153,20 @@ pub struct Problem {
 /// An error response: a problem document with its status (and a retry hint for 429).
 pub struct ApiError {
     status: StatusCode,
-    problem: Problem,
+    problem: Box<Problem>,
     retry_after: Option<u64>,
 }
 
 fn problem(status: StatusCode, code: &str, title: &str, detail: String) -> ApiError {
     ApiError {
         status,
-        problem: Problem {
+        problem: Box::new(Problem {
             kind: format!("urn:meshdeploy:problem:{code}"),
             title: title.into(),
             status: status.as_u16(),
             detail,
             field: None,
-        },
+        }),
         retry_after: None,
     }
 }

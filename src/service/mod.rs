@@ -294,10 +294,10 @@ impl Service {
         if !self.accepting() {
             return Err(ServiceError::ShuttingDown);
         }
-        if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(job_json) {
-            if e.is_syntax() || e.is_eof() {
-                return Err(ServiceError::Malformed(e.to_string()));
-            }
+        if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(job_json)
+            && (e.is_syntax() || e.is_eof())
+        {
+            return Err(ServiceError::Malformed(e.to_string()));
         }
         self.engine.prepare(job_json).map_err(ServiceError::Invalid)
     }
