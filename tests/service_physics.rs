@@ -11,20 +11,9 @@ use meshdeploy::api::grpc::pb;
 use meshdeploy::api::server::{RunningServer, start};
 use meshdeploy::service::physics::PhysicsEngine;
 use serde_json::Value;
-use service_common::test_config;
+use service_common::{paper_job, test_config};
 
 const EXE: &str = env!("CARGO_BIN_EXE_meshdeploy");
-
-fn example(name: &str) -> String {
-    std::fs::read_to_string(format!("{}/examples/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
-}
-
-/// The paper example with fewer samples (the physics is not the point here).
-fn paper_job(samples: usize) -> String {
-    let mut v: Value = serde_json::from_str(&example("paper-18-bay.json")).unwrap();
-    v["samples"] = Value::from(samples);
-    v.to_string()
-}
 
 /// `meshdeploy run` of a job text, as JSON.
 fn run_cli(dir: &std::path::Path, job: &str) -> Value {

@@ -11,6 +11,9 @@ use std::time::Duration;
 
 use meshdeploy::engine::{self, RunContext, parse_job};
 use serde_json::Value;
+use service_common::paper_job;
+
+mod service_common;
 
 const EXE: &str = env!("CARGO_BIN_EXE_meshdeploy");
 
@@ -59,13 +62,6 @@ fn rand_suffix() -> String {
     uuid::Uuid::new_v4().simple().to_string()
 }
 
-fn paper_job(samples: usize) -> String {
-    let path = format!("{}/examples/paper-18-bay.json", env!("CARGO_MANIFEST_DIR"));
-    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    v["samples"] = Value::from(samples);
-    v.to_string()
-}
-
 async fn submit(c: &reqwest::Client, p: &Proc, job: &str) -> String {
     let r = c
         .post(format!("{}/v1/jobs", p.http))
@@ -96,6 +92,11 @@ async fn wait_status(c: &reqwest::Client, p: &Proc, id: &str, status: &str) -> V
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     panic!("job {id} never became {status}");
+}
+
+async fn series(c: &reqwest::Client, p: &Proc, id: &str) -> Value {
+    let url = format!("{}/v1/jobs/{id}/series", p.http);
+    c.get(url).send().await.unwrap().json().await.unwrap()
 }
 
 fn reference(job: &str) -> Value {

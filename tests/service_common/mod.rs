@@ -292,3 +292,11 @@ pub fn sse_events(body: &str) -> Vec<(String, String)> {
     }
     out
 }
+
+/// The paper's 18-bay example with fewer samples (where the physics is not the point).
+pub fn paper_job(samples: usize) -> String {
+    let path = format!("{}/examples/paper-18-bay.json", env!("CARGO_MANIFEST_DIR"));
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["samples"] = Value::from(samples);
+    v.to_string()
+}
