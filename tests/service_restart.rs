@@ -134,14 +134,7 @@ async fn sigkill_while_running_then_restart_completes_every_job() {
     let done_b = wait_status(&c, &second, &b, "succeeded").await;
     assert_eq!(done_b["attempts"], 1);
     for (id, job, n) in [(&a, &job_a, 211), (&b, &job_b, 123)] {
-        let series: Value = c
-            .get(format!("{}/v1/jobs/{id}/series", second.http))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let series = series(&c, &second, id).await;
         assert_eq!(series["t"].as_array().unwrap().len(), n);
         assert_eq!(series, reference(job), "the numbers of the engine");
     }
@@ -188,15 +181,7 @@ async fn sigterm_checkpoints_a_running_job_back_to_the_queue() {
     );
     std::fs::write(&hold, b"").unwrap();
     wait_status(&c, &second, &a, "succeeded").await;
-    let series: Value = c
-        .get(format!("{}/v1/jobs/{a}/series", second.http))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    assert_eq!(series, reference(&job));
+    assert_eq!(series(&c, &second, &a).await, reference(&job));
     second.child.kill().unwrap();
     second.child.wait().unwrap();
 }
