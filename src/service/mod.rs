@@ -167,7 +167,13 @@ pub struct Service {
     /// This process's name in `locked_by`.
     pub(crate) instance: String,
     workers: Mutex<Vec<std::thread::JoinHandle<()>>>,
+    /// Finished jobs never change: the last ones read are kept here, so that polling a
+    /// finished job does not touch the database.
+    finished: Mutex<HashMap<String, JobRecord>>,
 }
+
+/// Most finished jobs kept in memory (the map is emptied when full).
+const FINISHED_MEMO: usize = 10_000;
 
 /// A submission's answer.
 #[derive(Debug, Clone)]
@@ -212,6 +218,7 @@ impl Service {
             stopping: watch::channel(false).0,
             instance: format!("{}-{}", hostname(), uuid::Uuid::new_v4().simple()),
             workers: Mutex::new(Vec::new()),
+            finished: Mutex::new(HashMap::new()),
             config,
         });
         let handle = tokio::runtime::Handle::current();
@@ -352,10 +359,22 @@ impl Service {
     }
 
     pub async fn job(&self, id: &str) -> Result<JobRecord, ServiceError> {
-        self.store
+        if let Some(job) = lock(&self.finished).get(id) {
+            return Ok(job.clone());
+        }
+        let job = self
+            .store
             .get_job(id)
             .await?
-            .ok_or_else(|| ServiceError::NotFound(format!("job {id}")))
+            .ok_or_else(|| ServiceError::NotFound(format!("job {id}")))?;
+        if job.status().is_terminal() {
+            let mut memo = lock(&self.finished);
+            if memo.len() >= FINISHED_MEMO {
+                memo.clear();
+            }
+            memo.insert(job.id.clone(), job.clone());
+        }
+        Ok(job)
     }
 
     pub async fn batch(&self, id: &str) -> Result<Vec<JobRecord>, ServiceError> {
