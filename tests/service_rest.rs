@@ -224,7 +224,12 @@ async fn cancellation_of_running_and_queued_jobs() {
         .as_str()
         .unwrap()
         .to_string();
-    s.wait_status(&running, "running").await;
+    // The engine's progress report reaches the store through the heartbeat.
+    let progress = s
+        .wait_job(&running, |j| j["progress"]["phase"] == "time_series")
+        .await;
+    assert_eq!(progress["status"], "running");
+    assert_eq!(progress["progress"]["fraction"], 0.5);
     let queued = s.submit(&job("quick", 10, 9.0)).await["id"]
         .as_str()
         .unwrap()
