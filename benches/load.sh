@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # REST throughput and latency of fetching a finished job's summary, with 100 concurrent
-# clients over loopback (wrk, 2 threads, 10 s, bounded), and the idle memory of the server.
+# clients over loopback, and the idle memory of the server:
+# - wrk (2 threads, 100 connections, DURATION s): the saturated throughput and its latency;
+# - hey (100 clients at 100 requests/s each, i.e. 10,000 requests/s, DURATION s): the
+#   latency distribution at the target rate.
 #
 #   benches/load.sh [DURATION_SECONDS]
 #
-# Needs wrk (`apt-get install -y wrk`). Builds the release binary, starts
+# Needs wrk and hey (`apt-get install -y wrk hey`). Builds the release binary, starts
 # `meshdeploy serve` on free loopback ports with a temporary SQLite database, measures the
 # idle RSS (VmRSS of /proc/PID/status) after start-up, submits the paper example, waits
 # until it is done, runs wrk against GET /v1/jobs/{id}, measures RSS again, and stops the
@@ -12,7 +15,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration="${1:-10}"
-command -v wrk > /dev/null || { echo "wrk is needed: apt-get install -y wrk" >&2; exit 2; }
+for tool in wrk hey; do
+    command -v "$tool" > /dev/null || { echo "$tool is needed: apt-get install -y wrk hey" >&2; exit 2; }
+done
 cargo build --release --quiet
 dir="$(mktemp -d)"
 trap 'kill -TERM "$pid" 2> /dev/null || true; wait "$pid" 2> /dev/null || true; rm -rf "$dir"' EXIT
@@ -31,5 +36,10 @@ for _ in $(seq 1 200); do
 done
 curl -sf "http://$http/v1/jobs/$id" | grep -q '"status":"succeeded"'
 echo "summary document: $(curl -sf "http://$http/v1/jobs/$id" | wc -c) bytes"
+echo "== wrk: saturated, 100 connections"
 wrk -t2 -c100 -d"${duration}s" --latency "http://$http/v1/jobs/$id"
+echo "== hey: 100 clients x 100 requests/s = 10,000 requests/s"
+hey -z "${duration}s" -c 100 -q 100 "http://$http/v1/jobs/$id" \
+    | sed -n '/Summary/,/Total:/p;/Latency distribution/,/99%/p;/Status code/,/responses/p'
+
 echo "RSS after the load: $(awk '/VmRSS/ {print $2, $3}' /proc/$pid/status)"
