@@ -583,3 +583,58 @@ async fn operational_endpoints() {
     assert!(metrics.contains("meshdeploy_job_duration_seconds_bucket"));
     s.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_server_on_postgresql_caches_attaches_and_cancels() {
+    use meshdeploy::store::PostgresStore;
+    let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
+        eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: PostgreSQL server test skipped");
+        return;
+    };
+    // A schema of this test's own, created and migrated, then named in the server's URL.
+    let schema = format!("meshdeploy_test_{}", uuid::Uuid::new_v4().simple());
+    PostgresStore::connect(&url, Some(&schema)).await.unwrap();
+    let sep = if url.contains('?') { '&' } else { '?' };
+    let database = format!("{url}{sep}options[search_path]={schema}");
+    let s = start_test_server(|c| c.database = database.clone()).await;
+    let first = s.submit(&job("gate", 30, 4.0)).await;
+    let id = first["id"].as_str().unwrap().to_string();
+    s.wait_status(&id, "running").await;
+    let attached = s.submit(&job("gate", 30, 4.0)).await;
+    assert_eq!(
+        (attached["id"].as_str(), attached["attached"].as_bool()),
+        (Some(id.as_str()), Some(true))
+    );
+    s.engine.open_gate();
+    assert_eq!(s.wait_status(&id, "succeeded").await["samples"], 30);
+    let hit = s.submit(&job("gate", 30, 4.0)).await;
+    assert_eq!(hit["cached"], true);
+    assert_eq!(s.metric("meshdeploy_jobs_computed_total").await, 1.0);
+    assert_eq!(s.metric("meshdeploy_cache_hits_total").await, 1.0);
+    assert_eq!(s.metric("meshdeploy_jobs{status=\"succeeded\"}").await, 2.0);
+    let spin = s.submit(&job("spin", 2, 1.0)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    s.wait_status(&spin, "running").await;
+    s.client
+        .delete(format!("{}/v1/jobs/{spin}", s.http))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        s.wait_status(&spin, "cancelled").await["error"],
+        "cancelled by request"
+    );
+    let (_, series) = s.get(&format!("/v1/jobs/{id}/series")).await;
+    assert_eq!(
+        series["x"][29].as_f64().unwrap(),
+        4.0 * (0.1f64 * 29.0).powi(2)
+    );
+    s.stop().await;
+    // The jobs were in the test's schema, not in the default one.
+    let store = PostgresStore::connect(&url, Some(&schema)).await.unwrap();
+    use meshdeploy::store::Store;
+    assert_eq!(store.list_jobs(None, None, 100).await.unwrap().len(), 3);
+    PostgresStore::drop_schema(&url, &schema).await.unwrap();
+}
