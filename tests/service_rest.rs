@@ -462,6 +462,16 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
     }
     let (code, p) = s.get("/v1/jobs?status=exploded").await;
     assert_eq!((code, p["field"].as_str()), (422, Some("status")));
+    for path in ["/v1/jobs?limit=-1", "/v1/jobs/x/events?chunk_rows=many"] {
+        let (code, p) = s.get(path).await;
+        assert_eq!(
+            (code, p["type"].as_str()),
+            (400, Some("urn:meshdeploy:problem:bad-query")),
+            "{path}"
+        );
+    }
+    let (code, p) = s.get("/v1/jobs?limit=0").await;
+    assert_eq!((code, p["field"].as_str()), (422, Some("limit")));
     let (code, p) = s.get("/v1/jobs?cursor=xyz").await;
     assert_eq!((code, p["field"].as_str()), (422, Some("cursor")));
     // Still serving.

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
+use axum::extract::rejection::{BytesRejection, QueryRejection};
 use axum::extract::{DefaultBodyLimit, Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, Request, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
@@ -245,6 +245,17 @@ impl From<BytesRejection> for ApiError {
     }
 }
 
+impl From<QueryRejection> for ApiError {
+    fn from(r: QueryRejection) -> Self {
+        problem(
+            StatusCode::BAD_REQUEST,
+            "bad-query",
+            "Invalid query parameters",
+            r.body_text(),
+        )
+    }
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let mut res = (self.status, Json(self.problem)).into_response();
@@ -401,8 +412,9 @@ struct ListQuery {
     responses((status = 200, body = JobPage), (status = 422, body = Problem, content_type = "application/problem+json")))]
 async fn list_jobs(
     State(svc): State<Arc<Service>>,
-    Query(q): Query<ListQuery>,
+    q: Result<Query<ListQuery>, QueryRejection>,
 ) -> ApiResult<Json<JobPage>> {
+    let Query(q) = q?;
     let status = match q.status.as_deref().filter(|s| !s.is_empty()) {
         None => None,
         Some(s) => Some(JobStatus::parse(s).ok_or_else(|| {
@@ -484,9 +496,10 @@ fn series_format(q: &SeriesQuery, headers: &HeaderMap) -> ApiResult<SeriesFormat
 async fn get_series(
     State(svc): State<Arc<Service>>,
     Path(id): Path<String>,
-    Query(q): Query<SeriesQuery>,
+    q: Result<Query<SeriesQuery>, QueryRejection>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
+    let Query(q) = q?;
     let format = series_format(&q, &headers)?;
     let (_, result) = svc.job_result(&id).await?;
     if format == SeriesFormat::Json {
@@ -559,8 +572,9 @@ pub struct SeriesChunkView {
 async fn job_events(
     State(svc): State<Arc<Service>>,
     Path(id): Path<String>,
-    Query(q): Query<EventsQuery>,
+    q: Result<Query<EventsQuery>, QueryRejection>,
 ) -> ApiResult<Response> {
+    let Query(q) = q?;
     svc.job(&id).await?;
     let events = svc
         .events(id, q.chunk_rows.unwrap_or(DEFAULT_CHUNK_ROWS))
