@@ -303,6 +303,30 @@ async fn garbage_protobuf_is_refused_and_the_server_keeps_serving() {
         .await
         .unwrap_err();
     assert_eq!(status.code(), Code::InvalidArgument);
+    // A message over the server's limit (64 KiB in the tests) is refused.
+    let mut typed = MeshdeployClient::new(channel.clone());
+    let big = typed
+        .submit_job(pb::SubmitJobRequest {
+            job_json: " ".repeat(70 * 1024),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(big.code(), Code::OutOfRange, "{big:?}");
+    // A batch: one id each, in order, and a batch id to follow them.
+    let batch = typed
+        .submit_batch(pb::SubmitBatchRequest {
+            jobs_json: vec![job("quick", 2, 1.0), job("quick", 3, 1.0)],
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(batch.jobs.len(), 2);
+    assert!(batch.jobs.iter().all(|j| j.batch_id == batch.batch_id));
+    for (j, n) in batch.jobs.iter().zip([2, 3]) {
+        assert_eq!(s.wait_status(&j.id, "succeeded").await["samples"], n);
+    }
+    let (_, b) = s.get(&format!("/v1/batches/{}", batch.batch_id)).await;
+    assert_eq!(b["jobs"][1]["id"].as_str(), Some(batch.jobs[1].id.as_str()));
     // The same channel still serves a good request.
     let mut grpc = tonic::client::Grpc::new(channel);
     grpc.ready().await.unwrap();
