@@ -597,7 +597,12 @@ async fn operational_endpoints() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_server_on_postgresql_caches_attaches_and_cancels() {
     use meshdeploy::store::PostgresStore;
+    // In CI (`CI` set) the database is required: never skip silently there.
     let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must set MESHDEPLOY_TEST_DATABASE_URL (see .ci/run)"
+        );
         eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: PostgreSQL server test skipped");
         return;
     };

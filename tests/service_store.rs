@@ -37,7 +37,12 @@ async fn sqlite() -> Db {
 }
 
 async fn postgres() -> Option<Db> {
+    // In CI (`CI` set) the database is required: never skip silently there.
     let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must set MESHDEPLOY_TEST_DATABASE_URL (see .ci/run)"
+        );
         eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: PostgreSQL store test skipped");
         return None;
     };
