@@ -18,6 +18,7 @@
 pub mod engine;
 pub mod events;
 pub mod metrics;
+mod notify;
 pub mod physics;
 mod worker;
 
@@ -233,6 +234,9 @@ impl Service {
             threads.push(thread);
         }
         *lock(&service.workers) = threads;
+        if let Some(pool) = service.store.notify_pool() {
+            tokio::spawn(notify::listen(Arc::clone(&service), pool));
+        }
         Ok(service)
     }
 

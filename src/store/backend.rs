@@ -149,6 +149,10 @@ macro_rules! impl_store {
                 $backend
             }
 
+            fn notify_pool(&self) -> Option<PgPool> {
+                NotifyPool::pool(self)
+            }
+
             async fn ping(&self) -> Result<(), StoreError> {
                 sqlx::query($sql::PING).execute(&self.read).await?;
                 Ok(())
@@ -426,6 +430,23 @@ macro_rules! impl_store {
             }
         }
     };
+}
+
+/// Which stores have a pool to LISTEN on.
+trait NotifyPool {
+    fn pool(&self) -> Option<PgPool>;
+}
+
+impl NotifyPool for SqliteStore {
+    fn pool(&self) -> Option<PgPool> {
+        None
+    }
+}
+
+impl NotifyPool for PostgresStore {
+    fn pool(&self) -> Option<PgPool> {
+        Some(self.read.clone())
+    }
 }
 
 impl_store!(SqliteStore, sqlite_sql, "sqlite", single_instance = true);

@@ -267,6 +267,12 @@ pub trait Store: Send + Sync + 'static {
     async fn active_job(&self, hash: &str) -> Result<Option<JobRecord>, StoreError>;
     /// Sample count of the stored result of `hash`, if any.
     async fn result_samples(&self, hash: &str) -> Result<Option<i64>, StoreError>;
+    /// A PostgreSQL pool to LISTEN on for job notifications (migration 0002: new work and
+    /// job changes, so that every instance notices them at once); `None` for a store only
+    /// one process uses (SQLite), where in-process notifications suffice.
+    fn notify_pool(&self) -> Option<sqlx::PgPool> {
+        None
+    }
 }
 
 /// Opens the store named by `url` (`postgres://...` or `postgresql://...` for PostgreSQL;

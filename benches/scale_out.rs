@@ -1,0 +1,205 @@
+//! Scale-out on PostgreSQL (`MESHDEPLOY_TEST_DATABASE_URL`, default the local server at
+//! 127.0.0.1:5432, database `test`; each run in a schema of its own, dropped at the end):
+//!
+//! - `queue_overhead_per_job`: what the queue costs one job, with no computation: submit,
+//!   claim (FOR UPDATE SKIP LOCKED, lease), one lease renewal with progress, store the
+//!   result and complete (fenced by the lease holder), through the store API.
+//! - `compute_small_job`: the engine alone on one such job, for comparison.
+//! - `throughput/{1,2,3}_instances`: batches of 60 distinct small jobs (the paper's 18-bay
+//!   energy-curve example, no net, 1001 samples) submitted over REST, spread over 1, 2 or 3
+//!   `meshdeploy serve` processes (one worker each) sharing the database, timed until all are
+//!   done; criterion reports jobs per second.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use meshdeploy::engine::{self, RunContext, parse_job};
+use meshdeploy::store::{NewJob, PostgresStore, Store, StoredResult};
+use serde_json::Value;
+
+const EXE: &str = env!("CARGO_BIN_EXE_meshdeploy");
+
+fn database() -> String {
+    std::env::var("MESHDEPLOY_TEST_DATABASE_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/test".to_string())
+}
+
+struct Instance {
+    child: Child,
+    http: String,
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn serve(url: &str) -> Instance {
+    let mut child = Command::new(EXE)
+        .args(["serve", "--http", "127.0.0.1:0", "--grpc", "127.0.0.1:0"])
+        .args([
+            "--workers",
+            "1",
+            "--queue-limit",
+            "100000",
+            "--database",
+            url,
+        ])
+        .env("RUST_LOG", "error")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("meshdeploy serve");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("listening line");
+    let http = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("http="))
+        .expect("http address")
+        .to_string();
+    Instance {
+        child,
+        http: format!("http://{http}"),
+    }
+}
+
+fn paper(unique: u64) -> String {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper-18-bay.json");
+    let mut v: Value =
+        serde_json::from_str(&std::fs::read_to_string(path).expect("example")).expect("json");
+    // Distinct parameters, so that every job is computed (never a cache hit).
+    v["damping"]["hinge"] = Value::from(1.0 + 1e-9 * unique as f64);
+    v.to_string()
+}
+
+fn bench(c: &mut Criterion) {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let url = database();
+    let schema = format!("meshdeploy_bench_{}", uuid::Uuid::new_v4().simple());
+    let store = rt
+        .block_on(PostgresStore::connect(&url, Some(&schema)))
+        .expect("PostgreSQL (set MESHDEPLOY_TEST_DATABASE_URL)");
+
+    let n = AtomicU64::new(0);
+    let result = StoredResult {
+        hash: String::new(),
+        summary: "{}".into(),
+        series: "{\"t\":[0.0]}".into(),
+        samples: 1,
+    };
+    c.bench_function("queue_overhead_per_job", |b| {
+        b.iter(|| {
+            let k = n.fetch_add(1, Ordering::Relaxed);
+            rt.block_on(async {
+                let id = format!("bench-{k}");
+                let hash = format!("h-{k}-{}", schema);
+                let job = NewJob {
+                    id: id.clone(),
+                    hash: hash.clone(),
+                    name: None,
+                    batch_id: None,
+                    spec: "{}".into(),
+                    timeout_ms: 60_000,
+                };
+                store.submit(&job, 1).await.expect("submit");
+                let claimed = store.claim("bench", 2, 30_000).await.expect("claim");
+                let claimed = claimed.expect("a job to claim");
+                store
+                    .heartbeat(&claimed.id, "bench", 40_000, Some(("time_series", 0.5)))
+                    .await
+                    .expect("heartbeat");
+                let r = StoredResult {
+                    hash: claimed.hash.clone(),
+                    ..result.clone()
+                };
+                assert!(
+                    store
+                        .complete(&claimed.id, "bench", &r, false, 3)
+                        .await
+                        .expect("complete")
+                );
+            })
+        })
+    });
+
+    let job = parse_job(&paper(0)).expect("job");
+    c.bench_function("compute_small_job", |b| {
+        b.iter(|| engine::run(&job, &RunContext::silent()).expect("run"))
+    });
+
+    let sep = if url.contains('?') { '&' } else { '?' };
+    let instance_url = format!("{url}{sep}options=-c%20search_path%3D{schema}");
+    let client = reqwest::Client::new();
+    let mut g = c.benchmark_group("throughput");
+    const BATCH: u64 = 60;
+    g.throughput(Throughput::Elements(BATCH));
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(20));
+    let unique = AtomicU64::new(1);
+    for count in 1..=3 {
+        let instances: Vec<Instance> = (0..count).map(|_| serve(&instance_url)).collect();
+        g.bench_function(format!("{count}_instances"), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let start = Instant::now();
+                    rt.block_on(async {
+                        let mut ids = Vec::new();
+                        for k in 0..BATCH {
+                            let i = &instances[k as usize % instances.len()];
+                            let job = paper(unique.fetch_add(1, Ordering::Relaxed));
+                            let v: Value = client
+                                .post(format!("{}/v1/jobs", i.http))
+                                .body(job)
+                                .send()
+                                .await
+                                .expect("submit")
+                                .json()
+                                .await
+                                .expect("answer");
+                            ids.push((k as usize % instances.len(), v["id"].to_string()));
+                        }
+                        for (i, id) in ids {
+                            let id = id.trim_matches('"');
+                            loop {
+                                let j: Value = client
+                                    .get(format!("{}/v1/jobs/{id}", instances[i].http))
+                                    .send()
+                                    .await
+                                    .expect("get")
+                                    .json()
+                                    .await
+                                    .expect("job");
+                                if j["status"] == "succeeded" {
+                                    break;
+                                }
+                                assert_ne!(j["status"], "failed", "{j}");
+                                tokio::time::sleep(Duration::from_millis(2)).await;
+                            }
+                        }
+                    });
+                    total += start.elapsed();
+                }
+                total
+            })
+        });
+        drop(instances);
+    }
+    g.finish();
+    rt.block_on(PostgresStore::drop_schema(&url, &schema))
+        .expect("drop the bench schema");
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
