@@ -290,6 +290,7 @@ fn free_motion_drift(elastic: ElasticCurve, tol: &Tolerances) -> (f64, f64) {
             // The integrator's solution at the end of every step.
             worst = worst.max((energy(&s.at(s.t0 + s.h)) - e0).abs());
         },
+        &std::sync::atomic::AtomicBool::new(false),
     )
     .unwrap();
     assert_eq!(stop, Stop::End);
@@ -347,6 +348,31 @@ fn actual_free_fall_latches_with_the_energy_speed() {
     let lead = out.series.f64("actual_lead").unwrap();
     assert!(lead[10] > 0.0);
     assert!(out.series.f64("actual_driving_force").unwrap()[10] == 0.0);
+}
+
+#[test]
+fn a_cancelled_run_stops() {
+    let job = example("paper-18-bay-gravity.json");
+    let cancel = std::sync::atomic::AtomicBool::new(true);
+    let ctx = RunContext {
+        progress: &|_| {},
+        cancel: &cancel,
+    };
+    assert_eq!(
+        engine::run(&job, &ctx).unwrap_err(),
+        engine::EngineError::Cancelled
+    );
+    // The actual-motion phase itself checks the flag too.
+    let model = engine::run::dynamics(&job, job.simple_elastic_curve().unwrap().unwrap()).unwrap();
+    let motion = job.build_motion().unwrap();
+    let r = actual::simulate(
+        &model,
+        &motion,
+        &[0.0, 1.0],
+        &Tolerances::default(),
+        &cancel,
+    );
+    assert_eq!(r.unwrap_err(), meshdeploy::model::ode::OdeError::Cancelled);
 }
 
 #[test]

@@ -22,7 +22,7 @@ use crate::model::elastic::ElasticCurve;
 use crate::model::gravity::Gravity;
 use crate::model::inertia::{Inertia, Kinetics};
 use crate::model::motion::Motion;
-use crate::model::ode::Tolerances;
+use crate::model::ode::{OdeError, Tolerances};
 use crate::model::truss::Truss;
 
 /// The names of the predesigned series, in output order.
@@ -87,8 +87,11 @@ pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
     if job.actual_motion {
         ctx.report(Phase::ActualMotion, 0.5);
         let times = series.f64("t").map(<[f64]>::to_vec).unwrap_or_default();
-        let am = actual::simulate(&model, &motion, &times, &Tolerances::default())
-            .map_err(|e| EngineError::Numerical(format!("actual motion: {e}")))?;
+        let am = actual::simulate(&model, &motion, &times, &Tolerances::default(), ctx.cancel)
+            .map_err(|e| match e {
+                OdeError::Cancelled => EngineError::Cancelled,
+                e => EngineError::Numerical(format!("actual motion: {e}")),
+            })?;
         summary.actual_motion = Some(actual_summary(&am, &motion));
         push_actual(&mut series, &am, &model);
     }

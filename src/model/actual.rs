@@ -20,6 +20,8 @@
 //! ## Reference
 //! Paper Sects. 4.3, 4.4; `shared/reference/model-notes.md`, "Motion feasibility".
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use super::dynamics::Dynamics;
 use super::motion::Motion;
 use super::ode::{self, OdeError, State, Step, Stop, Tolerances};
@@ -90,7 +92,8 @@ pub struct ActualMotion {
 /// Integrates the free motion (cable slack, Eq. 30 with `Q_phi = 0`) like
 /// [`ode::integrate`], but restarts the integrator wherever `phi` crosses a breakpoint of
 /// the elastic curve (a table knot, where `E_c''` jumps), so that the method keeps its order
-/// there. `events` and `on_step` are as for [`ode::integrate`].
+/// there. `events` and `on_step` are as for [`ode::integrate`]; `cancel` is checked at
+/// every restart.
 #[expect(clippy::too_many_arguments, reason = "mirrors ode::integrate")]
 pub fn integrate_free<G, S>(
     d: &Dynamics,
@@ -102,6 +105,7 @@ pub fn integrate_free<G, S>(
     n_events: usize,
     mut events: G,
     mut on_step: S,
+    cancel: &AtomicBool,
 ) -> Result<(Stop, f64), OdeError>
 where
     G: FnMut(f64, &State, &mut [f64]),
@@ -118,6 +122,9 @@ where
     let (mut t, mut y) = (t0, y0);
     let mut h = h0;
     loop {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(OdeError::Cancelled);
+        }
         // The knots bracketing phi (a knot phi sits on is not an event of this segment).
         let below = knots.partition_point(|&k| k < y[0]);
         let lo = below.checked_sub(1).map_or(f64::NEG_INFINITY, |i| knots[i]);
@@ -158,17 +165,20 @@ where
 }
 
 /// Simulates the actual motion and samples it at `times` (increasing, within the motion).
+/// `cancel` is checked at every change of regime and every restart of the integrator.
 pub fn simulate(
     dynamics: &Dynamics,
     motion: &Motion,
     times: &[f64],
     tol: &Tolerances,
+    cancel: &AtomicBool,
 ) -> Result<ActualMotion, OdeError> {
     let sim = Simulation {
         dynamics,
         motion,
         times,
         tol,
+        cancel,
     };
     sim.run()
 }
@@ -178,6 +188,7 @@ struct Simulation<'a> {
     motion: &'a Motion,
     times: &'a [f64],
     tol: &'a Tolerances,
+    cancel: &'a AtomicBool,
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -255,6 +266,9 @@ impl Simulation<'_> {
         let mut bounces = 0usize;
         let latched = loop {
             switches += 1;
+            if self.cancel.load(Ordering::Relaxed) {
+                return Err(OdeError::Cancelled);
+            }
             if switches > 1_000_000 {
                 return Err(OdeError::TooManySteps(switches));
             }
@@ -318,8 +332,18 @@ impl Simulation<'_> {
                             });
                         }
                     };
-                    let (stop, _) =
-                        integrate_free(d, t, y, t_end, h0, self.tol, n_events, events, on_step)?;
+                    let (stop, _) = integrate_free(
+                        d,
+                        t,
+                        y,
+                        t_end,
+                        h0,
+                        self.tol,
+                        n_events,
+                        events,
+                        on_step,
+                        self.cancel,
+                    )?;
                     out.steps += steps;
                     out.max_lead = lead;
                     out.max_lead_time = lead_t;

@@ -129,6 +129,9 @@ pub enum OdeError {
     TooManySteps(usize),
     #[error("non-finite state at t = {t} s")]
     NonFinite { t: f64 },
+    /// The caller's cancellation flag was set.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 /// Integrates `y' = f(t, y)` from `(t0, y0)` towards `t_end`, stopping at the first event:
