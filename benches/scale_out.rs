@@ -1,14 +1,15 @@
 //! Scale-out on PostgreSQL (`MESHDEPLOY_TEST_DATABASE_URL`, default the local server at
 //! 127.0.0.1:5432, database `test`; each run in a schema of its own, dropped at the end):
 //!
-//! - `queue_overhead_per_job`: what the queue costs one job, with no computation: submit,
-//!   claim (FOR UPDATE SKIP LOCKED, lease), one lease renewal with progress, store the
-//!   result and complete (fenced by the lease holder), through the store API.
+//! - `submit_per_job`: a durable submission (synchronous commit) through the store API.
+//! - `queue_overhead_per_job`: what the queue costs one job after its submission, with no
+//!   computation: claim (FOR UPDATE SKIP LOCKED, lease), one lease renewal with progress,
+//!   store the result and complete (fenced by the lease holder).
 //! - `compute_small_job`: the engine alone on one such job, for comparison.
 //! - `throughput/{1,2,3}_instances`: batches of 60 distinct small jobs (the paper's 18-bay
 //!   energy-curve example, no net, 1001 samples) submitted over REST, spread over 1, 2 or 3
-//!   `meshdeploy serve` processes (one worker each) sharing the database, timed until all are
-//!   done; criterion reports jobs per second.
+//!   `meshdeploy serve` processes (one worker each) sharing the database, all submitted at
+//!   once and timed until all are done; criterion reports jobs per second.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -98,38 +99,58 @@ fn bench(c: &mut Criterion) {
         series: "{\"t\":[0.0]}".into(),
         samples: 1,
     };
-    c.bench_function("queue_overhead_per_job", |b| {
+    let new_job = |k: u64| NewJob {
+        id: format!("bench-{k}"),
+        hash: format!("h-{k}"),
+        name: None,
+        batch_id: None,
+        spec: "{}".into(),
+        timeout_ms: 60_000,
+    };
+    // Submission (durable: a synchronous commit) on its own.
+    c.bench_function("submit_per_job", |b| {
         b.iter(|| {
             let k = n.fetch_add(1, Ordering::Relaxed);
-            rt.block_on(async {
-                let id = format!("bench-{k}");
-                let hash = format!("h-{k}-{}", schema);
-                let job = NewJob {
-                    id: id.clone(),
-                    hash: hash.clone(),
-                    name: None,
-                    batch_id: None,
-                    spec: "{}".into(),
-                    timeout_ms: 60_000,
-                };
-                store.submit(&job, 1).await.expect("submit");
-                let claimed = store.claim("bench", 2, 30_000).await.expect("claim");
-                let claimed = claimed.expect("a job to claim");
-                store
-                    .heartbeat(&claimed.id, "bench", 40_000, Some(("time_series", 0.5)))
-                    .await
-                    .expect("heartbeat");
-                let r = StoredResult {
-                    hash: claimed.hash.clone(),
-                    ..result.clone()
-                };
-                assert!(
+            rt.block_on(store.submit(&new_job(k), 1)).expect("submit");
+        })
+    });
+    // Take every job just submitted, so that the queue is empty again.
+    while rt
+        .block_on(store.claim("drain", 2, 30_000))
+        .expect("claim")
+        .is_some()
+    {}
+    // The queue's work for one job after its submission: claim with a lease, one renewal
+    // with progress, store the result and complete, fenced by the lease holder. The
+    // submission of the next job is outside the timing.
+    c.bench_function("queue_overhead_per_job", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let k = n.fetch_add(1, Ordering::Relaxed);
+                rt.block_on(store.submit(&new_job(k), 1)).expect("submit");
+                let start = Instant::now();
+                rt.block_on(async {
+                    let claimed = store.claim("bench", 2, 30_000).await.expect("claim");
+                    let claimed = claimed.expect("a job to claim");
                     store
-                        .complete(&claimed.id, "bench", &r, false, 3)
+                        .heartbeat(&claimed.id, "bench", 40_000, Some(("time_series", 0.5)))
                         .await
-                        .expect("complete")
-                );
-            })
+                        .expect("heartbeat");
+                    let r = StoredResult {
+                        hash: claimed.hash.clone(),
+                        ..result.clone()
+                    };
+                    assert!(
+                        store
+                            .complete(&claimed.id, "bench", &r, false, 3)
+                            .await
+                            .expect("complete")
+                    );
+                });
+                total += start.elapsed();
+            }
+            total
         })
     });
 
@@ -155,23 +176,27 @@ fn bench(c: &mut Criterion) {
                 for _ in 0..iters {
                     let start = Instant::now();
                     rt.block_on(async {
-                        let mut ids = Vec::new();
-                        for k in 0..BATCH {
-                            let i = &instances[k as usize % instances.len()];
+                        // All submitted at once, as a sweep script would.
+                        let submissions = (0..BATCH).map(|k| {
+                            let i = k as usize % instances.len();
+                            let url = format!("{}/v1/jobs", instances[i].http);
                             let job = paper(unique.fetch_add(1, Ordering::Relaxed));
-                            let v: Value = client
-                                .post(format!("{}/v1/jobs", i.http))
-                                .body(job)
-                                .send()
-                                .await
-                                .expect("submit")
-                                .json()
-                                .await
-                                .expect("answer");
-                            ids.push((k as usize % instances.len(), v["id"].to_string()));
-                        }
+                            let client = client.clone();
+                            async move {
+                                let v: Value = client
+                                    .post(url)
+                                    .body(job)
+                                    .send()
+                                    .await
+                                    .expect("submit")
+                                    .json()
+                                    .await
+                                    .expect("answer");
+                                (i, v["id"].as_str().expect("id").to_string())
+                            }
+                        });
+                        let ids = futures::future::join_all(submissions).await;
                         for (i, id) in ids {
-                            let id = id.trim_matches('"');
                             loop {
                                 let j: Value = client
                                     .get(format!("{}/v1/jobs/{id}", instances[i].http))

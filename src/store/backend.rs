@@ -68,6 +68,8 @@ mod postgres_sql {
 pub struct SqliteStore {
     read: SqlitePool,
     write: SqlitePool,
+    /// Lease operations (claim, renew, complete, finish, requeue): the writer.
+    lease: SqlitePool,
 }
 
 impl SqliteStore {
@@ -88,7 +90,11 @@ impl SqliteStore {
             .max_connections(4)
             .connect_with(options.read_only(true))
             .await?;
-        Ok(Self { read, write })
+        Ok(Self {
+            read,
+            lease: write.clone(),
+            write,
+        })
     }
 }
 
@@ -97,6 +103,12 @@ impl SqliteStore {
 pub struct PostgresStore {
     read: PgPool,
     write: PgPool,
+    /// Lease operations (claim, renew, complete, finish, requeue) commit asynchronously
+    /// (`synchronous_commit = off`): a database crash can lose the last few hundred
+    /// milliseconds of them, which only makes a job run again once its lease expires (results
+    /// are deterministic and stored by hash), while it saves a WAL flush per operation.
+    /// Submissions and cancellations stay synchronous: an accepted job is never lost.
+    lease: PgPool,
 }
 
 impl PostgresStore {
@@ -104,7 +116,7 @@ impl PostgresStore {
     /// (created if missing) as its `search_path`.
     pub async fn connect(url: &str, schema: Option<&str>) -> Result<Self, StoreError> {
         let options = PgConnectOptions::from_str(url)?;
-        let mut pool = PgPoolOptions::new().max_connections(8);
+        let mut setup = Vec::new();
         if let Some(schema) = schema {
             let quoted = format!("\"{}\"", schema.replace('"', "\"\""));
             let mut conn = options.connect().await?;
@@ -112,20 +124,39 @@ impl PostgresStore {
                 "CREATE SCHEMA IF NOT EXISTS {quoted}"
             )))
             .await?;
-            pool = pool.after_connect(move |conn, _meta| {
-                let set = format!("SET search_path TO {quoted}");
-                Box::pin(async move {
-                    conn.execute(AssertSqlSafe(set)).await?;
-                    Ok(())
-                })
-            });
+            setup.push(format!("SET search_path TO {quoted}"));
         }
-        let pool = pool.connect_with(options).await?;
+        let pool = Self::pool(&options, 8, setup.clone()).await?;
         sqlx::migrate!("migrations/postgres").run(&pool).await?;
+        setup.push("SET synchronous_commit TO off".to_string());
+        let lease = Self::pool(&options, 4, setup).await?;
         Ok(Self {
             read: pool.clone(),
             write: pool,
+            lease,
         })
+    }
+
+    /// A pool whose connections run `setup` when they open.
+    async fn pool(
+        options: &PgConnectOptions,
+        max: u32,
+        setup: Vec<String>,
+    ) -> Result<PgPool, StoreError> {
+        let setup = std::sync::Arc::new(setup);
+        Ok(PgPoolOptions::new()
+            .max_connections(max)
+            .after_connect(move |conn, _meta| {
+                let setup = std::sync::Arc::clone(&setup);
+                Box::pin(async move {
+                    for statement in setup.iter() {
+                        conn.execute(AssertSqlSafe(statement.clone())).await?;
+                    }
+                    Ok(())
+                })
+            })
+            .connect_with(options.clone())
+            .await?)
     }
 
     /// Drops `schema` and everything in it (test clean-up).
@@ -316,7 +347,7 @@ macro_rules! impl_store {
                     .bind(worker)
                     .bind(now_ms)
                     .bind(lease_ms)
-                    .fetch_optional(&self.write)
+                    .fetch_optional(&self.lease)
                     .await?)
             }
 
@@ -333,7 +364,7 @@ macro_rules! impl_store {
                     .bind(lease_until_ms)
                     .bind(progress.map(|p| p.0))
                     .bind(progress.map(|p| p.1))
-                    .fetch_optional(&self.write)
+                    .fetch_optional(&self.lease)
                     .await?;
                 Ok(match flag {
                     Some(cancel_requested) => Heartbeat::Held { cancel_requested },
@@ -349,7 +380,7 @@ macro_rules! impl_store {
                 cached: bool,
                 now_ms: i64,
             ) -> Result<bool, StoreError> {
-                let mut tx = self.write.begin().await?;
+                let mut tx = self.lease.begin().await?;
                 let held = sqlx::query($sql::COMPLETE_JOB)
                     .bind(id)
                     .bind(worker)
@@ -394,7 +425,7 @@ macro_rules! impl_store {
                     .bind(status.as_str())
                     .bind(error)
                     .bind(now_ms)
-                    .execute(&self.write)
+                    .execute(&self.lease)
                     .await?;
                 Ok(done.rows_affected() == 1)
             }
@@ -403,7 +434,7 @@ macro_rules! impl_store {
                 let done = sqlx::query($sql::REQUEUE_JOB)
                     .bind(id)
                     .bind(worker)
-                    .execute(&self.write)
+                    .execute(&self.lease)
                     .await?;
                 Ok(done.rows_affected() == 1)
             }
