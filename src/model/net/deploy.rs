@@ -1,0 +1,317 @@
+//! The net's elastic energy over the deployment, `E_c(phi)`, by continuation.
+//!
+//! Starting from the deployed (design) state at `phi_end` (90 deg) with the free nodes at
+//! their design positions, the equilibrium of [`super::solver`] is followed downward to the
+//! motion's start angle (the paper's inverse process), each angle warm-started by a tangent
+//! predictor `x(phi - h) ~ x(phi) - h dx/dphi` (or the previous state, whichever has the
+//! lower energy). At each solved angle the exact slope `dE_c/dphi` comes from the envelope
+//! result, so the table `(phi_k, E_k, E'_k)` defines a C1 cubic Hermite curve
+//! ([`crate::model::elastic::HermiteCurve`]) with no fitted polynomial.
+//!
+//! Step control: the step `h` is accepted when the cubic Hermite interval differs from the
+//! trapezoid rule by at most `energy_tolerance * E_ref` (`E_ref` the largest energy seen,
+//! at least 1e-9 J): `|E_0 - E_1 - h (E'_0 + E'_1)/2| <= tol`, a third-order estimate of the
+//! interpolation error; the next step is scaled by `0.9 (tol/err)^(1/3)` within
+//! `[h/5, 2h]` and `[min_step, max_step]`. A step across which the net changes between
+//! fully slack and partly taut, or between partly slack and fully taut, is halved until it
+//! is at most `event_resolution`, so the onset angle and the fully taut angle are located
+//! to that resolution. Once the net is fully slack (every tension below
+//! [`super::solver::SLACK_FRACTION`] of the design's largest), `E_c = 0` for the rest of the
+//! way down: one solve at the start angle checks that (if the net is taut there after all,
+//! the continuation goes on), and the curve is zero in between.
+//!
+//! ## Reference
+//! `shared/reference/model-notes.md`, "Potential energy"; the reference paper, Sect. 3.2.
+
+use super::solver::{Equilibrium, EquilibriumSolver, SolveError};
+
+/// Options of the continuation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurveOptions {
+    /// Lowest angle of the curve [rad], the motion's start angle; in `(0, phi_end)`.
+    pub phi_start: f64,
+    /// Design (deployed) angle where the free nodes start at their positions [rad].
+    /// Default pi/2.
+    pub phi_end: f64,
+    /// First step [rad]. Default 0.5 deg.
+    pub initial_step: f64,
+    /// Largest step [rad]. Default 5 deg.
+    pub max_step: f64,
+    /// Smallest step before the continuation gives up [rad]. Default 1e-7.
+    pub min_step: f64,
+    /// Relative energy tolerance of the step control [-]. Default 1e-5.
+    pub energy_tolerance: f64,
+    /// Resolution of the onset and fully-taut angles [rad]. Default 0.05 deg.
+    pub event_resolution: f64,
+}
+
+impl Default for CurveOptions {
+    fn default() -> Self {
+        let deg = std::f64::consts::PI / 180.0;
+        Self {
+            phi_start: deg,
+            phi_end: std::f64::consts::FRAC_PI_2,
+            initial_step: 0.5 * deg,
+            max_step: 5.0 * deg,
+            min_step: 1e-7,
+            energy_tolerance: 1e-5,
+            event_resolution: 0.05 * deg,
+        }
+    }
+}
+
+/// One solved angle of the curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurvePoint {
+    /// The equilibrium at this angle.
+    pub state: Equilibrium,
+}
+
+/// Why the continuation stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CurveError {
+    #[error("cancelled")]
+    Cancelled,
+    #[error("{0}")]
+    Solve(#[from] SolveError),
+    #[error("step below {min_step} rad at phi = {phi} rad")]
+    StepTooSmall { phi: f64, min_step: f64 },
+}
+
+/// The deployment curve of a net.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeploymentCurve {
+    /// Solved angles in increasing `phi`.
+    pub points: Vec<CurvePoint>,
+    /// Tension histories of the recorded elements [N]: `tensions[r][k]` is the tension of
+    /// recorded element `r` at `points[k]`.
+    pub tensions: Vec<Vec<f64>>,
+    /// Sparse factorisations over the whole continuation (including rejected steps).
+    pub factorisations: usize,
+    /// Newton iterations over the whole continuation.
+    pub newton_iterations: usize,
+    /// Steps rejected by the step control.
+    pub rejected_steps: usize,
+    /// Number of elements of the net.
+    elements: usize,
+}
+
+impl DeploymentCurve {
+    /// Lowest solved angle with a taut element, scanning upward from the start: the onset
+    /// of tension [rad]. `None` if the net is slack everywhere.
+    pub fn onset_angle(&self) -> Option<f64> {
+        self.points
+            .iter()
+            .find(|p| p.state.slack < self.element_count())
+            .map(|p| p.state.phi)
+    }
+
+    /// Lowest angle above which every solved angle has every element taut [rad].
+    pub fn fully_taut_angle(&self) -> Option<f64> {
+        let mut out = None;
+        for p in self.points.iter().rev() {
+            if p.state.slack == 0 {
+                out = Some(p.state.phi);
+            } else {
+                break;
+            }
+        }
+        out
+    }
+
+    /// The largest tension over all solved angles [N], its element index and angle.
+    pub fn peak_tension(&self) -> Option<(f64, usize, f64)> {
+        self.points
+            .iter()
+            .filter(|p| p.state.max_tension > 0.0)
+            .max_by(|a, b| a.state.max_tension.total_cmp(&b.state.max_tension))
+            .map(|p| {
+                (
+                    p.state.max_tension,
+                    p.state.max_tension_element,
+                    p.state.phi,
+                )
+            })
+    }
+
+    /// Average sparse factorisations per solved angle.
+    pub fn factorisations_per_angle(&self) -> f64 {
+        self.factorisations as f64 / self.points.len().max(1) as f64
+    }
+
+    fn element_count(&self) -> usize {
+        self.elements
+    }
+}
+
+/// The curve, built by [`deployment_curve`]; the element count is kept for the queries.
+impl DeploymentCurve {
+    fn new(elements: usize, recorded: usize) -> Self {
+        Self {
+            points: Vec::new(),
+            tensions: vec![Vec::new(); recorded],
+            factorisations: 0,
+            newton_iterations: 0,
+            rejected_steps: 0,
+            elements,
+        }
+    }
+}
+
+/// Which state changes a step may not jump over without refinement.
+fn regime(slack: usize, elements: usize) -> u8 {
+    if slack == elements {
+        0
+    } else if slack > 0 {
+        1
+    } else {
+        2
+    }
+}
+
+/// Follows the equilibrium from `options.phi_end` down to `options.phi_start`.
+///
+/// `x` holds the free coordinates of the design state on entry and those of the last
+/// solved angle (the start angle) on return. `record` lists element indices whose tensions
+/// are kept. `on_point(point, fraction)` is called after each accepted angle with the
+/// fraction of the angle range done; returning `false` cancels.
+pub fn deployment_curve(
+    solver: &mut EquilibriumSolver,
+    x: &mut [f64],
+    options: &CurveOptions,
+    record: &[usize],
+    on_point: &mut dyn FnMut(&CurvePoint, f64) -> bool,
+) -> Result<DeploymentCurve, CurveError> {
+    let m = solver.element_count();
+    let mut curve = DeploymentCurve::new(m, record.len());
+    let f0 = solver.factorisations();
+    let span = (options.phi_end - options.phi_start).max(f64::MIN_POSITIVE);
+    let mut descending: Vec<CurvePoint> = Vec::new();
+    let mut tension_rows: Vec<Vec<f64>> = Vec::new();
+    let keep = |solver: &EquilibriumSolver, x: &[f64], phi: f64| -> Vec<f64> {
+        if record.is_empty() {
+            return Vec::new();
+        }
+        let t = solver.tensions(x, phi);
+        record.iter().map(|&i| t[i]).collect()
+    };
+
+    let mut phi = options.phi_end;
+    let first = solver.solve(phi, x)?;
+    solver.set_tension_scale(first.max_tension);
+    curve.newton_iterations += first.iterations;
+    let mut e_ref = first.energy.max(1e-9);
+    let point = CurvePoint { state: first };
+    descending.push(point);
+    tension_rows.push(keep(solver, x, phi));
+    if !on_point(&point, 0.0) {
+        return Err(CurveError::Cancelled);
+    }
+    let mut h = options.initial_step.min(options.max_step);
+    let mut x_trial = x.to_vec();
+    let mut x_alt = x.to_vec();
+    let mut checked_slack = false;
+    while phi > options.phi_start {
+        let remaining = phi - options.phi_start;
+        if h >= remaining || remaining - h < 0.1 * h {
+            h = remaining;
+        }
+        let phi_new = if h == remaining {
+            options.phi_start
+        } else {
+            phi - h
+        };
+        let prev = descending[descending.len() - 1].state;
+        // Predictor: tangent step or previous state, whichever has the lower energy.
+        x_trial.copy_from_slice(x);
+        if prev.slack < m
+            && let Some(dx) = solver.tangent(x, phi)
+        {
+            x_alt.copy_from_slice(x);
+            for (xi, di) in x_alt.iter_mut().zip(&dx) {
+                *xi -= h * di;
+            }
+            if solver.energy(&x_alt, phi_new) < solver.energy(&x_trial, phi_new) {
+                x_trial.copy_from_slice(&x_alt);
+            }
+        }
+        let state = match solver.solve(phi_new, &mut x_trial) {
+            Ok(s) => s,
+            Err(e) => {
+                curve.rejected_steps += 1;
+                h *= 0.25;
+                if h < options.min_step {
+                    return Err(e.into());
+                }
+                continue;
+            }
+        };
+        curve.newton_iterations += state.iterations;
+        e_ref = e_ref.max(state.energy);
+        let err =
+            (prev.energy - state.energy - h * 0.5 * (prev.derivative + state.derivative)).abs();
+        let tol = options.energy_tolerance * e_ref;
+        let event = regime(prev.slack, m) != regime(state.slack, m);
+        let too_coarse = err > tol || (event && h > options.event_resolution);
+        if too_coarse && h > options.min_step {
+            curve.rejected_steps += 1;
+            let shrink = if err > tol {
+                (0.9 * (tol / err).cbrt()).clamp(0.2, 0.5)
+            } else {
+                0.5
+            };
+            h = (h * shrink).max(options.min_step);
+            continue;
+        }
+        if too_coarse {
+            return Err(CurveError::StepTooSmall {
+                phi,
+                min_step: options.min_step,
+            });
+        }
+        x.copy_from_slice(&x_trial);
+        phi = phi_new;
+        let point = CurvePoint { state };
+        descending.push(point);
+        tension_rows.push(keep(solver, x, phi));
+        if !on_point(&point, (options.phi_end - phi) / span) {
+            return Err(CurveError::Cancelled);
+        }
+        if state.slack == m && !checked_slack && phi > options.phi_start {
+            // The net has gone fully slack: the rest of the curve is zero. One solve at the
+            // start angle checks it (and the continuation goes on if it is not).
+            checked_slack = true;
+            x_alt.copy_from_slice(x);
+            if let Ok(end) = solver.solve(options.phi_start, &mut x_alt) {
+                curve.newton_iterations += end.iterations;
+                if end.slack == m || end.energy <= 1e-12 * e_ref {
+                    x.copy_from_slice(&x_alt);
+                    phi = options.phi_start;
+                    let point = CurvePoint { state: end };
+                    descending.push(point);
+                    tension_rows.push(keep(solver, x, phi));
+                    if !on_point(&point, 1.0) {
+                        return Err(CurveError::Cancelled);
+                    }
+                    break;
+                }
+            }
+        }
+        let grow = if err > 0.0 {
+            (0.9 * (tol / err).cbrt()).clamp(0.2, 2.0)
+        } else {
+            2.0
+        };
+        h = (h * grow).clamp(options.min_step, options.max_step);
+    }
+    descending.reverse();
+    tension_rows.reverse();
+    curve.points = descending;
+    for row in tension_rows {
+        for (r, t) in row.into_iter().enumerate() {
+            curve.tensions[r].push(t);
+        }
+    }
+    curve.factorisations = solver.factorisations() - f0;
+    Ok(curve)
+}

@@ -1,0 +1,763 @@
+//! Tension-only equilibrium of the free nodes for given boundary positions (Eqs. 23-24).
+//!
+//! For boundary positions `r_b(phi)` from the truss, the free nodes `x` sit where the
+//! elastic energy
+//!
+//! ```text
+//! E_c(x, phi) = sum_e 1/2 k_e max(|C_e| - l_e, 0)^2        (Eq. 24)
+//! ```
+//!
+//! is at a minimum (the equilibrium of Eq. 23). `E_c` is convex in `x` (a convex,
+//! non-decreasing function of a norm of an affine map), C1, and piecewise C2. Its gradient
+//! at node `i` is `sum_e -t_e u_e` over the elements at `i`, with tension
+//! `t_e = k_e max(L_e - l_e, 0)` and `u_e` the unit vector from `i` to the other end; the
+//! Hessian block of a taut element is `K_e = k_e u u^T + (t_e/L_e)(I - u u^T)`, zero for a
+//! slack one.
+//!
+//! The solver is a Levenberg-regularised Newton method with a line search on the
+//! directional derivative of the (convex) energy: `(H + mu I) p = -g`, `mu = 1e-10 k_max + min(|g|_inf / l_mean, 1e-3 k_max)`, so
+//! the shifted matrix is positive definite even when elements are slack (the singular
+//! directions of `H`) and the shift vanishes as the residual does (quadratic convergence
+//! on taut states). The sparsity pattern of `H` (3x3 blocks for each pair of free nodes
+//! joined by an element) is analysed once with faer's symbolic Cholesky (AMD ordering);
+//! each Newton step refactors numerically into the same buffers. The last factorisation
+//! also gives the tangent `dx/dphi = H^{-1} sum_e K_e dr_b/dphi` used as a predictor by the
+//! continuation in [`super::deploy`].
+//!
+//! At an equilibrium the envelope result of the model notes gives the exact slope
+//! `dE_c/dphi = sum_b f_b . dr_b/dphi`, `f_b = dE_c/dr_b` the resultant of the tensions
+//! on boundary node `b`: the free nodes contribute nothing since their residual is zero.
+//!
+//! ## Reference
+//! `shared/reference/model-notes.md`, "Potential energy"; J. Nocedal, S. Wright, *Numerical
+//! Optimization*, Sect. 3.1 (Wolfe conditions), 3.4 (modified Newton) and 3.5
+//! (line search by bracketing).
+
+use faer::Par;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{
+    LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, MatMut, Side};
+use nalgebra::{Matrix3, Vector3};
+
+use super::file::{Element, Ix, Net};
+use crate::model::truss::{NodeForm, Truss};
+
+/// Options of the equilibrium solver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverOptions {
+    /// Convergence when the largest free-node force residual is at most this times
+    /// `max(t_max, tension_scale)` [-], `t_max` the largest tension of the state. Default
+    /// 1e-10; range (0, 1e-3].
+    pub residual_tolerance: f64,
+    /// Tension scale of the net [N], > 0: the residual of a nearly slack state is measured
+    /// against it. Default 1 N; the continuation sets it to the largest design tension.
+    pub tension_scale: f64,
+    /// Newton iterations per angle before giving up. Default 100; >= 1.
+    pub max_iterations: usize,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        Self {
+            residual_tolerance: 1e-10,
+            tension_scale: 1.0,
+            max_iterations: 100,
+        }
+    }
+}
+
+/// Why a solve failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    #[error(
+        "no equilibrium after {iterations} Newton iterations at phi = {phi} rad (residual {residual} N)"
+    )]
+    NoConvergence {
+        phi: f64,
+        iterations: usize,
+        residual: f64,
+    },
+    #[error("non-finite state at phi = {phi} rad")]
+    NonFinite { phi: f64 },
+    #[error("sparse factorisation failed: {0}")]
+    Factorisation(String),
+}
+
+/// The result of one solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Equilibrium {
+    /// Deployment angle [rad].
+    pub phi: f64,
+    /// `E_c` at the equilibrium [J].
+    pub energy: f64,
+    /// `dE_c/dphi` by the envelope result [J/rad].
+    pub derivative: f64,
+    /// Largest free-node force residual [N].
+    pub max_residual: f64,
+    /// Largest element tension [N] and the element's index.
+    pub max_tension: f64,
+    pub max_tension_element: usize,
+    /// Slack elements: tension at most [`SLACK_FRACTION`] of the tension scale.
+    pub slack: usize,
+    /// Newton iterations (each one sparse factorisation, plus any retries counted in
+    /// [`EquilibriumSolver::factorisations`]).
+    pub iterations: usize,
+}
+
+/// Energy, gradient and tension statistics at a state.
+#[derive(Debug, Clone, Copy)]
+struct Eval {
+    energy: f64,
+    max_tension: f64,
+    max_tension_element: usize,
+    slack: usize,
+}
+
+/// Sparse Newton solver for one net on one truss; reuse it across angles.
+pub struct EquilibriumSolver {
+    nf: usize,
+    elements: Vec<Element>,
+    boundary: Vec<NodeForm>,
+    pattern: SymbolicSparseColMat<usize>,
+    /// Value slots of each element's blocks, `slot_start[e]..slot_start[e+1]`.
+    slots: Vec<u32>,
+    slot_start: Vec<u32>,
+    /// Value slot of each diagonal entry.
+    diag_slots: Vec<u32>,
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
+    l_values: Vec<f64>,
+    stack: MemBuffer,
+    have_factor: bool,
+    factorisations: usize,
+    k_max: f64,
+    l_mean: f64,
+    options: SolverOptions,
+}
+
+/// An element counts as slack when its tension is at most this fraction of the net's
+/// tension scale (rounding-level tensions of a net that has gone slack).
+pub const SLACK_FRACTION: f64 = 1e-10;
+
+/// Relative width of the band about an element's kink (`|L - l| <= KINK l`) in which the
+/// Newton matrix takes half its axial stiffness.
+const KINK: f64 = 1e-6;
+
+/// Upper-triangle index pairs `(r, c)`, `r <= c`, of a 3x3 diagonal block.
+const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)];
+
+impl std::fmt::Debug for EquilibriumSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EquilibriumSolver")
+            .field("free_nodes", &self.nf)
+            .field("elements", &self.elements.len())
+            .field("nnz", &self.values.len())
+            .field("factor_nnz", &self.l_values.len())
+            .finish()
+    }
+}
+
+impl EquilibriumSolver {
+    /// Analyses the net's sparsity pattern on the given truss. Elements with a NaN rest
+    /// length (before form finding) are allowed here; solving needs rest lengths.
+    pub fn new(net: &Net, truss: &Truss, options: SolverOptions) -> Result<Self, SolveError> {
+        let nf = net.free_count();
+        let n = 3 * nf;
+        // Collect the (col, row) pairs of the upper triangle.
+        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(6 * nf + 9 * net.elements.len());
+        for i in 0..nf {
+            for (r, c) in UPPER {
+                entries.push((3 * i + c, 3 * i + r));
+            }
+        }
+        for el in &net.elements {
+            if let (Ix::Free(a), Ix::Free(b)) = (el.a, el.b) {
+                let (p, q) = (a.min(b), a.max(b));
+                if p != q {
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            entries.push((3 * q + c, 3 * p + r));
+                        }
+                    }
+                }
+            }
+        }
+        entries.sort_unstable();
+        entries.dedup();
+        let mut col_ptr = vec![0usize; n + 1];
+        let mut row_idx = Vec::with_capacity(entries.len());
+        for &(c, r) in &entries {
+            col_ptr[c + 1] += 1;
+            row_idx.push(r);
+        }
+        for c in 0..n {
+            col_ptr[c + 1] += col_ptr[c];
+        }
+        let slot = |row: usize, col: usize| -> u32 {
+            let lo = col_ptr[col];
+            let hi = col_ptr[col + 1];
+            // The pair was inserted above, so the search finds it.
+            let k = row_idx[lo..hi].binary_search(&row).unwrap_or_else(|k| k);
+            (lo + k) as u32
+        };
+        let mut diag_slots = Vec::with_capacity(n);
+        for d in 0..n {
+            diag_slots.push(slot(d, d));
+        }
+        let mut slots = Vec::new();
+        let mut slot_start = Vec::with_capacity(net.elements.len() + 1);
+        slot_start.push(0u32);
+        for el in &net.elements {
+            for end in [el.a, el.b] {
+                if let Ix::Free(i) = end {
+                    for (r, c) in UPPER {
+                        slots.push(slot(3 * i + r, 3 * i + c));
+                    }
+                }
+            }
+            if let (Ix::Free(a), Ix::Free(b)) = (el.a, el.b) {
+                let (p, q) = (a.min(b), a.max(b));
+                for r in 0..3 {
+                    for c in 0..3 {
+                        slots.push(slot(3 * p + r, 3 * q + c));
+                    }
+                }
+            }
+            slot_start.push(slots.len() as u32);
+        }
+        let nnz = row_idx.len();
+        let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let symbolic = factorize_symbolic_cholesky(
+            pattern.as_ref(),
+            Side::Upper,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| SolveError::Factorisation(format!("{e:?}")))?;
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
+        ]);
+        let stack = MemBuffer::try_new(req)
+            .map_err(|e| SolveError::Factorisation(format!("workspace: {e:?}")))?;
+        let l_values = vec![0.0; symbolic.len_val()];
+        let boundary = net.boundary.iter().map(|&b| truss.node_form(b)).collect();
+        let k_max = net.elements.iter().map(|e| e.stiffness).fold(0.0, f64::max);
+        let finite_l: Vec<f64> = net
+            .elements
+            .iter()
+            .map(|e| e.rest_length)
+            .filter(|l| l.is_finite())
+            .collect();
+        let l_mean = if finite_l.is_empty() {
+            1.0
+        } else {
+            finite_l.iter().sum::<f64>() / finite_l.len() as f64
+        };
+        Ok(Self {
+            nf,
+            elements: net.elements.clone(),
+            boundary,
+            pattern,
+            slots,
+            slot_start,
+            diag_slots,
+            symbolic,
+            values: vec![0.0; nnz],
+            l_values,
+            stack,
+            have_factor: false,
+            factorisations: 0,
+            k_max,
+            l_mean,
+            options,
+        })
+    }
+
+    /// Number of free nodes.
+    pub fn free_count(&self) -> usize {
+        self.nf
+    }
+    /// The options in force.
+    pub fn options(&self) -> &SolverOptions {
+        &self.options
+    }
+    /// Sets the tension scale of the residual test [N] (ignored unless finite and > 0).
+    pub fn set_tension_scale(&mut self, scale: f64) {
+        if scale.is_finite() && scale > 0.0 {
+            self.options.tension_scale = scale;
+        }
+    }
+    /// Number of elements.
+    pub fn element_count(&self) -> usize {
+        self.elements.len()
+    }
+    /// Sparse factorisations done so far (Newton steps and retries, form finding).
+    pub fn factorisations(&self) -> usize {
+        self.factorisations
+    }
+    /// Non-zeros of the upper triangle of `H` and of the Cholesky factor.
+    pub fn sparsity(&self) -> (usize, usize) {
+        (self.values.len(), self.l_values.len())
+    }
+    /// The elements in index form.
+    pub fn elements(&self) -> &[Element] {
+        &self.elements
+    }
+    /// Replaces the rest lengths (same element order as the net).
+    pub fn set_rest_lengths(&mut self, rest: &[f64]) {
+        for (e, &l) in self.elements.iter_mut().zip(rest) {
+            e.rest_length = l;
+        }
+        let n = rest.len().max(1) as f64;
+        self.l_mean = rest.iter().sum::<f64>() / n;
+    }
+
+    /// Boundary node positions at `phi` [m].
+    pub fn boundary_positions(&self, phi: f64) -> Vec<Vector3<f64>> {
+        self.boundary.iter().map(|f| f.position(phi)).collect()
+    }
+    /// Boundary node velocities `dr/dphi` at `phi` [m/rad].
+    pub fn boundary_velocities(&self, phi: f64) -> Vec<Vector3<f64>> {
+        self.boundary.iter().map(|f| f.velocity(phi)).collect()
+    }
+
+    #[inline]
+    fn pos(x: &[f64], bpos: &[Vector3<f64>], ix: Ix) -> Vector3<f64> {
+        match ix {
+            Ix::Free(i) => Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]),
+            Ix::Boundary(b) => bpos[b],
+        }
+    }
+
+    /// Chord `C = r_b - r_a`, its length and the tension of element `e`.
+    #[inline]
+    fn chord(&self, x: &[f64], bpos: &[Vector3<f64>], e: &Element) -> (Vector3<f64>, f64, f64) {
+        let d = Self::pos(x, bpos, e.b) - Self::pos(x, bpos, e.a);
+        let len = d.norm();
+        let t = e.stiffness * (len - e.rest_length).max(0.0);
+        (d, len, t)
+    }
+
+    /// Energy and, if asked, the gradient with respect to the free coordinates.
+    fn evaluate(&self, x: &[f64], bpos: &[Vector3<f64>], grad: Option<&mut [f64]>) -> Eval {
+        let mut out = Eval {
+            energy: 0.0,
+            max_tension: 0.0,
+            max_tension_element: 0,
+            slack: 0,
+        };
+        let mut grad = grad;
+        if let Some(g) = grad.as_deref_mut() {
+            g.fill(0.0);
+        }
+        let slack_below = SLACK_FRACTION * self.options.tension_scale;
+        for (k, e) in self.elements.iter().enumerate() {
+            let (d, len, t) = self.chord(x, bpos, e);
+            if t <= slack_below {
+                out.slack += 1;
+            }
+            if t <= 0.0 {
+                continue;
+            }
+            out.energy += 0.5 * t * t / e.stiffness;
+            if t > out.max_tension {
+                out.max_tension = t;
+                out.max_tension_element = k;
+            }
+            if let Some(g) = grad.as_deref_mut() {
+                let f = d * (t / len);
+                if let Ix::Free(a) = e.a {
+                    g[3 * a] -= f.x;
+                    g[3 * a + 1] -= f.y;
+                    g[3 * a + 2] -= f.z;
+                }
+                if let Ix::Free(b) = e.b {
+                    g[3 * b] += f.x;
+                    g[3 * b + 1] += f.y;
+                    g[3 * b + 2] += f.z;
+                }
+            }
+        }
+        out
+    }
+
+    /// Largest per-node force residual `max_i |g_i|` [N].
+    fn residual(grad: &[f64]) -> f64 {
+        grad.chunks_exact(3)
+            .map(|g| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt())
+            .fold(0.0, f64::max)
+    }
+
+    /// Element stiffness block `K_e` (zero when slack).
+    #[inline]
+    fn block(d: &Vector3<f64>, len: f64, t: f64, k: f64) -> Matrix3<f64> {
+        let u = d / len;
+        let uu = u * u.transpose();
+        uu * (k - t / len) + Matrix3::identity() * (t / len)
+    }
+
+    /// Adds `sign * m` to the blocks of element `e` (diagonal blocks `+m`, coupling `-m`).
+    #[inline]
+    fn scatter(&mut self, e: usize, m: &Matrix3<f64>) {
+        let s0 = self.slot_start[e] as usize;
+        let s1 = self.slot_start[e + 1] as usize;
+        let el = self.elements[e];
+        let mut s = s0;
+        for end in [el.a, el.b] {
+            if let Ix::Free(_) = end {
+                for (r, c) in UPPER {
+                    self.values[self.slots[s] as usize] += m[(r, c)];
+                    s += 1;
+                }
+            }
+        }
+        if s < s1 {
+            // Coupling block between the two free ends: -m (symmetric, so the orientation
+            // of the pair does not matter).
+            for r in 0..3 {
+                for c in 0..3 {
+                    self.values[self.slots[s] as usize] -= m[(r, c)];
+                    s += 1;
+                }
+            }
+        }
+    }
+
+    /// Assembles `H + mu I` at `x` (upper triangle).
+    fn assemble(&mut self, x: &[f64], bpos: &[Vector3<f64>], mu: f64, band: f64) {
+        self.values.fill(0.0);
+        for e in 0..self.elements.len() {
+            let el = self.elements[e];
+            if matches!((el.a, el.b), (Ix::Boundary(_), Ix::Boundary(_))) {
+                continue;
+            }
+            let (d, len, t) = self.chord(x, bpos, &el);
+            // Within KINK of the kink at L = l (either side) the axial stiffness is taken
+            // as k/2, the middle of the generalised Hessian there: the gradient stays exact
+            // (so does the solution) and Newton does not flip between the two sides.
+            let stretch = len - el.rest_length;
+            let k = if stretch.abs() <= band * el.rest_length {
+                0.5 * el.stiffness
+            } else if t > 0.0 {
+                el.stiffness
+            } else {
+                continue;
+            };
+            let m = Self::block(&d, len, t, k);
+            self.scatter(e, &m);
+        }
+        for &s in &self.diag_slots {
+            self.values[s as usize] += mu;
+        }
+    }
+
+    /// Assembles a matrix from per-element blocks given by `block(e)` (for form finding),
+    /// plus `shift` on the diagonal, and factorises it.
+    pub(crate) fn factor_custom(
+        &mut self,
+        block: impl Fn(usize) -> Option<Matrix3<f64>>,
+        shift: f64,
+    ) -> Result<(), SolveError> {
+        self.values.fill(0.0);
+        for e in 0..self.elements.len() {
+            if let Some(m) = block(e) {
+                self.scatter(e, &m);
+            }
+        }
+        for &s in &self.diag_slots {
+            self.values[s as usize] += shift;
+        }
+        self.factor()
+    }
+
+    /// Numeric factorisation of the assembled values.
+    fn factor(&mut self) -> Result<(), SolveError> {
+        self.factorisations += 1;
+        self.have_factor = false;
+        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
+        let res = self.symbolic.factorize_numeric_llt::<f64>(
+            &mut self.l_values,
+            a,
+            Side::Upper,
+            LltRegularization::default(),
+            Par::Seq,
+            MemStack::new(&mut self.stack),
+            Default::default(),
+        );
+        match res {
+            Ok(_) => {
+                self.have_factor = true;
+                Ok(())
+            }
+            Err(e) => Err(SolveError::Factorisation(format!("{e:?}"))),
+        }
+    }
+
+    /// Solves with the last factorisation in place.
+    pub(crate) fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        let n = rhs.len();
+        let llt = LltRef::new(&self.symbolic, &self.l_values);
+        let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
+        llt.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut self.stack));
+    }
+
+    /// Whether a factorisation is available for [`Self::tangent`].
+    pub fn has_factor(&self) -> bool {
+        self.have_factor
+    }
+
+    /// Tangent `dx/dphi` at `(x, phi)` from the last factorisation: the solution of
+    /// `H dx = sum_e K_e dr_b/dphi` over elements with a free and a boundary end.
+    pub fn tangent(&mut self, x: &[f64], phi: f64) -> Option<Vec<f64>> {
+        if !self.have_factor {
+            return None;
+        }
+        let bpos = self.boundary_positions(phi);
+        let bvel = self.boundary_velocities(phi);
+        let mut rhs = vec![0.0; 3 * self.nf];
+        for e in &self.elements {
+            let (free, b) = match (e.a, e.b) {
+                (Ix::Free(a), Ix::Boundary(b)) | (Ix::Boundary(b), Ix::Free(a)) => (a, b),
+                _ => continue,
+            };
+            let (d, len, t) = self.chord(x, &bpos, e);
+            if t <= 0.0 {
+                continue;
+            }
+            let v = Self::block(&d, len, t, e.stiffness) * bvel[b];
+            rhs[3 * free] += v.x;
+            rhs[3 * free + 1] += v.y;
+            rhs[3 * free + 2] += v.z;
+        }
+        self.solve_in_place(&mut rhs);
+        rhs.iter().all(|v| v.is_finite()).then_some(rhs)
+    }
+
+    /// `E_c` at `(x, phi)` without solving [J].
+    pub fn energy(&self, x: &[f64], phi: f64) -> f64 {
+        let bpos = self.boundary_positions(phi);
+        self.evaluate(x, &bpos, None).energy
+    }
+
+    /// Element tensions at `(x, phi)` [N], element order.
+    pub fn tensions(&self, x: &[f64], phi: f64) -> Vec<f64> {
+        let bpos = self.boundary_positions(phi);
+        self.elements
+            .iter()
+            .map(|e| self.chord(x, &bpos, e).2)
+            .collect()
+    }
+
+    /// Largest free-node force residual at `(x, phi)` [N].
+    pub fn max_residual(&self, x: &[f64], phi: f64) -> f64 {
+        let bpos = self.boundary_positions(phi);
+        let mut g = vec![0.0; 3 * self.nf];
+        self.evaluate(x, &bpos, Some(&mut g));
+        Self::residual(&g)
+    }
+
+    /// `dE_c/dphi = sum_b f_b . dr_b/dphi` at `(x, phi)` (exact at an equilibrium) [J/rad].
+    pub fn envelope_derivative(&self, x: &[f64], phi: f64) -> f64 {
+        let bpos = self.boundary_positions(phi);
+        let bvel = self.boundary_velocities(phi);
+        let mut s = 0.0;
+        for e in &self.elements {
+            let (d, len, t) = self.chord(x, &bpos, e);
+            if t <= 0.0 {
+                continue;
+            }
+            let f = d * (t / len); // dE/dr_b for the element's end b; -f for end a
+            if let Ix::Boundary(b) = e.b {
+                s += f.dot(&bvel[b]);
+            }
+            if let Ix::Boundary(a) = e.a {
+                s -= f.dot(&bvel[a]);
+            }
+        }
+        s
+    }
+
+    /// Line search along `p` from `x` (energy `ev`, gradient `g`, slope `g.p < 0`). `E` is
+    /// convex, so `s(a) = g(x + a p) . p` is non-decreasing: `a = 1` is taken when
+    /// `s(1) <= 0`, else the root of `s` in `(0, 1)` is bracketed and narrowed by a
+    /// safeguarded secant (Illinois) until `|s(a)| <= 0.1 |s(0)|` (strong Wolfe curvature
+    /// condition). On success `x_trial`, `g_trial` hold the new point.
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "buffers of the Newton loop, kept allocated"
+    )]
+    fn line_search(
+        &self,
+        x: &[f64],
+        p: &[f64],
+        slope: f64,
+        bpos: &[Vector3<f64>],
+        x_trial: &mut [f64],
+        g_trial: &mut [f64],
+        energy: f64,
+    ) -> Option<Eval> {
+        let mut at = |alpha: f64, x_trial: &mut [f64], g_trial: &mut [f64]| {
+            for i in 0..x.len() {
+                x_trial[i] = x[i] + alpha * p[i];
+            }
+            let ev = self.evaluate(x_trial, bpos, Some(g_trial));
+            let s: f64 = g_trial.iter().zip(p).map(|(a, b)| a * b).sum();
+            (ev, s)
+        };
+        let (ev1, s1) = at(1.0, x_trial, g_trial);
+        if !(ev1.energy.is_finite() && s1.is_finite()) {
+            return None;
+        }
+        if s1 <= 0.1 * slope.abs() {
+            return (ev1.energy <= energy + 1e-12 * energy.abs() || s1 <= 0.0).then_some(ev1);
+        }
+        let (mut a_lo, mut s_lo) = (0.0, slope);
+        let (mut a_hi, mut s_hi) = (1.0, s1);
+        let mut side = 0i8;
+        for _ in 0..60 {
+            let w = a_hi - a_lo;
+            let mut a = a_lo - s_lo * w / (s_hi - s_lo);
+            if !a.is_finite() {
+                a = a_lo + 0.5 * w;
+            }
+            a = a.clamp(a_lo + 1e-3 * w, a_hi - 1e-3 * w);
+            let (ev, sa) = at(a, x_trial, g_trial);
+            if sa.abs() <= 0.1 * slope.abs() {
+                return Some(ev);
+            }
+            if sa < 0.0 {
+                a_lo = a;
+                s_lo = sa;
+                if side == -1 {
+                    s_hi *= 0.5;
+                }
+                side = -1;
+            } else {
+                a_hi = a;
+                s_hi = sa;
+                if side == 1 {
+                    s_lo *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        None
+    }
+
+    /// Solves for the equilibrium at `phi`, starting from and overwriting `x`
+    /// (free coordinates, `3 * free_count()` values, node-major).
+    ///
+    /// Each iteration first tries the last factorisation (from the previous iteration or
+    /// angle) as a modified-Newton step, kept when it divides the residual by at least 4;
+    /// otherwise `H + mu I` is assembled and factorised afresh at the current point.
+    pub fn solve(&mut self, phi: f64, x: &mut [f64]) -> Result<Equilibrium, SolveError> {
+        let n = 3 * self.nf;
+        let bpos = self.boundary_positions(phi);
+        let mut g = vec![0.0; n];
+        let mut g_trial = vec![0.0; n];
+        let mut x_trial = vec![0.0; n];
+        let mut p = vec![0.0; n];
+        let mut ev = self.evaluate(x, &bpos, Some(&mut g));
+        let mut res = Self::residual(&g);
+        let mut iterations = 0;
+        let mut reuse = self.have_factor;
+        let mut band = KINK;
+        loop {
+            if !(ev.energy.is_finite() && res.is_finite()) {
+                return Err(SolveError::NonFinite { phi });
+            }
+            let tol =
+                self.options.residual_tolerance * ev.max_tension.max(self.options.tension_scale);
+            if res <= tol {
+                break;
+            }
+            if iterations >= self.options.max_iterations {
+                return Err(SolveError::NoConvergence {
+                    phi,
+                    iterations,
+                    residual: res,
+                });
+            }
+            iterations += 1;
+            if reuse && self.have_factor {
+                for (pi, gi) in p.iter_mut().zip(&g) {
+                    *pi = -gi;
+                }
+                self.solve_in_place(&mut p);
+                let slope: f64 = p.iter().zip(&g).map(|(a, b)| a * b).sum();
+                if slope < 0.0
+                    && let Some(trial) =
+                        self.line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, ev.energy)
+                {
+                    let res_trial = Self::residual(&g_trial);
+                    if res_trial <= 0.25 * res {
+                        x.copy_from_slice(&x_trial);
+                        std::mem::swap(&mut g, &mut g_trial);
+                        ev = trial;
+                        res = res_trial;
+                        continue;
+                    }
+                }
+            }
+            reuse = true;
+            let mut mu = 1e-10 * self.k_max + (res / self.l_mean).min(1e-3 * self.k_max);
+            let mut accepted = false;
+            for _ in 0..8 {
+                self.assemble(x, &bpos, mu, band);
+                if self.factor().is_err() {
+                    mu *= 100.0;
+                    continue;
+                }
+                for (pi, gi) in p.iter_mut().zip(&g) {
+                    *pi = -gi;
+                }
+                self.solve_in_place(&mut p);
+                let slope: f64 = p.iter().zip(&g).map(|(a, b)| a * b).sum();
+                if !(slope < 0.0) {
+                    mu *= 100.0;
+                    continue;
+                }
+                if let Some(trial) =
+                    self.line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, ev.energy)
+                {
+                    x.copy_from_slice(&x_trial);
+                    std::mem::swap(&mut g, &mut g_trial);
+                    ev = trial;
+                    let res_new = Self::residual(&g);
+                    // Stalling at kinks: widen the band of half-stiffness elements.
+                    band = if res_new > 0.5 * res {
+                        (band * 10.0).min(1e-2)
+                    } else {
+                        KINK
+                    };
+                    res = res_new;
+                    accepted = true;
+                    break;
+                }
+                mu *= 100.0;
+            }
+            if !accepted {
+                return Err(SolveError::NoConvergence {
+                    phi,
+                    iterations,
+                    residual: res,
+                });
+            }
+        }
+        Ok(Equilibrium {
+            phi,
+            energy: ev.energy,
+            derivative: self.envelope_derivative(x, phi),
+            max_residual: res,
+            max_tension: ev.max_tension,
+            max_tension_element: ev.max_tension_element,
+            slack: ev.slack,
+            iterations,
+        })
+    }
+}
