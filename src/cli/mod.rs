@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod net;
 pub mod plot;
 pub mod progress;
 pub mod run;
@@ -31,6 +32,11 @@ pub enum Command {
     Submit(submit::SubmitArgs),
     /// List, inspect or cancel jobs on a running server.
     Jobs(submit::JobsArgs),
+    /// Cable nets: generate, form-find.
+    #[command(subcommand)]
+    Net(net::NetCommand),
+    /// Solve a job's cable net at given angles and print the states as JSON.
+    Equilibrium(net::EquilibriumArgs),
 }
 
 /// A failure of a command, with the exit status it maps to.
@@ -60,6 +66,8 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => return serve::run(&args),
         Command::Submit(args) => return submit::submit(&args),
         Command::Jobs(args) => return submit::jobs(&args),
+        Command::Net(cmd) => net::run(&cmd),
+        Command::Equilibrium(args) => net::equilibrium(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -38,13 +38,19 @@ pub struct RunArgs {
 pub fn load_job(path: &std::path::Path) -> Result<engine::JobSpec, CliError> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", path.display())))?;
-    engine::parse_job(&text).map_err(|e| {
+    let bad = |e: engine::JobError| {
         if e.path.is_empty() {
             CliError::Input(format!("{}: {}", path.display(), e.message))
         } else {
             CliError::Input(format!("{}: {e}", path.display()))
         }
-    })
+    };
+    let mut job = engine::parse_job(&text).map_err(bad)?;
+    // A cable net given by file is read relative to the job file, then checked.
+    let base = path.parent().unwrap_or(std::path::Path::new("."));
+    job.resolve_files(base).map_err(bad)?;
+    job.validate().map_err(bad)?;
+    Ok(job)
 }
 
 /// Runs a job with progress on stderr.

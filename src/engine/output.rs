@@ -238,6 +238,10 @@ pub struct Summary {
     /// The actual motion, when asked for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub actual_motion: Option<ActualSummary>,
+    /// The cable net (onset and fully taut angles, peak tension, solver figures), when
+    /// the job has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cable_net: Option<super::net::NetSummary>,
     /// Things a designer should know (e.g. an elastic energy that jumps).
     pub warnings: Vec<String>,
 }
@@ -247,4 +251,7 @@ pub struct Summary {
 pub struct RunOutput {
     pub summary: Summary,
     pub series: Series,
+    /// Element tension histories of a cable net on its solved angles, when asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub net_tensions: Option<super::net::TensionHistory>,
 }

@@ -14,7 +14,7 @@ use nalgebra::Vector3;
 use super::output::{
     ActualSummary, Column, Energies, Extremum, Feasibility, Interval, RunOutput, Series, Summary,
 };
-use super::spec::{JobSpec, KineticModel};
+use super::spec::{ElasticSpec, JobSpec, KineticModel};
 use super::{EngineError, JobError, MODEL_VERSION, Phase, RunContext};
 use crate::model::actual;
 use crate::model::dynamics::Dynamics;
@@ -62,11 +62,18 @@ pub fn dynamics(job: &JobSpec, elastic: ElasticCurve) -> Result<Dynamics, JobErr
 pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
     job.validate()?;
     let motion = job.build_motion()?;
-    let elastic = match job.simple_elastic_curve()? {
-        Some(c) => c,
-        None => {
+    let mut net = None;
+    let elastic = match (job.simple_elastic_curve()?, &job.elastic) {
+        (Some(c), _) => c,
+        (None, ElasticSpec::CableNet(spec)) => {
+            let n = super::net::net_curve(job, spec, &motion, ctx, 0.5)?;
+            let curve = ElasticCurve::Table(n.curve.clone());
+            net = Some(n);
+            curve
+        }
+        (None, _) => {
             return Err(EngineError::Numerical(
-                "this elastic model needs the cable-net solver".into(),
+                "this elastic model has no curve".into(),
             ));
         }
     };
@@ -83,6 +90,11 @@ pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
     }
     let series = time_series(&model, &motion, job, ctx)?;
     let mut summary = summarize(job, &series, warnings);
+    let mut net_tensions = None;
+    if let Some(n) = net {
+        summary.cable_net = Some(n.summary);
+        net_tensions = n.tensions;
+    }
     let mut series = series.into_series();
     if job.actual_motion {
         ctx.report(Phase::ActualMotion, 0.5);
@@ -96,7 +108,11 @@ pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
         push_actual(&mut series, &am, &model);
     }
     ctx.report(Phase::TimeSeries, 1.0);
-    Ok(RunOutput { summary, series })
+    Ok(RunOutput {
+        summary,
+        series,
+        net_tensions,
+    })
 }
 
 /// The predesigned series, column by column.
@@ -343,6 +359,7 @@ fn summarize(job: &JobSpec, c: &Columns, warnings: Vec<String>) -> Summary {
             verdict,
         },
         actual_motion: None,
+        cable_net: None,
         warnings,
     }
 }

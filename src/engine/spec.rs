@@ -63,6 +63,9 @@ pub enum ElasticSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         derivative: Option<Vec<f64>>,
     },
+    /// A cable net solved over the deployment (`{"cable_net": {"net": {...}}}`, `{"file":
+    /// "net.json"}` or `{"generate": {...}}`; see [`super::net::CableNetSpec`]).
+    CableNet(super::net::CableNetSpec),
 }
 
 impl Default for ElasticSpec {
@@ -287,6 +290,9 @@ impl JobSpec {
         }
         // Motion and elastic curve validate as they are built.
         let motion = self.build_motion()?;
+        if let ElasticSpec::CableNet(net) = &self.elastic {
+            super::net::validate(net, self, &motion)?;
+        }
         if let Some(ElasticCurve::Table(t)) = self.simple_elastic_curve()? {
             let (lo, hi) = motion.angle_range();
             let a = t.angles();
@@ -342,8 +348,19 @@ impl JobSpec {
             } => HermiteCurve::new(phi.clone(), energy.clone(), derivative.clone())
                 .map(ElasticCurve::Table)
                 .map_err(|e| e.under("elastic.table")),
+            ElasticSpec::CableNet(_) => return Ok(None),
         };
         c.map(Some).map_err(JobError::from)
+    }
+
+    /// Inlines a cable net given by `file` (relative to `base_dir`, normally the job
+    /// file's folder). The command line calls this; the service does not, and the engine
+    /// rejects a job whose file reference is unresolved.
+    pub fn resolve_files(&mut self, base_dir: &std::path::Path) -> Result<(), JobError> {
+        if let ElasticSpec::CableNet(net) = &mut self.elastic {
+            super::net::resolve_file(net, base_dir)?;
+        }
+        Ok(())
     }
 
     /// The canonical form used for the parameter hash: the label dropped, defaults filled

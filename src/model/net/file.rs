@@ -369,7 +369,8 @@ mod tests {
 
     #[test]
     fn names_the_bad_field() {
-        let cases: Vec<(Box<dyn Fn(&mut NetFile)>, &str)> = vec![
+        type Edit = Box<dyn Fn(&mut NetFile)>;
+        let cases: Vec<(Edit, &str)> = vec![
             (Box::new(|f| f.nodes[2].id = 101), "nodes[2].id"),
             (Box::new(|f| f.elements[1].id = 1), "elements[1].id"),
             (

@@ -186,7 +186,7 @@ pub fn form_find(
     let design_residual = node_max(&apply_a(&t));
     let mut rest = Vec::with_capacity(m);
     for (e, el) in net.elements.iter().enumerate() {
-        if !(t[e] > 0.0) {
+        if t[e].is_nan() || t[e] <= 0.0 {
             return Err(ModelError::new(
                 format!("elements[{e}]"),
                 format!(
@@ -197,7 +197,7 @@ pub fn form_find(
             ));
         }
         let l = lengths[e] - t[e] / el.stiffness;
-        if !(l > 0.0) {
+        if l.is_nan() || l <= 0.0 {
             return Err(ModelError::new(
                 format!("elements[{e}].stiffness"),
                 format!(

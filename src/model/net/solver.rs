@@ -51,7 +51,7 @@ use crate::model::truss::{NodeForm, Truss};
 pub struct SolverOptions {
     /// Convergence when the largest free-node force residual is at most this times
     /// `max(t_max, tension_scale)` [-], `t_max` the largest tension of the state. Default
-    /// 1e-10; range (0, 1e-3].
+    /// 5e-11; range (0, 1e-3].
     pub residual_tolerance: f64,
     /// Tension scale of the net [N], > 0: the residual of a nearly slack state is measured
     /// against it. Default 1 N; the continuation sets it to the largest design tension.
@@ -63,7 +63,7 @@ pub struct SolverOptions {
 impl Default for SolverOptions {
     fn default() -> Self {
         Self {
-            residual_tolerance: 1e-10,
+            residual_tolerance: 5e-11,
             tension_scale: 1.0,
             max_iterations: 100,
         }
@@ -601,7 +601,7 @@ impl EquilibriumSolver {
         g_trial: &mut [f64],
         energy: f64,
     ) -> Option<Eval> {
-        let mut at = |alpha: f64, x_trial: &mut [f64], g_trial: &mut [f64]| {
+        let at = |alpha: f64, x_trial: &mut [f64], g_trial: &mut [f64]| {
             for i in 0..x.len() {
                 x_trial[i] = x[i] + alpha * p[i];
             }
@@ -718,7 +718,7 @@ impl EquilibriumSolver {
                 }
                 self.solve_in_place(&mut p);
                 let slope: f64 = p.iter().zip(&g).map(|(a, b)| a * b).sum();
-                if !(slope < 0.0) {
+                if slope.is_nan() || slope >= 0.0 {
                     mu *= 100.0;
                     continue;
                 }

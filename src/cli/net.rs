@@ -1,0 +1,326 @@
+//! `meshdeploy net generate`, `meshdeploy net formfind` and `meshdeploy equilibrium`.
+//!
+//! - `net generate --bays N --batten-length R1 --longeron-length R2 --rings R
+//!   --focal-length F [...]` writes a form-found net (JSON) to stdout or `--out`, and the
+//!   form-finding report to stderr (unless `--quiet`).
+//! - `net formfind NET.json [--out PATH]` form-finds a net with positions and target
+//!   tensions on the truss recorded in the file (or given by flags), prints the report
+//!   (JSON) on stdout and writes the net with rest lengths.
+//! - `equilibrium JOB.json --phi-deg 90,85,82` solves the job's net at those angles
+//!   (continuation from the design state at 90 deg) and prints `{"states": [...]}`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Subcommand};
+use serde::Serialize;
+
+use super::progress::Reporter;
+use super::run::load_job;
+use super::{CliError, write_atomically};
+use crate::engine::net::{build_net, geometry_truss};
+use crate::engine::spec::ElasticSpec;
+use crate::engine::{Phase, Progress};
+use crate::model::net::{
+    CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, Paraboloid, RestLengths,
+    SolverOptions, deployment_curve, form_find, generate_form_found,
+};
+use crate::model::truss::{Masses, Truss, TrussParams};
+
+#[derive(Debug, Subcommand)]
+pub enum NetCommand {
+    /// Generate a form-found AstroMesh-style net (front, rear, ties).
+    Generate(GenerateArgs),
+    /// Form-find a net: tensions at the design and rest lengths.
+    Formfind(FormfindArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Number of bays n (even, >= 4).
+    #[arg(long)]
+    pub bays: usize,
+    /// Batten length R1 [m].
+    #[arg(long)]
+    pub batten_length: f64,
+    /// Longeron length R2 [m].
+    #[arg(long)]
+    pub longeron_length: f64,
+    /// Rings of free nodes R (the paper's family has bays = 6 (R+1)).
+    #[arg(long)]
+    pub rings: usize,
+    /// Focal length F of the front paraboloid [m].
+    #[arg(long)]
+    pub focal_length: f64,
+    /// Spring constant of every element [N/m].
+    #[arg(long, default_value_t = 15_000.0)]
+    pub stiffness: f64,
+    /// Target tension of the front net [N].
+    #[arg(long, default_value_t = 20.0)]
+    pub front_tension: f64,
+    /// Target tension of the rear net [N] (default front_tension D_f / D_r).
+    #[arg(long)]
+    pub rear_tension: Option<f64>,
+    /// Depth of the rear paraboloid D_r [m] (default min(D_f/2, (R1 - D_f)/2)).
+    #[arg(long)]
+    pub rear_depth: Option<f64>,
+    /// Write the net here instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// No report on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct FormfindArgs {
+    /// The net file (JSON) with free-node positions and target tensions.
+    pub net: PathBuf,
+    /// Where to write the net with rest lengths (default NET stem + `.formfound.json`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Truss bays, if the file records no truss.
+    #[arg(long)]
+    pub bays: Option<usize>,
+    /// Batten length R1 [m], if the file records no truss.
+    #[arg(long)]
+    pub batten_length: Option<f64>,
+    /// Longeron length R2 [m], if the file records no truss.
+    #[arg(long)]
+    pub longeron_length: Option<f64>,
+    /// Focal length of the front paraboloid [m], for the surface RMS in the report.
+    #[arg(long)]
+    pub focal_length: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct EquilibriumArgs {
+    /// The job file (JSON) whose `elastic` is a `cable_net`.
+    pub job: PathBuf,
+    /// Angles [deg], comma separated, each in (0, 90].
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub phi_deg: Vec<f64>,
+    /// No progress on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+fn truss_of(geom: &NetTruss) -> Result<Truss, CliError> {
+    Truss::new(TrussParams {
+        bays: geom.bays,
+        batten_length: geom.batten_length,
+        longeron_length: geom.longeron_length,
+        masses: Masses {
+            batten: 0.0,
+            longeron: 0.0,
+            diagonal: 0.0,
+            hinge_3d: 0.0,
+            hinge_5d: 0.0,
+            sleeve: 0.0,
+        },
+    })
+    .map_err(|e| CliError::Input(format!("truss: {e}")))
+}
+
+fn to_json<T: Serialize>(v: &T) -> Result<Vec<u8>, CliError> {
+    let mut b =
+        serde_json::to_vec_pretty(v).map_err(|e| CliError::Failure(format!("serialising: {e}")))?;
+    b.push(b'\n');
+    Ok(b)
+}
+
+fn emit(out: Option<&Path>, bytes: &[u8]) -> Result<(), CliError> {
+    match out {
+        Some(p) => write_atomically(p, bytes),
+        None => {
+            use std::io::Write;
+            std::io::stdout()
+                .write_all(bytes)
+                .map_err(|e| CliError::Failure(format!("stdout: {e}")))
+        }
+    }
+}
+
+pub fn run(cmd: &NetCommand) -> Result<(), CliError> {
+    match cmd {
+        NetCommand::Generate(a) => generate(a),
+        NetCommand::Formfind(a) => formfind(a),
+    }
+}
+
+fn generate(a: &GenerateArgs) -> Result<(), CliError> {
+    let truss = truss_of(&NetTruss {
+        bays: a.bays,
+        batten_length: a.batten_length,
+        longeron_length: a.longeron_length,
+    })?;
+    let spec = GenerateSpec {
+        rings: a.rings,
+        focal_length: a.focal_length,
+        stiffness: a.stiffness,
+        front_tension: a.front_tension,
+        rear_tension: a.rear_tension,
+        rear_depth: a.rear_depth,
+    };
+    let (file, report) = generate_form_found(&truss, &spec)
+        .map_err(|e| CliError::Input(format!("--{}: {}", e.path.replace('_', "-"), e.message)))?;
+    if !a.quiet {
+        let text = serde_json::to_string(&report)
+            .map_err(|e| CliError::Failure(format!("serialising: {e}")))?;
+        eprintln!("form finding: {text}");
+    }
+    emit(a.out.as_deref(), &to_json(&file)?)
+}
+
+fn read_net(path: &Path) -> Result<NetFile, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", path.display())))?;
+    let de = &mut serde_json::Deserializer::from_str(&text);
+    serde_path_to_error::deserialize(de)
+        .map_err(|e| CliError::Input(format!("{}: {}: {}", path.display(), e.path(), e.inner())))
+}
+
+fn formfind(a: &FormfindArgs) -> Result<(), CliError> {
+    let mut file = read_net(&a.net)?;
+    let geom = match (file.truss, a.bays, a.batten_length, a.longeron_length) {
+        (_, Some(bays), Some(r1), Some(r2)) => NetTruss {
+            bays,
+            batten_length: r1,
+            longeron_length: r2,
+        },
+        (Some(t), None, None, None) => t,
+        _ => {
+            return Err(CliError::Input(format!(
+                "{}: the file records no truss: give --bays, --batten-length and \
+                 --longeron-length",
+                a.net.display()
+            )));
+        }
+    };
+    let truss = truss_of(&geom)?;
+    let bad = |e: crate::model::ModelError| CliError::Input(format!("{}: {e}", a.net.display()));
+    let net: Net = file
+        .compile(geom.bays, RestLengths::Optional)
+        .map_err(bad)?;
+    let surface = a.focal_length.map(|f| Paraboloid::front(&truss, f));
+    let found =
+        form_find(&net, &truss, std::f64::consts::FRAC_PI_2, surface.as_ref()).map_err(bad)?;
+    Net::write_rest_lengths(&mut file, &found.rest_lengths);
+    file.truss = Some(geom);
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = a
+            .net
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "net".into());
+        a.net.with_file_name(format!("{stem}.formfound.json"))
+    });
+    write_atomically(&out, &to_json(&file)?)?;
+    emit(None, &to_json(&found.report)?)
+}
+
+/// One solved angle of `meshdeploy equilibrium`.
+#[derive(Debug, Serialize)]
+pub struct StateOut {
+    /// Angle [rad] and [deg].
+    pub phi: f64,
+    pub phi_deg: f64,
+    /// `E_c` [J] and `dE_c/dphi` [J/rad].
+    pub elastic_energy: f64,
+    pub elastic_energy_derivative: f64,
+    /// Largest free-node force residual [N].
+    pub max_residual: f64,
+    pub slack_elements: usize,
+    /// Tensions [N] by element id.
+    pub tensions: BTreeMap<u64, f64>,
+    /// Free node positions [m] by node id.
+    pub positions: BTreeMap<u64, [f64; 3]>,
+}
+
+pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
+    let job = load_job(&a.job)?;
+    let ElasticSpec::CableNet(spec) = &job.elastic else {
+        return Err(CliError::Input(format!(
+            "{}: elastic: the job has no cable_net",
+            a.job.display()
+        )));
+    };
+    let input = |e: crate::engine::JobError| CliError::Input(format!("{}: {e}", a.job.display()));
+    let truss = geometry_truss(&job).map_err(input)?;
+    let mut angles = Vec::with_capacity(a.phi_deg.len());
+    for (i, &d) in a.phi_deg.iter().enumerate() {
+        if !(d.is_finite() && d > 0.0 && d <= 90.0) {
+            return Err(CliError::Input(format!(
+                "--phi-deg[{i}]: must be an angle in (0, 90] deg, got {d}"
+            )));
+        }
+        angles.push(d.to_radians());
+    }
+    let reporter = Reporter::new(a.quiet);
+    let (_, net, _) = build_net(spec, &truss).map_err(input)?;
+    let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())
+        .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
+    let mut x: Vec<f64> = net
+        .free_positions
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    // Continuation from the design downward through the angles in decreasing order.
+    let mut order: Vec<usize> = (0..angles.len()).collect();
+    order.sort_by(|&i, &j| angles[j].total_cmp(&angles[i]));
+    let mut states: Vec<Option<StateOut>> = (0..angles.len()).map(|_| None).collect();
+    let mut from = std::f64::consts::FRAC_PI_2;
+    let lowest = angles.iter().copied().fold(from, f64::min);
+    let span = (std::f64::consts::FRAC_PI_2 - lowest).max(1e-12);
+    for &i in &order {
+        let target = angles[i];
+        let state = if target >= from {
+            solver
+                .solve(target, &mut x)
+                .map_err(|e| CliError::Failure(format!("cable net: {e}")))?
+        } else {
+            let options = CurveOptions {
+                phi_start: target,
+                phi_end: from,
+                energy_tolerance: spec.energy_tolerance,
+                ..CurveOptions::default()
+            };
+            let mut progress = |p: &crate::model::net::CurvePoint, _: f64| {
+                reporter.report(Progress {
+                    phase: Phase::NetCurve,
+                    fraction: (std::f64::consts::FRAC_PI_2 - p.state.phi) / span,
+                });
+                true
+            };
+            let curve = deployment_curve(&mut solver, &mut x, &options, &[], &mut progress)
+                .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
+            curve.points[0].state
+        };
+        from = target;
+        let t = solver.tensions(&x, target);
+        states[i] = Some(StateOut {
+            phi: target,
+            phi_deg: target.to_degrees(),
+            elastic_energy: state.energy,
+            elastic_energy_derivative: state.derivative,
+            max_residual: state.max_residual,
+            slack_elements: state.slack,
+            tensions: net.element_ids.iter().copied().zip(t).collect(),
+            positions: net
+                .free_ids
+                .iter()
+                .enumerate()
+                .map(|(k, &id)| (id, [x[3 * k], x[3 * k + 1], x[3 * k + 2]]))
+                .collect(),
+        });
+    }
+    reporter.finish();
+    #[derive(Serialize)]
+    struct Out {
+        states: Vec<StateOut>,
+    }
+    let out = Out {
+        states: states.into_iter().flatten().collect(),
+    };
+    emit(None, &to_json(&out)?)
+}
