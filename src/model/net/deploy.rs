@@ -158,6 +158,16 @@ impl DeploymentCurve {
     }
 }
 
+/// A fully slack state carries only rounding-level tensions: its energy and slope are
+/// zero (so the Hermite curve is exactly zero where the net is slack).
+fn zero_if_slack(mut s: Equilibrium, elements: usize) -> Equilibrium {
+    if s.slack == elements {
+        s.energy = 0.0;
+        s.derivative = 0.0;
+    }
+    s
+}
+
 /// Which state changes a step may not jump over without refinement.
 fn regime(slack: usize, elements: usize) -> u8 {
     if slack == elements {
@@ -236,7 +246,7 @@ pub fn deployment_curve(
             }
         }
         let state = match solver.solve(phi_new, &mut x_trial) {
-            Ok(s) => s,
+            Ok(s) => zero_if_slack(s, m),
             Err(e) => {
                 curve.rejected_steps += 1;
                 h *= 0.25;
@@ -287,7 +297,9 @@ pub fn deployment_curve(
                 if end.slack == m || end.energy <= 1e-12 * e_ref {
                     x.copy_from_slice(&x_alt);
                     phi = options.phi_start;
-                    let point = CurvePoint { state: end };
+                    let point = CurvePoint {
+                        state: zero_if_slack(end, m),
+                    };
                     descending.push(point);
                     tension_rows.push(keep(solver, x, phi));
                     if !on_point(&point, 1.0) {

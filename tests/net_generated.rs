@@ -1,0 +1,358 @@
+//! Generated nets: the paper's element counts, form finding, the 90 deg solve, the
+//! envelope slope against central differences, the residual at every solved angle, and
+//! runs of the paper examples (energy balance, summary, tension histories, cancellation).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use meshdeploy::engine::{self, EngineError, RunContext, parse_job};
+use meshdeploy::model::net::{
+    CurveOptions, EquilibriumSolver, GenerateSpec, NetFile, NetTruss, RestLengths, SolverOptions,
+    deployment_curve, generate, generate_form_found,
+};
+use meshdeploy::model::truss::{Truss, TrussParams};
+
+fn paper_truss(bays: usize) -> Truss {
+    let mut p = TrussParams::paper_18_bay();
+    p.bays = bays;
+    // The paper keeps the 4.8 m aperture for its 12-bay model.
+    p.longeron_length = 4.8 * (std::f64::consts::PI / bays as f64).sin();
+    Truss::new(p).unwrap()
+}
+
+fn counts(file: &NetFile) -> [usize; 3] {
+    ["front", "rear", "tie"].map(|g| file.elements.iter().filter(|e| e.group == g).count())
+}
+
+fn geom(t: &Truss) -> NetTruss {
+    NetTruss {
+        bays: t.bays(),
+        batten_length: t.r1(),
+        longeron_length: t.r2(),
+    }
+}
+
+#[test]
+fn generator_reproduces_the_paper_counts_and_the_family() {
+    let t18 = paper_truss(18);
+    let f = generate(&geom(&t18), &GenerateSpec::paper(18)).unwrap();
+    assert_eq!(counts(&f), [72, 72, 19]);
+    assert_eq!(f.elements.len(), 163);
+    assert_eq!(f.nodes.len(), 2 * 18 + 2 * 19);
+    let t12 = paper_truss(12);
+    let f = generate(&geom(&t12), &GenerateSpec::paper(12)).unwrap();
+    assert_eq!(counts(&f), [30, 30, 7]);
+    // The family: bays = 6 (R+1), 3(R+1)(3R+4) - 6(R+1) lattice edges per net, one tie per
+    // free node 3R(R+1)+1.
+    for r in [3usize, 4] {
+        let t = paper_truss(6 * (r + 1));
+        let mut spec = GenerateSpec::paper(6 * (r + 1));
+        spec.rings = r;
+        let f = generate(&geom(&t), &spec).unwrap();
+        let edges = 3 * (r + 1) * (3 * r + 4) - 6 * (r + 1);
+        assert_eq!(counts(&f), [edges, edges, 3 * r * (r + 1) + 1]);
+    }
+    // Too few rings for the batten ends: a clear error on `rings`.
+    let mut spec = GenerateSpec::paper(18);
+    spec.rings = 1;
+    let e = generate(&geom(&t18), &spec).unwrap_err();
+    assert_eq!(e.path, "rings");
+    // Nets that would touch.
+    let mut spec = GenerateSpec::paper(18);
+    spec.rear_depth = Some(0.7);
+    assert_eq!(generate(&geom(&t18), &spec).unwrap_err().path, "rear_depth");
+    let mut spec = GenerateSpec::paper(18);
+    spec.focal_length = 0.5;
+    assert_eq!(
+        generate(&geom(&t18), &spec).unwrap_err().path,
+        "focal_length"
+    );
+}
+
+#[test]
+fn form_finding_puts_the_front_on_the_paraboloid_and_the_90_deg_solve_returns_it() {
+    for bays in [12, 18] {
+        let t = paper_truss(bays);
+        let (file, report) = generate_form_found(&t, &GenerateSpec::paper(bays)).unwrap();
+        assert!(report.front_rms.unwrap() <= 1e-9, "{report:?}");
+        assert!(report.design_residual <= 1e-10, "{report:?}");
+        assert!(report.solve_residual <= 1e-8, "{report:?}");
+        assert!(report.solve_max_displacement <= 1e-9, "{report:?}");
+        for g in &report.groups {
+            assert!(
+                g.min_tension > 0.0 && g.ratio >= 1.0 && g.ratio < 1.5,
+                "{g:?}"
+            );
+        }
+        // Independent check: a solve at 90 deg from a perturbed guess returns the design.
+        let net = file.compile(bays, RestLengths::Required).unwrap();
+        let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
+        let design: Vec<f64> = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let mut x: Vec<f64> = design
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.01 * ((i as f64 * 0.7).sin()))
+            .collect();
+        let eq = solver.solve(std::f64::consts::FRAC_PI_2, &mut x).unwrap();
+        let worst = x
+            .iter()
+            .zip(&design)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-9, "{bays}: moved {worst} m");
+        assert_eq!(eq.slack, 0);
+        // The design energy is that of the form-found tensions, sum t^2/(2k).
+        let tens = solver.tensions(&x, std::f64::consts::FRAC_PI_2);
+        let e: f64 = tens.iter().map(|t| t * t / (2.0 * 15_000.0)).sum();
+        assert!((eq.energy - e).abs() <= 1e-12 * e);
+    }
+}
+
+#[test]
+fn envelope_slope_matches_central_differences_of_the_energy() {
+    for bays in [12, 18] {
+        let t = paper_truss(bays);
+        let (file, _) = generate_form_found(&t, &GenerateSpec::paper(bays)).unwrap();
+        let net = file.compile(bays, RestLengths::Required).unwrap();
+        let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
+        let mut x: Vec<f64> = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let h = 1e-5;
+        let mut checked = 0;
+        for deg in [89.9, 89.0, 87.0, 85.0, 83.0, 81.0] {
+            let phi = f64::to_radians(deg);
+            let eq = solver.solve(phi, &mut x).unwrap();
+            if eq.energy <= 0.0 {
+                continue;
+            }
+            let mut xp = x.clone();
+            let ep = solver.solve(phi + h, &mut xp).unwrap().energy;
+            let mut xm = x.clone();
+            let em = solver.solve(phi - h, &mut xm).unwrap().energy;
+            let fd = (ep - em) / (2.0 * h);
+            let scale = eq.derivative.abs().max(eq.energy);
+            assert!(
+                (fd - eq.derivative).abs() <= 1e-5 * scale,
+                "{bays} bays, {deg} deg: envelope {} vs central difference {fd}",
+                eq.derivative
+            );
+            checked += 1;
+        }
+        assert!(checked >= 4);
+    }
+}
+
+#[test]
+fn every_solved_angle_is_in_equilibrium() {
+    for bays in [12, 18] {
+        let t = paper_truss(bays);
+        let (file, _) = generate_form_found(&t, &GenerateSpec::paper(bays)).unwrap();
+        let net = file.compile(bays, RestLengths::Required).unwrap();
+        let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
+        let mut x: Vec<f64> = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let all: Vec<usize> = (0..net.elements.len()).collect();
+        let curve = deployment_curve(
+            &mut solver,
+            &mut x,
+            &CurveOptions::default(),
+            &all,
+            &mut |_, _| true,
+        )
+        .unwrap();
+        let (peak, _, _) = curve.peak_tension().unwrap();
+        for p in &curve.points {
+            assert!(p.state.max_residual <= 1e-8, "{bays}: {:?}", p.state);
+            assert!(
+                p.state.max_residual <= 1e-10 * peak,
+                "{bays}: {:?}",
+                p.state
+            );
+        }
+        // Angles increase, the curve ends at the start and design angles, the tension
+        // histories have one value per angle and their maximum is the reported peak.
+        let phis: Vec<f64> = curve.points.iter().map(|p| p.state.phi).collect();
+        assert!(phis.windows(2).all(|w| w[1] > w[0]));
+        assert!((phis[0] - 1f64.to_radians()).abs() < 1e-12);
+        assert!((phis[phis.len() - 1] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        let hist_max = curve
+            .tensions
+            .iter()
+            .flat_map(|h| h.iter().copied())
+            .fold(0.0, f64::max);
+        assert!((hist_max - peak).abs() <= 1e-9 * peak);
+        assert!(curve.tensions.iter().all(|h| h.len() == phis.len()));
+        // Slack at the start, taut at the design; onset below the fully taut angle.
+        assert_eq!(curve.points[0].state.energy, 0.0);
+        let onset = curve.onset_angle().unwrap();
+        let taut = curve.fully_taut_angle().unwrap();
+        assert!(onset < taut && taut < std::f64::consts::FRAC_PI_2);
+    }
+}
+
+fn example(name: &str) -> engine::JobSpec {
+    let path = format!("{}/examples/{name}", env!("CARGO_MANIFEST_DIR"));
+    let mut job = parse_job(&std::fs::read_to_string(path).unwrap()).unwrap();
+    job.samples = 401;
+    job
+}
+
+#[test]
+fn paper_examples_run_with_energy_balance_and_net_outputs() {
+    for name in ["paper-12-bay-net.json", "paper-18-bay-net.json"] {
+        let job = example(name);
+        let out = engine::run(&job, &RunContext::silent()).unwrap();
+        let s = &out.summary;
+        assert!(s.energy_balance_relative.abs() <= 1e-6, "{name}: {s:?}");
+        let net = s.cable_net.as_ref().unwrap();
+        let onset = net.onset_angle.unwrap();
+        let taut = net.fully_taut_angle.unwrap();
+        assert!(onset < taut, "{name}");
+        assert!(net.max_residual <= 1e-8, "{name}: {}", net.max_residual);
+        let peak = net.peak_tension.as_ref().unwrap();
+        assert!(peak.value > 0.0);
+        // The series' elastic energy is zero before the onset and matches the design
+        // energy of form finding at the end.
+        let phi = out.series.f64("phi").unwrap();
+        let e = out.series.f64("elastic_energy").unwrap();
+        for (p, e) in phi.iter().zip(e) {
+            if *p < onset - 1e-3 {
+                assert!(e.abs() <= 1e-12, "{name}: E_c = {e} at {p}");
+            }
+        }
+        assert!(e[e.len() - 1] > 0.0);
+        // Tension histories: the time given for each angle is when the motion reaches it.
+        let hist = out.net_tensions.as_ref().unwrap();
+        let motion = job.build_motion().unwrap();
+        for (p, t) in hist.phi.iter().zip(&hist.t) {
+            let t = t.unwrap();
+            assert!((motion.eval(t).phi - p).abs() <= 1e-9, "{name}: {p} at {t}");
+        }
+        assert!(!hist.elements.is_empty());
+    }
+}
+
+#[test]
+fn the_net_curve_reports_progress_and_stops_when_cancelled() {
+    let job = example("paper-12-bay-net.json");
+    let cancel = AtomicBool::new(false);
+    let seen = std::sync::Mutex::new(Vec::new());
+    let progress = |p: engine::Progress| {
+        seen.lock().unwrap().push(p);
+        if p.phase == engine::Phase::NetCurve && p.fraction > 0.1 {
+            cancel.store(true, Ordering::Relaxed);
+        }
+    };
+    let ctx = RunContext {
+        progress: &progress,
+        cancel: &cancel,
+    };
+    assert_eq!(engine::run(&job, &ctx).unwrap_err(), EngineError::Cancelled);
+    let seen = seen.lock().unwrap();
+    assert!(seen.iter().all(|p| p.phase == engine::Phase::NetCurve));
+    assert!(seen.windows(2).all(|w| w[1].fraction >= w[0].fraction));
+}
+
+#[test]
+fn bad_nets_in_jobs_name_the_field() {
+    let job = std::fs::read_to_string(format!(
+        "{}/examples/paper-12-bay-net.json",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&job).unwrap();
+    let t = Truss::new(parse_job(&job).unwrap().truss).unwrap();
+    let (file, _) = generate_form_found(&t, &GenerateSpec::paper(12)).unwrap();
+    let net = serde_json::to_value(&file).unwrap();
+    let cases: Vec<(Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+        (
+            Box::new(|n| n["elements"][4]["rest_length"] = (-1.0).into()),
+            "elastic.cable_net.net.elements[4].rest_length",
+        ),
+        (
+            Box::new(|n| n["elements"][2]["stiffness"] = 0.0.into()),
+            "elastic.cable_net.net.elements[2].stiffness",
+        ),
+        (
+            Box::new(|n| n["elements"][3]["nodes"][1] = 9999.into()),
+            "elastic.cable_net.net.elements[3].nodes[1]",
+        ),
+        (
+            Box::new(|n| {
+                let a = n["elements"][5]["nodes"][0].clone();
+                n["elements"][5]["nodes"][1] = a;
+            }),
+            "elastic.cable_net.net.elements[5].nodes",
+        ),
+        (
+            Box::new(|n| n["elements"][6]["id"] = n["elements"][0]["id"].clone()),
+            "elastic.cable_net.net.elements[6].id",
+        ),
+        (
+            Box::new(|n| n["nodes"][3]["attach"]["batten"] = 13.into()),
+            "elastic.cable_net.net.nodes[3].attach.batten",
+        ),
+        (
+            Box::new(|n| n["nodes"][1]["id"] = n["nodes"][0]["id"].clone()),
+            "elastic.cable_net.net.nodes[1].id",
+        ),
+        (
+            Box::new(|n| {
+                n["nodes"]
+                    .as_array_mut()
+                    .unwrap()
+                    .push(serde_json::json!({"id": 5000, "position": [0.0, 1.0, 0.0]}))
+            }),
+            "elastic.cable_net.net.nodes[38]",
+        ),
+        (
+            Box::new(|n| n["truss"]["bays"] = 14.into()),
+            "elastic.cable_net.net.truss",
+        ),
+    ];
+    for (edit, path) in cases {
+        let mut n = net.clone();
+        edit(&mut n);
+        v["elastic"] = serde_json::json!({"cable_net": {"net": n}});
+        let e = parse_job(&v.to_string()).unwrap_err();
+        assert_eq!(e.path, path, "{e}");
+    }
+    // Non-finite numbers cannot be written in JSON; they are caught on the model types.
+    let mut bad = file.clone();
+    bad.nodes[30].position = Some([f64::NAN, 0.0, 0.0]);
+    let e = bad.compile(12, RestLengths::Required).unwrap_err();
+    assert_eq!(e.path, "nodes[30].position[0]");
+    // More than one source, an unknown tension id, a generate that cannot serve the bays.
+    v["elastic"] = serde_json::json!({"cable_net": {"net": net, "generate": {"rings": 1, "focal_length": 1.5}}});
+    assert_eq!(
+        parse_job(&v.to_string()).unwrap_err().path,
+        "elastic.cable_net"
+    );
+    v["elastic"] = serde_json::json!({"cable_net": {"net": net, "tensions": {"ids": [1, 99999]}}});
+    assert_eq!(
+        parse_job(&v.to_string()).unwrap_err().path,
+        "elastic.cable_net.tensions.ids[1]"
+    );
+    v["elastic"] =
+        serde_json::json!({"cable_net": {"generate": {"rings": 0, "focal_length": 1.5}}});
+    assert_eq!(
+        parse_job(&v.to_string()).unwrap_err().path,
+        "elastic.cable_net.generate.rings"
+    );
+    // An unresolved file reference passes validation but the engine refuses it.
+    v["elastic"] = serde_json::json!({"cable_net": {"file": "net.json"}});
+    let job = parse_job(&v.to_string()).unwrap();
+    match engine::run(&job, &RunContext::silent()).unwrap_err() {
+        EngineError::Invalid(e) => assert_eq!(e.path, "elastic.cable_net.file"),
+        other => panic!("{other}"),
+    }
+}
