@@ -273,7 +273,8 @@ fn bad_nets_in_jobs_name_the_field() {
     let t = Truss::new(parse_job(&job).unwrap().truss).unwrap();
     let (file, _) = generate_form_found(&t, &GenerateSpec::paper(12)).unwrap();
     let net = serde_json::to_value(&file).unwrap();
-    let cases: Vec<(Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(Edit, &str)> = vec![
         (
             Box::new(|n| n["elements"][4]["rest_length"] = (-1.0).into()),
             "elastic.cable_net.net.elements[4].rest_length",
