@@ -63,7 +63,7 @@ pub struct SolverOptions {
 impl Default for SolverOptions {
     fn default() -> Self {
         Self {
-            residual_tolerance: 5e-11,
+            residual_tolerance: 1e-9,
             tension_scale: 1.0,
             max_iterations: 100,
         }
@@ -134,6 +134,8 @@ pub struct EquilibriumSolver {
     stack: MemBuffer,
     have_factor: bool,
     factorisations: usize,
+    /// Whether each element was taut at the last assembly.
+    last_taut: Vec<bool>,
     k_max: f64,
     l_mean: f64,
     options: SolverOptions,
@@ -145,7 +147,7 @@ pub const SLACK_FRACTION: f64 = 1e-10;
 
 /// Relative width of the band about an element's kink (`|L - l| <= KINK l`) in which the
 /// Newton matrix takes half its axial stiffness.
-const KINK: f64 = 1e-6;
+const KINK: f64 = 1e-9;
 
 /// Upper-triangle index pairs `(r, c)`, `r <= c`, of a 3x3 diagonal block.
 const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)];
@@ -272,6 +274,7 @@ impl EquilibriumSolver {
             stack,
             have_factor: false,
             factorisations: 0,
+            last_taut: vec![true; net.elements.len()],
             k_max,
             l_mean,
             options,
@@ -429,7 +432,7 @@ impl EquilibriumSolver {
     }
 
     /// Assembles `H + mu I` at `x` (upper triangle).
-    fn assemble(&mut self, x: &[f64], bpos: &[Vector3<f64>], mu: f64, band: f64) {
+    fn assemble(&mut self, x: &[f64], bpos: &[Vector3<f64>], mu: f64) {
         self.values.fill(0.0);
         for e in 0..self.elements.len() {
             let el = self.elements[e];
@@ -437,13 +440,17 @@ impl EquilibriumSolver {
                 continue;
             }
             let (d, len, t) = self.chord(x, bpos, &el);
-            // Within KINK of the kink at L = l (either side) the axial stiffness is taken
-            // as k/2, the middle of the generalised Hessian there: the gradient stays exact
-            // (so does the solution) and Newton does not flip between the two sides.
+            // An element that crossed its kink at L = l since the last assembly (or sits
+            // within KINK of it) gets the axial stiffness k/2, the middle of the generalised
+            // Hessian there: the gradient stays exact (so does the solution) and Newton does
+            // not flip it back and forth between slack and taut.
             let stretch = len - el.rest_length;
-            let k = if stretch.abs() <= band * el.rest_length {
+            let taut = t > 0.0;
+            let flipped = self.last_taut[e] != taut;
+            self.last_taut[e] = taut;
+            let k = if flipped || stretch.abs() <= KINK * el.rest_length {
                 0.5 * el.stiffness
-            } else if t > 0.0 {
+            } else if taut {
                 el.stiffness
             } else {
                 continue;
@@ -582,11 +589,12 @@ impl EquilibriumSolver {
         s
     }
 
-    /// Line search along `p` from `x` (energy `ev`, gradient `g`, slope `g.p < 0`). `E` is
-    /// convex, so `s(a) = g(x + a p) . p` is non-decreasing: `a = 1` is taken when
-    /// `s(1) <= 0`, else the root of `s` in `(0, 1)` is bracketed and narrowed by a
-    /// safeguarded secant (Illinois) until `|s(a)| <= 0.1 |s(0)|` (strong Wolfe curvature
-    /// condition). On success `x_trial`, `g_trial` hold the new point.
+    /// Line search along `p` from `x` (energy `energy`, slope `g.p < 0`). The full step is
+    /// taken when it satisfies Armijo's condition (or, within the energy's rounding, does
+    /// not overshoot). Otherwise, `E` being convex, `s(a) = g(x + a p) . p` is
+    /// non-decreasing and its root in `(0, 1)` is bracketed and narrowed by a safeguarded
+    /// secant (Illinois) until `|s(a)| <= |s(0)|/2` with Armijo's condition (strong Wolfe
+    /// conditions). On success `x_trial`, `g_trial` hold the new point.
     #[expect(
         clippy::too_many_arguments,
         reason = "buffers of the Newton loop, kept allocated"
@@ -600,7 +608,7 @@ impl EquilibriumSolver {
         x_trial: &mut [f64],
         g_trial: &mut [f64],
         energy: f64,
-    ) -> Option<Eval> {
+    ) -> Option<(Eval, f64)> {
         let at = |alpha: f64, x_trial: &mut [f64], g_trial: &mut [f64]| {
             for i in 0..x.len() {
                 x_trial[i] = x[i] + alpha * p[i];
@@ -613,8 +621,13 @@ impl EquilibriumSolver {
         if !(ev1.energy.is_finite() && s1.is_finite()) {
             return None;
         }
-        if s1 <= 0.1 * slope.abs() {
-            return (ev1.energy <= energy + 1e-12 * energy.abs() || s1 <= 0.0).then_some(ev1);
+        // The full step when it satisfies Armijo's condition, or when the energy change is
+        // below its rounding and the slope has not changed sign badly.
+        let noise = 1e-13 * energy.abs().max(ev1.energy.abs());
+        if ev1.energy <= energy + 1e-4 * slope
+            || ((ev1.energy - energy).abs() <= noise && s1.abs() <= slope.abs())
+        {
+            return Some((ev1, 1.0));
         }
         let (mut a_lo, mut s_lo) = (0.0, slope);
         let (mut a_hi, mut s_hi) = (1.0, s1);
@@ -627,8 +640,8 @@ impl EquilibriumSolver {
             }
             a = a.clamp(a_lo + 1e-3 * w, a_hi - 1e-3 * w);
             let (ev, sa) = at(a, x_trial, g_trial);
-            if sa.abs() <= 0.1 * slope.abs() {
-                return Some(ev);
+            if sa.abs() <= 0.5 * slope.abs() && ev.energy <= energy + 1e-4 * a * slope {
+                return Some((ev, a));
             }
             if sa < 0.0 {
                 a_lo = a;
@@ -666,7 +679,6 @@ impl EquilibriumSolver {
         let mut res = Self::residual(&g);
         let mut iterations = 0;
         let mut reuse = self.have_factor;
-        let mut band = KINK;
         loop {
             if !(ev.energy.is_finite() && res.is_finite()) {
                 return Err(SolveError::NonFinite { phi });
@@ -684,14 +696,16 @@ impl EquilibriumSolver {
                 });
             }
             iterations += 1;
-            if reuse && self.have_factor {
+            // Modified-Newton steps only early: a solve that needs many iterations is at
+            // kinks, where fresh factorisations do better.
+            if reuse && self.have_factor && iterations <= 10 {
                 for (pi, gi) in p.iter_mut().zip(&g) {
                     *pi = -gi;
                 }
                 self.solve_in_place(&mut p);
                 let slope: f64 = p.iter().zip(&g).map(|(a, b)| a * b).sum();
                 if slope < 0.0
-                    && let Some(trial) =
+                    && let Some((trial, _)) =
                         self.line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, ev.energy)
                 {
                     let res_trial = Self::residual(&g_trial);
@@ -708,7 +722,7 @@ impl EquilibriumSolver {
             let mut mu = 1e-10 * self.k_max + (res / self.l_mean).min(1e-3 * self.k_max);
             let mut accepted = false;
             for _ in 0..8 {
-                self.assemble(x, &bpos, mu, band);
+                self.assemble(x, &bpos, mu);
                 if self.factor().is_err() {
                     mu *= 100.0;
                     continue;
@@ -722,20 +736,13 @@ impl EquilibriumSolver {
                     mu *= 100.0;
                     continue;
                 }
-                if let Some(trial) =
+                if let Some((trial, _)) =
                     self.line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, ev.energy)
                 {
                     x.copy_from_slice(&x_trial);
                     std::mem::swap(&mut g, &mut g_trial);
                     ev = trial;
-                    let res_new = Self::residual(&g);
-                    // Stalling at kinks: widen the band of half-stiffness elements.
-                    band = if res_new > 0.5 * res {
-                        (band * 10.0).min(1e-2)
-                    } else {
-                        KINK
-                    };
-                    res = res_new;
+                    res = Self::residual(&g);
                     accepted = true;
                     break;
                 }

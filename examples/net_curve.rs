@@ -1,0 +1,80 @@
+//! Full deployment curve of a generated net of the paper's family (`bays = 6 (R+1)`, 4.8 m
+//! aperture, F = 1.5 m), printing its size, time and solver figures; for peak-memory
+//! measurements (`/usr/bin/time -v cargo run --release --example net_curve -- 68`).
+
+use std::time::Instant;
+
+use meshdeploy::model::net::{
+    CurveOptions, EquilibriumSolver, GenerateSpec, RestLengths, SolverOptions, deployment_curve,
+    generate_form_found,
+};
+use meshdeploy::model::truss::{Truss, TrussParams};
+
+fn main() {
+    let rings: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(2);
+    let bays = 6 * (rings + 1);
+    let mut p = TrussParams::paper_18_bay();
+    p.bays = bays;
+    p.longeron_length = 4.8 * (std::f64::consts::PI / bays as f64).sin();
+    let truss = match Truss::new(p) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    };
+    let mut spec = GenerateSpec::paper(bays);
+    spec.rings = rings;
+    let t0 = Instant::now();
+    let (file, report) = match generate_form_found(&truss, &spec) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(1);
+        }
+    };
+    let t_ff = t0.elapsed();
+    let run = || -> Result<(), String> {
+        let net = file
+            .compile(bays, RestLengths::Required)
+            .map_err(|e| e.to_string())?;
+        let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())
+            .map_err(|e| e.to_string())?;
+        let mut x: Vec<f64> = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let t1 = Instant::now();
+        let curve = deployment_curve(
+            &mut solver,
+            &mut x,
+            &CurveOptions::default(),
+            &[],
+            &mut |_, _| true,
+        )
+        .map_err(|e| e.to_string())?;
+        let (nnz, lnnz) = solver.sparsity();
+        println!(
+            "rings {rings} bays {bays} elements {} free nodes {} | form finding {:.3} s, front RMS {:.2e} m | curve {:.3} s, {} angles, {} factorisations ({:.2}/angle), {} Newton iterations, {} rejected | nnz(H) {nnz}, nnz(L) {lnnz}",
+            net.elements.len(),
+            net.free_count(),
+            t_ff.as_secs_f64(),
+            report.front_rms.unwrap_or(f64::NAN),
+            t1.elapsed().as_secs_f64(),
+            curve.points.len(),
+            curve.factorisations,
+            curve.factorisations_per_angle(),
+            curve.newton_iterations,
+            curve.rejected_steps,
+        );
+        Ok(())
+    };
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
