@@ -59,7 +59,7 @@ fn main() {
         .map_err(|e| e.to_string())?;
         let (nnz, lnnz) = solver.sparsity();
         println!(
-            "rings {rings} bays {bays} elements {} free nodes {} | form finding {:.3} s, front RMS {:.2e} m | curve {:.3} s, {} angles, {} factorisations ({:.2}/angle), {} Newton iterations, {} rejected | nnz(H) {nnz}, nnz(L) {lnnz}",
+            "rings {rings} bays {bays} elements {} free nodes {} | form finding {:.3} s, front RMS {:.2e} m | curve {:.3} s, {} angles, {} factorisations ({:.2}/angle), {} Newton iterations, {} rejected, {} inexact, max residual {:.2e} N | nnz(H) {nnz}, nnz(L) {lnnz}",
             net.elements.len(),
             net.free_count(),
             t_ff.as_secs_f64(),
@@ -70,6 +70,12 @@ fn main() {
             curve.factorisations_per_angle(),
             curve.newton_iterations,
             curve.rejected_steps,
+            curve.inexact_angles,
+            curve
+                .points
+                .iter()
+                .map(|p| p.state.max_residual)
+                .fold(0.0, f64::max),
         );
         Ok(())
     };

@@ -96,6 +96,9 @@ pub struct NetSummary {
     pub factorisations: usize,
     pub factorisations_per_angle: f64,
     pub rejected_steps: usize,
+    /// Angles whose solve stalled short of the solver tolerance (residual within 1e-7 of
+    /// the tension scale) and were kept; 0 for the paper's nets.
+    pub inexact_angles: usize,
     /// Largest free-node force residual over the solved angles [N].
     pub max_residual: f64,
     /// The form-finding report of a generated net.
@@ -379,6 +382,7 @@ pub fn net_curve(
         factorisations: curve.factorisations,
         factorisations_per_angle: curve.factorisations_per_angle(),
         rejected_steps: curve.rejected_steps,
+        inexact_angles: curve.inexact_angles,
         max_residual: curve
             .points
             .iter()

@@ -43,6 +43,11 @@ pub struct CurveOptions {
     pub energy_tolerance: f64,
     /// Resolution of the onset and fully-taut angles [rad]. Default 0.05 deg.
     pub event_resolution: f64,
+    /// A solve that stops short of the solver's tolerance (stalled at kinks of nearly
+    /// slack elements) is kept when its residual is at most this times the tension scale;
+    /// such angles are counted in [`DeploymentCurve::inexact_angles`]. Default 1e-7;
+    /// 0 keeps only converged solves.
+    pub inexact_tolerance: f64,
 }
 
 impl Default for CurveOptions {
@@ -56,6 +61,7 @@ impl Default for CurveOptions {
             min_step: 1e-7,
             energy_tolerance: 1e-5,
             event_resolution: 0.05 * deg,
+            inexact_tolerance: 1e-7,
         }
     }
 }
@@ -92,6 +98,8 @@ pub struct DeploymentCurve {
     pub newton_iterations: usize,
     /// Steps rejected by the step control.
     pub rejected_steps: usize,
+    /// Angles kept although their solve stalled short of the tolerance.
+    pub inexact_angles: usize,
     /// Number of elements of the net.
     elements: usize,
 }
@@ -153,6 +161,7 @@ impl DeploymentCurve {
             factorisations: 0,
             newton_iterations: 0,
             rejected_steps: 0,
+            inexact_angles: 0,
             elements,
         }
     }
@@ -247,6 +256,16 @@ pub fn deployment_curve(
         }
         let state = match solver.solve(phi_new, &mut x_trial) {
             Ok(s) => zero_if_slack(s, m),
+            // A solve stalled at kinks close to the solution: kept, and counted, when its
+            // residual is within `inexact_tolerance` of the tension scale.
+            Err(SolveError::NoConvergence {
+                iterations,
+                residual,
+                ..
+            }) if residual <= options.inexact_tolerance * solver.options().tension_scale => {
+                curve.inexact_angles += 1;
+                zero_if_slack(solver.state(&x_trial, phi_new, iterations), m)
+            }
             Err(e) => {
                 curve.rejected_steps += 1;
                 h *= 0.25;

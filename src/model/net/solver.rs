@@ -63,7 +63,7 @@ pub struct SolverOptions {
 impl Default for SolverOptions {
     fn default() -> Self {
         Self {
-            residual_tolerance: 1e-9,
+            residual_tolerance: 5e-11,
             tension_scale: 1.0,
             max_iterations: 100,
         }
@@ -543,6 +543,24 @@ impl EquilibriumSolver {
         }
         self.solve_in_place(&mut rhs);
         rhs.iter().all(|v| v.is_finite()).then_some(rhs)
+    }
+
+    /// The state at `(x, phi)` as it is (no solve): energy, envelope slope, residual,
+    /// tensions. For an `x` that is not an equilibrium the slope is not exact.
+    pub fn state(&self, x: &[f64], phi: f64, iterations: usize) -> Equilibrium {
+        let bpos = self.boundary_positions(phi);
+        let mut g = vec![0.0; 3 * self.nf];
+        let ev = self.evaluate(x, &bpos, Some(&mut g));
+        Equilibrium {
+            phi,
+            energy: ev.energy,
+            derivative: self.envelope_derivative(x, phi),
+            max_residual: Self::residual(&g),
+            max_tension: ev.max_tension,
+            max_tension_element: ev.max_tension_element,
+            slack: ev.slack,
+            iterations,
+        }
     }
 
     /// `E_c` at `(x, phi)` without solving [J].
