@@ -1,0 +1,229 @@
+//! The net commands end to end through the binary: `net generate`, `net formfind`,
+//! `equilibrium`, and `run` with a net given by file; bad input exits with status 2 and a
+//! message naming the field.
+
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_meshdeploy"))
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("meshdeploy-net-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn generate_formfind_equilibrium_and_run_from_a_file() {
+    // 12 bays, 1 ring: the paper's 67 elements.
+    let net_path = tmp("net12.json");
+    let out = bin()
+        .args([
+            "net",
+            "generate",
+            "--bays",
+            "12",
+            "--batten-length",
+            "1.6",
+            "--longeron-length",
+            "1.242331",
+            "--rings",
+            "1",
+            "--focal-length",
+            "1.5",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&net_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.stderr.is_empty(), "--quiet prints nothing");
+    let net: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&net_path).unwrap()).unwrap();
+    let elements = net["elements"].as_array().unwrap();
+    assert_eq!(elements.len(), 67);
+    assert!(
+        elements
+            .iter()
+            .all(|e| e["rest_length"].as_f64().unwrap() > 0.0)
+    );
+
+    // Form finding the generated file again gives the same rest lengths.
+    let ff_path = tmp("net12-ff.json");
+    let out = bin()
+        .args(["net", "formfind"])
+        .arg(&net_path)
+        .args(["--focal-length", "1.5", "--out"])
+        .arg(&ff_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(report["front_rms"].as_f64().unwrap() <= 1e-9);
+    assert!(report["solve_max_displacement"].as_f64().unwrap() <= 1e-9);
+    let ff: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&ff_path).unwrap()).unwrap();
+    for (a, b) in elements.iter().zip(ff["elements"].as_array().unwrap()) {
+        let (la, lb) = (
+            a["rest_length"].as_f64().unwrap(),
+            b["rest_length"].as_f64().unwrap(),
+        );
+        assert!((la - lb).abs() <= 1e-12, "{la} vs {lb}");
+    }
+
+    // A job that takes the net by file, next to it.
+    let example = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/paper-12-bay-net.json"
+    ))
+    .unwrap();
+    let mut job: serde_json::Value = serde_json::from_str(&example).unwrap();
+    job["elastic"] =
+        serde_json::json!({"cable_net": {"file": "net12.json", "tensions": {"ids": [1, 61]}}});
+    job["samples"] = 201.into();
+    let job_path = tmp("job12.json");
+    std::fs::write(&job_path, job.to_string()).unwrap();
+
+    let out = bin()
+        .arg("equilibrium")
+        .arg(&job_path)
+        .args(["--phi-deg", "90,85,82", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let eq: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let states = eq["states"].as_array().unwrap();
+    assert_eq!(states.len(), 3);
+    for (s, deg) in states.iter().zip([90.0, 85.0, 82.0]) {
+        assert!((s["phi_deg"].as_f64().unwrap() - deg).abs() < 1e-12);
+        assert!(s["max_residual"].as_f64().unwrap() <= 1e-8);
+        let tensions = s["tensions"].as_object().unwrap();
+        assert_eq!(tensions.len(), 67);
+        assert_eq!(s["positions"].as_object().unwrap().len(), 14);
+        // The energy is that of the tensions, sum t^2 / (2k).
+        let e: f64 = tensions
+            .values()
+            .map(|t| t.as_f64().unwrap().powi(2) / (2.0 * 15_000.0))
+            .sum();
+        let ec = s["elastic_energy"].as_f64().unwrap();
+        assert!((e - ec).abs() <= 1e-9 * ec.max(1e-12), "{e} vs {ec}");
+        let slack = tensions
+            .values()
+            .filter(|t| t.as_f64().unwrap() == 0.0)
+            .count();
+        assert_eq!(slack, s["slack_elements"].as_u64().unwrap() as usize);
+    }
+    // At 90 deg the tensions are the form-found ones: none slack.
+    assert_eq!(states[0]["slack_elements"], 0);
+
+    // Without --quiet and with stderr not a terminal: plain progress lines.
+    let out = bin()
+        .arg("equilibrium")
+        .arg(&job_path)
+        .args(["--phi-deg", "80"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("progress:") && l.contains("net curve")),
+        "{err}"
+    );
+
+    let out = bin()
+        .arg("run")
+        .arg(&job_path)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let net = &run["summary"]["cable_net"];
+    assert_eq!(net["elements"], 67);
+    assert!(net["onset_angle"].as_f64().unwrap() < net["fully_taut_angle"].as_f64().unwrap());
+    let hist = run["net_tensions"]["elements"].as_object().unwrap();
+    assert_eq!(hist.keys().collect::<Vec<_>>(), ["1", "61"]);
+    assert!(
+        run["summary"]["energy_balance_relative"]
+            .as_f64()
+            .unwrap()
+            .abs()
+            <= 1e-6
+    );
+}
+
+#[test]
+fn bad_input_exits_2_naming_the_field() {
+    let out = bin()
+        .args([
+            "net",
+            "generate",
+            "--bays",
+            "18",
+            "--batten-length",
+            "1.6",
+            "--longeron-length",
+            "0.8335",
+            "--rings",
+            "1",
+            "--focal-length",
+            "1.5",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--rings"), "{err}");
+
+    let mut job: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/paper-12-bay-net.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    job["elastic"] = serde_json::json!({"cable_net": {"file": "missing-net.json"}});
+    let job_path = tmp("job-missing.json");
+    std::fs::write(&job_path, job.to_string()).unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&job_path)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("elastic.cable_net.file"), "{err}");
+
+    let out = bin()
+        .args(["equilibrium"])
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/paper-12-bay-net.json"
+        ))
+        .args(["--phi-deg", "95", "--quiet"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--phi-deg"));
+}
