@@ -19,6 +19,20 @@ fn paper_truss(bays: usize) -> Truss {
     Truss::new(p).unwrap()
 }
 
+/// The paper net of `bays` bays, its solver and the design state.
+fn paper_solver(bays: usize) -> (meshdeploy::model::net::Net, EquilibriumSolver, Vec<f64>) {
+    let t = paper_truss(bays);
+    let (file, _) = generate_form_found(&t, &GenerateSpec::paper(bays)).unwrap();
+    let net = file.compile(bays, RestLengths::Required).unwrap();
+    let solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
+    let x: Vec<f64> = net
+        .free_positions
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    (net, solver, x)
+}
+
 fn counts(file: &NetFile) -> [usize; 3] {
     ["front", "rear", "tie"].map(|g| file.elements.iter().filter(|e| e.group == g).count())
 }
@@ -114,15 +128,7 @@ fn form_finding_puts_the_front_on_the_paraboloid_and_the_90_deg_solve_returns_it
 #[test]
 fn envelope_slope_matches_central_differences_of_the_energy() {
     for bays in [12, 18] {
-        let t = paper_truss(bays);
-        let (file, _) = generate_form_found(&t, &GenerateSpec::paper(bays)).unwrap();
-        let net = file.compile(bays, RestLengths::Required).unwrap();
-        let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
-        let mut x: Vec<f64> = net
-            .free_positions
-            .iter()
-            .flat_map(|p| [p.x, p.y, p.z])
-            .collect();
+        let (net, mut solver, mut x) = paper_solver(bays);
         let h = 1e-5;
         let mut checked = 0;
         for deg in [89.9, 89.0, 87.0, 85.0, 83.0, 81.0] {
@@ -151,15 +157,7 @@ fn envelope_slope_matches_central_differences_of_the_energy() {
 #[test]
 fn every_solved_angle_is_in_equilibrium() {
     for bays in [12, 18] {
-        let t = paper_truss(bays);
-        let (file, _) = generate_form_found(&t, &GenerateSpec::paper(bays)).unwrap();
-        let net = file.compile(bays, RestLengths::Required).unwrap();
-        let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
-        let mut x: Vec<f64> = net
-            .free_positions
-            .iter()
-            .flat_map(|p| [p.x, p.y, p.z])
-            .collect();
+        let (net, mut solver, mut x) = paper_solver(bays);
         let all: Vec<usize> = (0..net.elements.len()).collect();
         let curve = deployment_curve(
             &mut solver,

@@ -25,7 +25,7 @@ use crate::model::net::{
     CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, Paraboloid, RestLengths,
     SolverOptions, deployment_curve, form_find, generate_form_found,
 };
-use crate::model::truss::{Masses, Truss, TrussParams};
+use crate::model::truss::Truss;
 
 #[derive(Debug, Subcommand)]
 pub enum NetCommand {
@@ -106,20 +106,8 @@ pub struct EquilibriumArgs {
 }
 
 fn truss_of(geom: &NetTruss) -> Result<Truss, CliError> {
-    Truss::new(TrussParams {
-        bays: geom.bays,
-        batten_length: geom.batten_length,
-        longeron_length: geom.longeron_length,
-        masses: Masses {
-            batten: 0.0,
-            longeron: 0.0,
-            diagonal: 0.0,
-            hinge_3d: 0.0,
-            hinge_5d: 0.0,
-            sleeve: 0.0,
-        },
-    })
-    .map_err(|e| CliError::Input(format!("truss: {e}")))
+    geom.truss()
+        .map_err(|e| CliError::Input(format!("--{}: {}", e.path.replace('_', "-"), e.message)))
 }
 
 fn to_json<T: Serialize>(v: &T) -> Result<Vec<u8>, CliError> {

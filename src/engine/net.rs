@@ -22,7 +22,7 @@ use crate::model::net::{
     CurveError, CurveOptions, EquilibriumSolver, FormFindReport, GenerateSpec, Net, NetFile,
     RestLengths, SolverOptions, deployment_curve, generate_form_found,
 };
-use crate::model::truss::{Masses, Truss, TrussParams};
+use crate::model::truss::Truss;
 
 /// The `cable_net` elastic model of a job: exactly one of `net`, `file`, `generate`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -267,19 +267,12 @@ pub fn resolve_file(spec: &mut CableNetSpec, base_dir: &Path) -> Result<(), JobE
 /// A truss of the job's geometry without masses (the net needs only the geometry).
 pub fn geometry_truss(job: &JobSpec) -> Result<Truss, JobError> {
     let p = &job.truss;
-    Truss::new(TrussParams {
+    crate::model::net::NetTruss {
         bays: p.bays,
         batten_length: p.batten_length,
         longeron_length: p.longeron_length,
-        masses: Masses {
-            batten: 0.0,
-            longeron: 0.0,
-            diagonal: 0.0,
-            hinge_3d: 0.0,
-            hinge_5d: 0.0,
-            sleeve: 0.0,
-        },
-    })
+    }
+    .truss()
     .map_err(|e| jerr("truss", e))
 }
 

@@ -17,7 +17,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::model::ModelError;
-use crate::model::truss::{End, NodeRef};
+use crate::model::truss::{End, Masses, NodeRef, Truss, TrussParams};
 
 /// A cable net as stored in a file or inlined in a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,6 +44,25 @@ pub struct NetTruss {
     pub batten_length: f64,
     /// Longeron length R2 [m], > 0.
     pub longeron_length: f64,
+}
+
+impl NetTruss {
+    /// The truss of this geometry, without masses (the net needs only the geometry).
+    pub fn truss(&self) -> Result<Truss, ModelError> {
+        Truss::new(TrussParams {
+            bays: self.bays,
+            batten_length: self.batten_length,
+            longeron_length: self.longeron_length,
+            masses: Masses {
+                batten: 0.0,
+                longeron: 0.0,
+                diagonal: 0.0,
+                hinge_3d: 0.0,
+                hinge_5d: 0.0,
+                sleeve: 0.0,
+            },
+        })
+    }
 }
 
 /// One node of the net.

@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use super::file::{Attach, NetElement, NetFile, NetNode, NetTruss};
 use crate::model::ModelError;
-use crate::model::truss::{End, Masses, Truss, TrussParams};
+use crate::model::truss::{End, Truss};
 
 /// Parameters of the generator (a job's `generate` object; the truss comes from the job).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -160,20 +160,7 @@ fn hex_distance(h: (i64, i64)) -> i64 {
 /// target tensions, no rest lengths (form finding computes them). Error paths are relative
 /// to the generate object (`rings`, `focal_length`, ...).
 pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelError> {
-    let truss = Truss::new(TrussParams {
-        bays: geom.bays,
-        batten_length: geom.batten_length,
-        longeron_length: geom.longeron_length,
-        masses: Masses {
-            batten: 0.0,
-            longeron: 0.0,
-            diagonal: 0.0,
-            hinge_3d: 0.0,
-            hinge_5d: 0.0,
-            sleeve: 0.0,
-        },
-    })
-    .map_err(|e| e.under("truss"))?;
+    let truss = geom.truss().map_err(|e| e.under("truss"))?;
     let n = geom.bays;
     let r = spec.rings;
     if r == 0 {
