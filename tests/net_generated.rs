@@ -128,7 +128,7 @@ fn form_finding_puts_the_front_on_the_paraboloid_and_the_90_deg_solve_returns_it
 #[test]
 fn envelope_slope_matches_central_differences_of_the_energy() {
     for bays in [12, 18] {
-        let (net, mut solver, mut x) = paper_solver(bays);
+        let (_, mut solver, mut x) = paper_solver(bays);
         let h = 1e-5;
         let mut checked = 0;
         for deg in [89.9, 89.0, 87.0, 85.0, 83.0, 81.0] {
