@@ -658,7 +658,9 @@ impl EquilibriumSolver {
             }
             a = a.clamp(a_lo + 1e-3 * w, a_hi - 1e-3 * w);
             let (ev, sa) = at(a, x_trial, g_trial);
-            if sa.abs() <= 0.5 * slope.abs() && ev.energy <= energy + 1e-4 * a * slope {
+            if sa.abs() <= 0.5 * slope.abs()
+                && (ev.energy <= energy + 1e-4 * a * slope || (ev.energy - energy).abs() <= noise)
+            {
                 return Some((ev, a));
             }
             if sa < 0.0 {
