@@ -4,8 +4,10 @@
 //! the solver figures of one run (angles, factorisations per angle).
 //!
 //! `cargo bench --bench net_curve` runs R = 2, 6 and 12 (163, 967 and 3433 elements);
-//! `NET_BENCH_LARGE=1` adds R = 21 (about 1e4 elements) and R = 68 (about 1e5), each with
-//! the smallest sample size criterion allows.
+//! `NET_BENCH_LARGE=1` adds R = 21 (9967 elements) and R = 68 (99265), each with the
+//! smallest sample size criterion allows. On the 2-core machine one R = 21 curve takes
+//! about 140 s and R = 68 far longer: the partly slack states need many Newton iterations
+//! per angle on large nets (see the solver notes), so the large cases are opt-in.
 
 use std::time::Duration;
 
@@ -67,10 +69,10 @@ fn bench(c: &mut Criterion) {
         );
         if r >= 12 {
             group.sample_size(10);
-            group.measurement_time(Duration::from_secs(if r >= 21 { 60 } else { 20 }));
+            group.measurement_time(Duration::from_secs(if r >= 21 { 600 } else { 75 }));
         } else {
             group.sample_size(20);
-            group.measurement_time(Duration::from_secs(5));
+            group.measurement_time(Duration::from_secs(if r >= 6 { 25 } else { 5 }));
         }
         group.bench_function(format!("{}_elements", net.elements.len()), |b| {
             b.iter(|| curve(&truss, &net))
