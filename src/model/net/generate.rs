@@ -13,7 +13,7 @@
 //! Geometry (the truss frame at `phi = 90 deg`: tops at `y = R1`, bottoms at `y = 0`, on a
 //! circle of radius `rho_rim = R2 / (2 sin(pi/n))` about the ring centre `c`, the mean of the
 //! `B_j`): in plan, node `i` of lattice ring `k` is the blend `(1 - w) p_hex + w p_circle`,
-//! `w = (k/(R+1))^3`, of its place in the regular triangular lattice of edge
+//! `w = (k/(R+1))^p`, `p = 3 + R/10`, of its place in the regular triangular lattice of edge
 //! `rho_rim/(R+1)` and of the point at radius `rho_rim k/(R+1)` and angle
 //! `alpha_1 + s 2 pi i/(6k)` (`alpha_1` the angle of batten 1 about `c`, `s` the sense in
 //! which the batten index grows): near-regular inside (near-uniform tensions), circular at
@@ -261,9 +261,12 @@ pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelEr
     let batten_of = |i: usize| -> usize { (i * n + rim / 2) / rim % n + 1 };
 
     // Plan position of lattice node (ring, index): the regular triangular lattice (edge
-    // rho_rim/(R+1)) blended into the circular rings, weight (ring/(R+1))^3, so the inside
+    // rho_rim/(R+1)) blended into the circular rings, weight (ring/(R+1))^p, so the inside
     // is near-regular (near-uniform tension) and ring R+1 falls on the battens.
     let edge = rho_rim / (r + 1) as f64;
+    // The blend exponent grows with the ring count so that the transition from hexagon to
+    // circle stays within the outer rings (large nets form-find to all-positive tensions).
+    let blend = 3.0 + r as f64 / 10.0;
     let corner0 = hex_ring(1)[0];
     let cart = |h: (i64, i64)| (h.0 as f64 + 0.5 * h.1 as f64, h.1 as f64 * 0.75f64.sqrt());
     let (c0x, c0y) = cart(corner0);
@@ -284,7 +287,7 @@ pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelEr
         let a_h = alpha1 + s * walk * (hy.atan2(hx) - theta0);
         let rho_c = edge * ring as f64;
         let a_c = alpha1 + s * tau * idx as f64 / (6 * ring) as f64;
-        let w = (ring as f64 / (r + 1) as f64).powi(3);
+        let w = (ring as f64 / (r + 1) as f64).powf(blend);
         let (xh, zh) = (rho_h * a_h.cos(), rho_h * a_h.sin());
         let (xc, zc) = (rho_c * a_c.cos(), rho_c * a_c.sin());
         (
