@@ -37,11 +37,14 @@ use super::file::{Attach, NetElement, NetFile, NetNode, NetTruss};
 use crate::model::ModelError;
 use crate::model::truss::{End, Truss};
 
+/// Largest ring count the generator accepts (about 1.3e6 elements).
+pub const MAX_RINGS: usize = 250;
+
 /// Parameters of the generator (a job's `generate` object; the truss comes from the job).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GenerateSpec {
-    /// Rings of free nodes R inside the truss, >= 1. The paper's family has
+    /// Rings of free nodes R inside the truss, `1..=250`. The paper's family has
     /// `bays = 6 (R+1)`; more rings than that give finer nets; `6 (R+1) < bays` is rejected.
     pub rings: usize,
     /// Focal length F of the front paraboloid [m], > 0, with `D_f = rho_rim^2/(4F) < R1`.
@@ -166,10 +169,13 @@ pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelEr
     if r == 0 {
         return Err(ModelError::new("rings", "must be at least 1"));
     }
-    if r > 2000 {
+    if r > MAX_RINGS {
         return Err(ModelError::new(
             "rings",
-            format!("must be at most 2000 (about 8e7 elements), got {r}"),
+            format!(
+                "must be at most {MAX_RINGS} (about {:.1e} elements), got {r}",
+                (21 * MAX_RINGS * MAX_RINGS) as f64
+            ),
         ));
     }
     if 6 * (r + 1) < n {
