@@ -150,8 +150,14 @@ fn generate(a: &GenerateArgs) -> Result<(), CliError> {
         rear_tension: a.rear_tension,
         rear_depth: a.rear_depth,
     };
-    let (file, report) = generate_form_found(&truss, &spec)
-        .map_err(|e| CliError::Input(format!("--{}: {}", e.path.replace('_', "-"), e.message)))?;
+    let (file, report) = generate_form_found(&truss, &spec).map_err(|e| {
+        if e.path.contains(['[', '.']) || e.path.is_empty() {
+            // Not a flag: a place in the generated net (form finding).
+            CliError::Input(format!("generated net: {e}"))
+        } else {
+            CliError::Input(format!("--{}: {}", e.path.replace('_', "-"), e.message))
+        }
+    })?;
     if !a.quiet {
         let text = serde_json::to_string(&report)
             .map_err(|e| CliError::Failure(format!("serialising: {e}")))?;
