@@ -20,102 +20,90 @@ fn range(values: &[&[f64]]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// One curve of a panel: legend label, values over the run's times, colour.
+struct Curve {
+    label: &'static str,
+    values: Vec<f64>,
+    color: RGBColor,
+}
+
+/// One panel: caption, y-axis label, curves.
+struct Panel {
+    caption: &'static str,
+    y_desc: &'static str,
+    curves: Vec<Curve>,
+}
+
+/// The panels of a run: force, energies and, with the actual motion, the angle.
+fn panels(out: &RunOutput) -> Result<(Vec<f64>, Vec<Panel>), String> {
+    let s = &out.series;
+    let col = |n: &str| {
+        s.f64(n)
+            .map(<[f64]>::to_vec)
+            .ok_or_else(|| format!("series {n} missing"))
+    };
+    let curve = |label, values, color| Curve {
+        label,
+        values,
+        color,
+    };
+    let t = col("t")?;
+    let min_tension = out.summary.feasibility.min_tension;
+    let mut force = vec![
+        curve("predesigned", col("driving_force")?, BLUE),
+        curve("min tension", vec![min_tension; t.len()], RED),
+    ];
+    if let Ok(actual) = col("actual_driving_force") {
+        force.push(curve("actual (cable slack: 0)", actual, GREEN));
+    }
+    let mut out_panels = vec![
+        Panel {
+            caption: "Driving cable force",
+            y_desc: "force [N]",
+            curves: force,
+        },
+        Panel {
+            caption: "Energies",
+            y_desc: "energy [J]",
+            curves: vec![
+                curve("kinetic", col("kinetic_energy")?, RED),
+                curve("elastic", col("elastic_energy")?, BLUE),
+                curve("gravity", col("gravity_energy")?, GREEN),
+                curve("dissipated", col("dissipated_energy")?, MAGENTA),
+                curve("drive work", col("drive_work")?, BLACK),
+            ],
+        },
+    ];
+    if let Ok(actual) = col("actual_phi") {
+        let deg = |v: Vec<f64>| v.into_iter().map(f64::to_degrees).collect();
+        out_panels.push(Panel {
+            caption: "Deployment angle",
+            y_desc: "phi [deg]",
+            curves: vec![
+                curve("predesigned", deg(col("phi")?), BLUE),
+                curve("actual", deg(actual), GREEN),
+            ],
+        });
+    }
+    Ok((t, out_panels))
+}
+
 /// Draws the plot and returns the SVG text.
 pub fn svg(out: &RunOutput) -> Result<String, String> {
-    let s = &out.series;
-    let col = |n: &str| s.f64(n).ok_or_else(|| format!("series {n} missing"));
-    let t = col("t")?;
-    let force = col("driving_force")?;
-    let energies = [
-        ("kinetic", col("kinetic_energy")?, RED),
-        ("elastic", col("elastic_energy")?, BLUE),
-        ("gravity", col("gravity_energy")?, GREEN),
-        ("dissipated", col("dissipated_energy")?, MAGENTA),
-        ("drive work", col("drive_work")?, BLACK),
-    ];
-    let actual = s.f64("actual_phi");
-    let panels = if actual.is_some() { 3 } else { 2 };
+    let (t, panels) = panels(out)?;
     let mut text = String::new();
     {
-        let root = SVGBackend::with_string(&mut text, (1000, 360 * panels)).into_drawing_area();
+        let height = 360 * u32::try_from(panels.len()).unwrap_or(3);
+        let root = SVGBackend::with_string(&mut text, (1000, height)).into_drawing_area();
         let e = |e: DrawingAreaErrorKind<_>| e.to_string();
         root.fill(&WHITE).map_err(e)?;
-        let areas = root.split_evenly((panels as usize, 1));
+        let areas = root.split_evenly((panels.len(), 1));
         let (t0, t1) = (t[0], t[t.len() - 1]);
-
-        let (lo, hi) = range(&[force, &[out.summary.feasibility.min_tension]]);
-        let mut ch = ChartBuilder::on(&areas[0])
-            .caption("Driving cable force", ("sans-serif", 20))
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(70)
-            .build_cartesian_2d(t0..t1, lo..hi)
-            .map_err(e)?;
-        ch.configure_mesh()
-            .x_desc("t [s]")
-            .y_desc("force [N]")
-            .draw()
-            .map_err(e)?;
-        ch.draw_series(LineSeries::new(
-            t.iter().copied().zip(force.iter().copied()),
-            &BLUE,
-        ))
-        .map_err(e)?
-        .label("predesigned");
-        let m = out.summary.feasibility.min_tension;
-        ch.draw_series(LineSeries::new([(t0, m), (t1, m)], RED.stroke_width(1)))
-            .map_err(e)?
-            .label("min tension");
-        if let Some(af) = s.f64("actual_driving_force") {
-            ch.draw_series(LineSeries::new(
-                t.iter().copied().zip(af.iter().copied()),
-                &GREEN,
-            ))
-            .map_err(e)?
-            .label("actual");
-        }
-        ch.configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e)?;
-
-        let all: Vec<&[f64]> = energies.iter().map(|(_, v, _)| *v).collect();
-        let (lo, hi) = range(&all);
-        let mut ch = ChartBuilder::on(&areas[1])
-            .caption("Energies", ("sans-serif", 20))
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(70)
-            .build_cartesian_2d(t0..t1, lo..hi)
-            .map_err(e)?;
-        ch.configure_mesh()
-            .x_desc("t [s]")
-            .y_desc("energy [J]")
-            .draw()
-            .map_err(e)?;
-        for (name, v, color) in energies {
-            ch.draw_series(LineSeries::new(
-                t.iter().copied().zip(v.iter().copied()),
-                &color,
-            ))
-            .map_err(e)?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
-        }
-        ch.configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e)?;
-
-        if let Some(ap) = actual {
-            let phi = col("phi")?;
-            let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<_>>();
-            let (pd, ad) = (deg(phi), deg(ap));
-            let (lo, hi) = range(&[&pd, &ad]);
-            let mut ch = ChartBuilder::on(&areas[2])
-                .caption("Deployment angle", ("sans-serif", 20))
+        for (panel, area) in panels.iter().zip(&areas) {
+            let all: Vec<&[f64]> = panel.curves.iter().map(|c| c.values.as_slice()).collect();
+            let (lo, hi) = range(&all);
+            let mut ch = ChartBuilder::on(area)
+                .caption(panel.caption, ("sans-serif", 20))
                 .margin(10)
                 .x_label_area_size(35)
                 .y_label_area_size(70)
@@ -123,17 +111,19 @@ pub fn svg(out: &RunOutput) -> Result<String, String> {
                 .map_err(e)?;
             ch.configure_mesh()
                 .x_desc("t [s]")
-                .y_desc("phi [deg]")
+                .y_desc(panel.y_desc)
                 .draw()
                 .map_err(e)?;
-            ch.draw_series(LineSeries::new(t.iter().copied().zip(pd), &BLUE))
+            for c in &panel.curves {
+                let color = c.color;
+                ch.draw_series(LineSeries::new(
+                    t.iter().copied().zip(c.values.iter().copied()),
+                    &color,
+                ))
                 .map_err(e)?
-                .label("predesigned")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE));
-            ch.draw_series(LineSeries::new(t.iter().copied().zip(ad), &GREEN))
-                .map_err(e)?
-                .label("actual")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GREEN));
+                .label(c.label)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+            }
             ch.configure_series_labels()
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
