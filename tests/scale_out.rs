@@ -81,6 +81,24 @@ struct Options<'a> {
     hold: Option<&'a Path>,
 }
 
+impl<'a> Options<'a> {
+    /// `workers` worker threads, a lease of `lease_s` seconds, no hold.
+    fn new(workers: usize, lease_s: f64) -> Self {
+        Options {
+            workers,
+            lease_s,
+            hold: None,
+        }
+    }
+    /// Claimed jobs wait, marked running, until `hold` exists (the server's test hook).
+    fn held(self, hold: &'a Path) -> Self {
+        Options {
+            hold: Some(hold),
+            ..self
+        }
+    }
+}
+
 fn serve(db: &Db, dir: &Path, name: &str, o: &Options) -> Instance {
     let log = dir.join(format!("{name}.log"));
     let mut cmd = Command::new(EXE);
@@ -189,11 +207,7 @@ async fn series(c: &reqwest::Client, i: &Instance, id: &str) -> Value {
 async fn three_instances_compute_every_distinct_job_exactly_once() {
     let Some(db) = Db::new().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let o = Options {
-        workers: 1,
-        lease_s: 10.0,
-        hold: None,
-    };
+    let o = Options::new(1, 10.0);
     let instances: Vec<Instance> = ["a", "b", "c"]
         .iter()
         .map(|n| serve(&db, dir.path(), n, &o))
@@ -273,16 +287,7 @@ async fn a_killed_instances_job_finishes_on_another_after_its_lease() {
     let hold = dir.path().join("go");
     let c = reqwest::Client::new();
     // A claims the job and holds it "running" (test hook) until it is killed.
-    let mut a = serve(
-        &db,
-        dir.path(),
-        "a",
-        &Options {
-            workers: 1,
-            lease_s: 1.0,
-            hold: Some(&hold),
-        },
-    );
+    let mut a = serve(&db, dir.path(), "a", &Options::new(1, 1.0).held(&hold));
     let text = paper_job(3001);
     let id = submit(&c, &a, &text).await["id"]
         .as_str()
@@ -290,11 +295,7 @@ async fn a_killed_instances_job_finishes_on_another_after_its_lease() {
         .to_string();
     let running = wait_status(&c, &a, &id, "running").await;
     assert_eq!(running["attempts"], 1);
-    let o = Options {
-        workers: 1,
-        lease_s: 1.0,
-        hold: None,
-    };
+    let o = Options::new(1, 1.0);
     let b = serve(&db, dir.path(), "b", &o);
     let cc = serve(&db, dir.path(), "c", &o);
     // Still A's while A renews its lease.
@@ -320,16 +321,7 @@ async fn a_stalled_worker_cannot_overwrite_the_new_owners_result() {
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("go");
     let c = reqwest::Client::new();
-    let a = serve(
-        &db,
-        dir.path(),
-        "a",
-        &Options {
-            workers: 1,
-            lease_s: 1.0,
-            hold: Some(&hold),
-        },
-    );
+    let a = serve(&db, dir.path(), "a", &Options::new(1, 1.0).held(&hold));
     let text = paper_job(4001);
     let id = submit(&c, &a, &text).await["id"]
         .as_str()
@@ -340,16 +332,7 @@ async fn a_stalled_worker_cannot_overwrite_the_new_owners_result() {
     let pid = a.child.id() as i32;
     // SAFETY: plain signal to our own child process.
     assert_eq!(unsafe { libc::kill(pid, libc::SIGSTOP) }, 0);
-    let b = serve(
-        &db,
-        dir.path(),
-        "b",
-        &Options {
-            workers: 1,
-            lease_s: 1.0,
-            hold: None,
-        },
-    );
+    let b = serve(&db, dir.path(), "b", &Options::new(1, 1.0));
     let taken = wait_status(&c, &b, &id, "succeeded").await;
     assert_eq!(taken["attempts"], 2);
     let result_b = series(&c, &b, &id).await;
@@ -386,26 +369,8 @@ async fn a_client_of_one_instance_streams_a_job_computed_on_another() {
     let dir = tempfile::tempdir().unwrap();
     let c = reqwest::Client::new();
     // A computes nothing (no workers); B computes.
-    let a = serve(
-        &db,
-        dir.path(),
-        "a",
-        &Options {
-            workers: 0,
-            lease_s: 10.0,
-            hold: None,
-        },
-    );
-    let b = serve(
-        &db,
-        dir.path(),
-        "b",
-        &Options {
-            workers: 1,
-            lease_s: 10.0,
-            hold: None,
-        },
-    );
+    let a = serve(&db, dir.path(), "a", &Options::new(0, 10.0));
+    let b = serve(&db, dir.path(), "b", &Options::new(1, 10.0));
     let text = paper_job(5001);
     let id = submit(&c, &a, &text).await["id"]
         .as_str()
@@ -526,11 +491,7 @@ async fn a_job_that_kills_its_worker_every_time_fails_instead_of_looping() {
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("never");
     let c = reqwest::Client::new();
-    let held = Options {
-        workers: 1,
-        lease_s: 1.0,
-        hold: Some(&hold),
-    };
+    let held = Options::new(1, 1.0).held(&hold);
     let mut id = String::new();
     // Three instances in turn take the job and die with it (SIGKILL while it runs).
     for attempt in 1..=3 {
@@ -557,16 +518,7 @@ async fn a_job_that_kills_its_worker_every_time_fails_instead_of_looping() {
         a.child.wait().unwrap();
     }
     // The fourth claim gives up with the reason.
-    let b = serve(
-        &db,
-        dir.path(),
-        "b",
-        &Options {
-            workers: 1,
-            lease_s: 1.0,
-            hold: None,
-        },
-    );
+    let b = serve(&db, dir.path(), "b", &Options::new(1, 1.0));
     let failed = wait_status(&c, &b, &id, "failed").await;
     assert_eq!(failed["attempts"], 4);
     let error = failed["error"].as_str().unwrap();
