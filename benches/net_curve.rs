@@ -3,11 +3,9 @@
 //! design state: the paper's 163-element net and larger ones. Each benchmark also prints
 //! the solver figures of one run (angles, factorisations per angle).
 //!
-//! `cargo bench --bench net_curve` runs R = 2, 6 and 12 (163, 967 and 3433 elements);
-//! `NET_BENCH_LARGE=1` adds R = 21 (9967 elements) and R = 68 (99265), each with the
-//! smallest sample size criterion allows. On the 2-core machine one R = 21 curve takes
-//! about 140 s and R = 68 far longer: the partly slack states need many Newton iterations
-//! per angle on large nets (see the solver notes), so the large cases are opt-in.
+//! `cargo bench --bench net_curve` runs R = 2, 6, 12 and 21 (163, 967, 3433 and 9967
+//! elements); `NET_BENCH_LARGE=1` adds R = 68 (99265 elements) with the smallest sample
+//! size criterion allows (one curve takes minutes on the 2-core machine).
 
 use std::time::Duration;
 
@@ -53,9 +51,9 @@ fn curve(truss: &Truss, net: &Net) -> (usize, usize) {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut rings = vec![2usize, 6, 12];
+    let mut rings = vec![2usize, 6, 12, 21];
     if std::env::var_os("NET_BENCH_LARGE").is_some() {
-        rings.extend([21, 68]);
+        rings.push(68);
     }
     let mut group = c.benchmark_group("net_curve");
     for r in rings {
@@ -69,7 +67,7 @@ fn bench(c: &mut Criterion) {
         );
         if r >= 12 {
             group.sample_size(10);
-            group.measurement_time(Duration::from_secs(if r >= 21 { 600 } else { 75 }));
+            group.measurement_time(Duration::from_secs(if r >= 68 { 3000 } else { 75 }));
         } else {
             group.sample_size(20);
             group.measurement_time(Duration::from_secs(if r >= 6 { 25 } else { 5 }));

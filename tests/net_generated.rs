@@ -222,6 +222,8 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
         // energy of form finding at the end.
         let phi = out.series.f64("phi").unwrap();
         let e = out.series.f64("elastic_energy").unwrap();
+        // The Hermite piece that rises from the last slack angle stays non-negative.
+        assert!(e.iter().all(|v| *v >= 0.0), "{name}: negative E_c");
         for (p, e) in phi.iter().zip(e) {
             if *p < onset - 1e-3 {
                 assert!(e.abs() <= 1e-12, "{name}: E_c = {e} at {p}");

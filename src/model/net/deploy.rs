@@ -8,14 +8,22 @@
 //! result, so the table `(phi_k, E_k, E'_k)` defines a C1 cubic Hermite curve
 //! ([`crate::model::elastic::HermiteCurve`]) with no fitted polynomial.
 //!
-//! Step control: the step `h` is accepted when the cubic Hermite interval differs from the
-//! trapezoid rule by at most `energy_tolerance * E_ref` (`E_ref` the largest energy seen,
-//! at least 1e-9 J): `|E_0 - E_1 - h (E'_0 + E'_1)/2| <= tol`, a third-order estimate of the
-//! interpolation error; the next step is scaled by `0.9 (tol/err)^(1/3)` within
-//! `[h/5, 2h]` and `[min_step, max_step]`. A step across which the net changes between
-//! fully slack and partly taut, or between partly slack and fully taut, is halved until it
-//! is at most `event_resolution`, so the onset angle and the fully taut angle are located
-//! to that resolution. Once the net is fully slack (every tension below
+//! Step control: on each interval the cubic Hermite piece has a constant third derivative
+//! `c3 = 6 (E'_0 + E'_1)/h^2 + 12 (E_0 - E_1)/h^3`. The interpolation error of the piece is
+//! `h^4 |E''''| / 384` at its middle, and `E''''` is estimated by the change of `c3` from the
+//! previous accepted interval: `err = h^4 |c3 - c3_prev| / (384 (h + h_prev)/2)`. On the
+//! first interval (no previous one) the estimate is the trapezoid defect `|E_0 - E_1 - h
+//! (E'_0 + E'_1)/2| = h^3 |c3| / 12`, a bound that does not assume smoothness. The step is
+//! accepted when `err <= energy_tolerance * E_ref` (`E_ref` the largest energy seen, at
+//! least 1e-9 J); the next step is scaled by `0.9 (tol/err)^(1/4)` within `[h/5, 2h]` and
+//! `[min_step, max_step]`. A step across which the net changes between partly slack and
+//! fully taut is halved until it is at most `event_resolution`, so the fully taut angle is
+//! located to that resolution. The onset of tension is not bisected: the states just above
+//! it are the solver's hardest (nearly slack, many elements at their kink). Instead, the
+//! piece from the last fully slack angle up to the first taut one must stay non-negative,
+//! `h E'_1 <= 3 E_1`, and a step that breaks this is cut to `2.8 E_1 / E'_1`, just below
+//! the onset that `E ~ c (phi - phi_on)^2` predicts; the onset angle is then bracketed to
+//! within 1.4 times its distance to the first taut angle. Once the net is fully slack (every tension below
 //! [`super::solver::SLACK_FRACTION`] of the design's largest), `E_c = 0` for the rest of the
 //! way down: one solve at the start angle checks that (if the net is taut there after all,
 //! the continuation goes on), and the curve is zero in between.
@@ -41,7 +49,7 @@ pub struct CurveOptions {
     pub min_step: f64,
     /// Relative energy tolerance of the step control [-]. Default 1e-5.
     pub energy_tolerance: f64,
-    /// Resolution of the onset and fully-taut angles [rad]. Default 0.05 deg.
+    /// Resolution of the fully-taut angle [rad]. Default 0.05 deg.
     pub event_resolution: f64,
     /// A solve that stops short of the solver's tolerance (stalled at kinks of nearly
     /// slack elements) is kept when its residual is at most this times the tension scale;
@@ -230,6 +238,8 @@ pub fn deployment_curve(
     let mut x_trial = x.to_vec();
     let mut x_alt = x.to_vec();
     let mut checked_slack = false;
+    // Third derivative and width of the last accepted Hermite piece.
+    let mut last_piece: Option<(f64, f64)> = None;
     while phi > options.phi_start {
         let remaining = phi - options.phi_start;
         if h >= remaining || remaining - h < 0.1 * h {
@@ -277,15 +287,32 @@ pub fn deployment_curve(
         };
         curve.newton_iterations += state.iterations;
         e_ref = e_ref.max(state.energy);
-        let err =
-            (prev.energy - state.energy - h * 0.5 * (prev.derivative + state.derivative)).abs();
+        // The piece runs from phi_new (energy state) to phi (energy prev).
+        let c3 = 6.0 * (prev.derivative + state.derivative) / (h * h)
+            + 12.0 * (state.energy - prev.energy) / (h * h * h);
+        let err = match last_piece {
+            Some((c3_prev, h_prev)) => h.powi(4) * (c3 - c3_prev).abs() / (192.0 * (h + h_prev)),
+            None => h.powi(3) * c3.abs() / 12.0,
+        };
         let tol = options.energy_tolerance * e_ref;
-        let event = regime(prev.slack, m) != regime(state.slack, m);
-        let too_coarse = err > tol || (event && h > options.event_resolution);
+        // Only the fully taut angle is bisected: the states just above the onset of tension
+        // are the solver's hardest (nearly slack, many elements at their kink), and the
+        // energy control already refines the steps where E_c rises from zero.
+        let (r0, r1) = (regime(prev.slack, m), regime(state.slack, m));
+        let event = r0 != r1 && r0.min(r1) > 0;
+        // The piece from a fully slack angle (E = E' = 0) up to a taut one is
+        // `E_1 s^2 (3 - 2 s) + h E'_1 s^2 (s - 1)`, `s` in [0, 1]: non-negative if and only if
+        // `h E'_1 <= 3 E_1`. Near the onset `E ~ c (phi - phi_on)^2`, so the step is cut to
+        // `2.8 E_1 / E'_1`, just below the onset that this quadratic predicts (where the
+        // net should be slack, and the solve is cheap).
+        let onset_too_coarse = r1 == 0 && r0 > 0 && h * prev.derivative > 3.0 * prev.energy;
+        let too_coarse = err > tol || (event && h > options.event_resolution) || onset_too_coarse;
         if too_coarse && h > options.min_step {
             curve.rejected_steps += 1;
-            let shrink = if err > tol {
-                (0.9 * (tol / err).cbrt()).clamp(0.2, 0.5)
+            let shrink = if onset_too_coarse {
+                (2.8 * prev.energy / (prev.derivative * h)).clamp(0.01, 0.9)
+            } else if err > tol {
+                (0.9 * (tol / err).powf(0.25)).clamp(0.2, 0.5)
             } else {
                 0.5
             };
@@ -300,6 +327,7 @@ pub fn deployment_curve(
         }
         x.copy_from_slice(&x_trial);
         phi = phi_new;
+        last_piece = Some((c3, h));
         let point = CurvePoint { state };
         descending.push(point);
         tension_rows.push(keep(solver, x, phi));
@@ -329,7 +357,7 @@ pub fn deployment_curve(
             }
         }
         let grow = if err > 0.0 {
-            (0.9 * (tol / err).cbrt()).clamp(0.2, 2.0)
+            (0.9 * (tol / err).powf(0.25)).clamp(0.2, 2.0)
         } else {
             2.0
         };

@@ -14,15 +14,34 @@
 //! Hessian block of a taut element is `K_e = k_e u u^T + (t_e/L_e)(I - u u^T)`, zero for a
 //! slack one.
 //!
-//! The solver is a Levenberg-regularised Newton method with a line search on the
-//! directional derivative of the (convex) energy: `(H + mu I) p = -g`, `mu = 1e-10 k_max + min(|g|_inf / l_mean, 1e-3 k_max)`, so
-//! the shifted matrix is positive definite even when elements are slack (the singular
-//! directions of `H`) and the shift vanishes as the residual does (quadratic convergence
-//! on taut states). The sparsity pattern of `H` (3x3 blocks for each pair of free nodes
-//! joined by an element) is analysed once with faer's symbolic Cholesky (AMD ordering);
-//! each Newton step refactors numerically into the same buffers. The last factorisation
-//! also gives the tangent `dx/dphi = H^{-1} sum_e K_e dr_b/dphi` used as a predictor by the
-//! continuation in [`super::deploy`].
+//! The solver is a smoothing Newton method (a Levenberg-regularised Newton method with a
+//! line search, on a smoothed energy whose smoothing vanishes with the residual). The
+//! tension-only kink makes the Newton matrix jump between `0` and `k u u^T` as an element
+//! crosses `L = l`, and in the nearly slack states at the end of the net's tension many
+//! elements sit *at* their kink at the solution (taut to rounding, carrying nothing): the
+//! generalised Hessian is then singular and Newton steps overshoot along the soft
+//! directions of the net, to crawl back one element at a time. Each iteration therefore
+//! takes its step on the energy of the smoothed law
+//!
+//! ```text
+//! t_d(s) = k (s + sqrt(s^2 + d^2)) / 2,      s = L - l,
+//! ```
+//!
+//! (Chen-Harker-Kanzow-Smale smoothing of `k max(s, 0)`: convex, C-infinity, `t_d - t` at
+//! most `k d / 2`) with `d = SMOOTHING res / k_max`, `res` the residual of the *exact*
+//! problem, never growing within a solve. Far from the solution the kinks are rounded over
+//! the strains the step can change; near it `d` falls with the residual, so the iteration
+//! is the exact semismooth Newton method in the end. Convergence is always tested on the
+//! exact residual, and every reported quantity (energy, tensions, slope) is exact.
+//!
+//! The linear system is `(H_d + mu I) p = -g_d`, `mu = 1e-10 k_max + min(|g|_inf / l_mean,
+//! 1e-3 k_max)`, so the shifted matrix is positive definite even when elements are slack
+//! and the shift vanishes as the residual does. The sparsity pattern of `H` (3x3 blocks for
+//! each pair of free nodes joined by an element) is analysed once with faer's symbolic
+//! Cholesky (AMD ordering); each Newton step refactors numerically into the same buffers
+//! (in parallel on large nets). The last factorisation also gives the tangent
+//! `dx/dphi = H^{-1} sum_e K_e dr_b/dphi` used as a predictor by the continuation in
+//! [`super::deploy`].
 //!
 //! At an equilibrium the envelope result of the model notes gives the exact slope
 //! `dE_c/dphi = sum_b f_b . dr_b/dphi`, `f_b = dE_c/dr_b` the resultant of the tensions
@@ -31,7 +50,9 @@
 //! ## Reference
 //! `shared/reference/model-notes.md`, "Potential energy"; J. Nocedal, S. Wright, *Numerical
 //! Optimization*, Sect. 3.1 (Wolfe conditions), 3.4 (modified Newton) and 3.5
-//! (line search by bracketing).
+//! (line search by bracketing); X. Chen, L. Qi, D. Sun, "Global and superlinear convergence
+//! of the smoothing Newton method", Math. Comp. 67 (1998) 519-540 (the smoothing and its
+//! parameter tied to the residual).
 
 use faer::Par;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
@@ -134,8 +155,10 @@ pub struct EquilibriumSolver {
     stack: MemBuffer,
     have_factor: bool,
     factorisations: usize,
-    /// Whether each element was taut at the last assembly.
-    last_taut: Vec<bool>,
+    /// Smoothing parameter of the current iteration [m] (0: the exact law).
+    delta: f64,
+    /// Parallelism of the factorisation and solves.
+    par: Par,
     k_max: f64,
     l_mean: f64,
     options: SolverOptions,
@@ -145,9 +168,16 @@ pub struct EquilibriumSolver {
 /// tension scale (rounding-level tensions of a net that has gone slack).
 pub const SLACK_FRACTION: f64 = 1e-10;
 
-/// Relative width of the band about an element's kink (`|L - l| <= KINK l`) in which the
-/// Newton matrix takes half its axial stiffness.
-const KINK: f64 = 1e-9;
+/// The smoothing parameter `d` of an iteration is this times the exact residual over the
+/// largest stiffness [m]: the kinks are rounded over about a tenth of the strain error the
+/// residual stands for.
+const SMOOTHING: f64 = 0.1;
+
+/// Factors with at least this many entries are computed in parallel.
+const PARALLEL_FACTOR_NNZ: usize = 1 << 22;
+
+/// Beyond `|s| > SMOOTH_CUTOFF d` the exact law stands for the smoothed one.
+const SMOOTH_CUTOFF: f64 = 1e3;
 
 /// Upper-triangle index pairs `(r, c)`, `r <= c`, of a 3x3 diagonal block.
 const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)];
@@ -240,9 +270,16 @@ impl EquilibriumSolver {
             Default::default(),
         )
         .map_err(|e| SolveError::Factorisation(format!("{e:?}")))?;
+        // Large factors are factorised on the rayon pool: a supernodal factorisation of a net
+        // of 1e5 elements (about 2e7 factor entries) takes a good part of a second alone.
+        let par = if symbolic.len_val() >= PARALLEL_FACTOR_NNZ {
+            Par::rayon(0)
+        } else {
+            Par::Seq
+        };
         let req = StackReq::any_of(&[
-            symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
-            symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, par),
         ]);
         let stack = MemBuffer::try_new(req)
             .map_err(|e| SolveError::Factorisation(format!("workspace: {e:?}")))?;
@@ -274,7 +311,8 @@ impl EquilibriumSolver {
             stack,
             have_factor: false,
             factorisations: 0,
-            last_taut: vec![true; net.elements.len()],
+            delta: 0.0,
+            par,
             k_max,
             l_mean,
             options,
@@ -346,8 +384,16 @@ impl EquilibriumSolver {
         (d, len, t)
     }
 
-    /// Energy and, if asked, the gradient with respect to the free coordinates.
-    fn evaluate(&self, x: &[f64], bpos: &[Vector3<f64>], grad: Option<&mut [f64]>) -> Eval {
+    /// Energy and, if asked, the gradient with respect to the free coordinates, of the
+    /// exact law (`delta = 0`) or of the smoothed one. The tension statistics are always
+    /// those of the exact law.
+    fn evaluate(
+        &self,
+        x: &[f64],
+        bpos: &[Vector3<f64>],
+        grad: Option<&mut [f64]>,
+        delta: f64,
+    ) -> Eval {
         let mut out = Eval {
             energy: 0.0,
             max_tension: 0.0,
@@ -364,13 +410,21 @@ impl EquilibriumSolver {
             if t <= slack_below {
                 out.slack += 1;
             }
-            if t <= 0.0 {
-                continue;
-            }
-            out.energy += 0.5 * t * t / e.stiffness;
             if t > out.max_tension {
                 out.max_tension = t;
                 out.max_tension_element = k;
+            }
+            let (t, energy) = match smooth_law(len - e.rest_length, e.stiffness, delta) {
+                Some((ts, psi, _)) => (ts, psi),
+                None if delta == 0.0 => (t, 0.5 * t * t / e.stiffness),
+                None => (
+                    t,
+                    0.5 * t * t / e.stiffness + smooth_offset(e.stiffness, delta, t > 0.0),
+                ),
+            };
+            out.energy += energy;
+            if t <= 0.0 {
+                continue;
             }
             if let Some(g) = grad.as_deref_mut() {
                 let f = d * (t / len);
@@ -396,7 +450,7 @@ impl EquilibriumSolver {
             .fold(0.0, f64::max)
     }
 
-    /// Element stiffness block `K_e` (zero when slack).
+    /// Element stiffness block `K_e = k_a u u^T + (t/L)(I - u u^T)`, `k_a = dt/dL`.
     #[inline]
     fn block(d: &Vector3<f64>, len: f64, t: f64, k: f64) -> Matrix3<f64> {
         let u = d / len;
@@ -431,7 +485,8 @@ impl EquilibriumSolver {
         }
     }
 
-    /// Assembles `H + mu I` at `x` (upper triangle).
+    /// Assembles `H_d + mu I` at `x` (upper triangle), `H_d` the Hessian of the energy with
+    /// the law of smoothing `self.delta`.
     fn assemble(&mut self, x: &[f64], bpos: &[Vector3<f64>], mu: f64) {
         self.values.fill(0.0);
         for e in 0..self.elements.len() {
@@ -440,22 +495,15 @@ impl EquilibriumSolver {
                 continue;
             }
             let (d, len, t) = self.chord(x, bpos, &el);
-            // An element that crossed its kink at L = l since the last assembly (or sits
-            // within KINK of it) gets the axial stiffness k/2, the middle of the generalised
-            // Hessian there: the gradient stays exact (so does the solution) and Newton does
-            // not flip it back and forth between slack and taut.
-            let stretch = len - el.rest_length;
-            let taut = t > 0.0;
-            let flipped = self.last_taut[e] != taut;
-            self.last_taut[e] = taut;
-            let k = if flipped || stretch.abs() <= KINK * el.rest_length {
-                0.5 * el.stiffness
-            } else if taut {
-                el.stiffness
-            } else {
-                continue;
+            let (t, axial) = match smooth_law(len - el.rest_length, el.stiffness, self.delta) {
+                Some((ts, _, dt)) => (ts, dt),
+                None if t > 0.0 => (t, el.stiffness),
+                None => continue,
             };
-            let m = Self::block(&d, len, t, k);
+            if axial <= 1e-14 * el.stiffness && t <= 1e-14 * el.stiffness * len {
+                continue;
+            }
+            let m = Self::block(&d, len, t, axial);
             self.scatter(e, &m);
         }
         for &s in &self.diag_slots {
@@ -492,7 +540,7 @@ impl EquilibriumSolver {
             a,
             Side::Upper,
             LltRegularization::default(),
-            Par::Seq,
+            self.par,
             MemStack::new(&mut self.stack),
             Default::default(),
         );
@@ -510,7 +558,7 @@ impl EquilibriumSolver {
         let n = rhs.len();
         let llt = LltRef::new(&self.symbolic, &self.l_values);
         let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, mat, Par::Seq, MemStack::new(&mut self.stack));
+        llt.solve_in_place_with_conj(Conj::No, mat, self.par, MemStack::new(&mut self.stack));
     }
 
     /// Whether a factorisation is available for [`Self::tangent`].
@@ -550,7 +598,7 @@ impl EquilibriumSolver {
     pub fn state(&self, x: &[f64], phi: f64, iterations: usize) -> Equilibrium {
         let bpos = self.boundary_positions(phi);
         let mut g = vec![0.0; 3 * self.nf];
-        let ev = self.evaluate(x, &bpos, Some(&mut g));
+        let ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
         Equilibrium {
             phi,
             energy: ev.energy,
@@ -566,7 +614,7 @@ impl EquilibriumSolver {
     /// `E_c` at `(x, phi)` without solving [J].
     pub fn energy(&self, x: &[f64], phi: f64) -> f64 {
         let bpos = self.boundary_positions(phi);
-        self.evaluate(x, &bpos, None).energy
+        self.evaluate(x, &bpos, None, 0.0).energy
     }
 
     /// Element tensions at `(x, phi)` [N], element order.
@@ -582,7 +630,7 @@ impl EquilibriumSolver {
     pub fn max_residual(&self, x: &[f64], phi: f64) -> f64 {
         let bpos = self.boundary_positions(phi);
         let mut g = vec![0.0; 3 * self.nf];
-        self.evaluate(x, &bpos, Some(&mut g));
+        self.evaluate(x, &bpos, Some(&mut g), 0.0);
         Self::residual(&g)
     }
 
@@ -631,7 +679,7 @@ impl EquilibriumSolver {
             for i in 0..x.len() {
                 x_trial[i] = x[i] + alpha * p[i];
             }
-            let ev = self.evaluate(x_trial, bpos, Some(g_trial));
+            let ev = self.evaluate(x_trial, bpos, Some(g_trial), self.delta);
             let s: f64 = g_trial.iter().zip(p).map(|(a, b)| a * b).sum();
             (ev, s)
         };
@@ -685,49 +733,59 @@ impl EquilibriumSolver {
     /// Solves for the equilibrium at `phi`, starting from and overwriting `x`
     /// (free coordinates, `3 * free_count()` values, node-major).
     ///
-    /// Each iteration first tries the last factorisation (from the previous iteration or
-    /// angle) as a modified-Newton step, kept when it divides the residual by at least 4;
-    /// otherwise `H + mu I` is assembled and factorised afresh at the current point.
+    /// Each iteration sets the smoothing from the exact residual, then first tries the last
+    /// factorisation (from the previous iteration or angle) as a modified-Newton step, kept
+    /// when it divides the exact residual by at least 4; otherwise `H_d + mu I` is assembled
+    /// and factorised afresh at the current point.
     pub fn solve(&mut self, phi: f64, x: &mut [f64]) -> Result<Equilibrium, SolveError> {
         let n = 3 * self.nf;
         let bpos = self.boundary_positions(phi);
+        // Exact gradient (the residual), smoothed gradient (the step), trial buffers.
         let mut g = vec![0.0; n];
+        let mut gs = vec![0.0; n];
         let mut g_trial = vec![0.0; n];
         let mut x_trial = vec![0.0; n];
         let mut p = vec![0.0; n];
-        let mut ev = self.evaluate(x, &bpos, Some(&mut g));
+        let mut ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
         let mut res = Self::residual(&g);
         let mut iterations = 0;
         let mut reuse = self.have_factor;
-        loop {
+        let mut delta = f64::INFINITY;
+        let out = loop {
             if !(ev.energy.is_finite() && res.is_finite()) {
-                return Err(SolveError::NonFinite { phi });
+                break Err(SolveError::NonFinite { phi });
             }
             let tol =
                 self.options.residual_tolerance * ev.max_tension.max(self.options.tension_scale);
             if res <= tol {
-                break;
+                break Ok(());
             }
             if iterations >= self.options.max_iterations {
-                return Err(SolveError::NoConvergence {
+                break Err(SolveError::NoConvergence {
                     phi,
                     iterations,
                     residual: res,
                 });
             }
             iterations += 1;
+            delta = delta.min(SMOOTHING * res / self.k_max);
+            self.delta = delta;
+            let evs = self.evaluate(x, &bpos, Some(&mut gs), delta);
+            let res_s = Self::residual(&gs);
             // Modified-Newton steps only early: a solve that needs many iterations is at
             // kinks, where fresh factorisations do better.
             if reuse && self.have_factor && iterations <= 10 {
-                for (pi, gi) in p.iter_mut().zip(&g) {
+                for (pi, gi) in p.iter_mut().zip(&gs) {
                     *pi = -gi;
                 }
                 self.solve_in_place(&mut p);
-                let slope: f64 = p.iter().zip(&g).map(|(a, b)| a * b).sum();
+                let slope: f64 = p.iter().zip(&gs).map(|(a, b)| a * b).sum();
                 if slope < 0.0
-                    && let Some((trial, _)) =
-                        self.line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, ev.energy)
+                    && self
+                        .line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, evs.energy)
+                        .is_some()
                 {
+                    let trial = self.evaluate(&x_trial, &bpos, Some(&mut g_trial), 0.0);
                     let res_trial = Self::residual(&g_trial);
                     if res_trial <= 0.25 * res {
                         x.copy_from_slice(&x_trial);
@@ -739,7 +797,7 @@ impl EquilibriumSolver {
                 }
             }
             reuse = true;
-            let mut mu = 1e-10 * self.k_max + (res / self.l_mean).min(1e-3 * self.k_max);
+            let mut mu = 1e-10 * self.k_max + (res_s / self.l_mean).min(1e-3 * self.k_max);
             let mut accepted = false;
             for _ in 0..8 {
                 self.assemble(x, &bpos, mu);
@@ -747,21 +805,21 @@ impl EquilibriumSolver {
                     mu *= 100.0;
                     continue;
                 }
-                for (pi, gi) in p.iter_mut().zip(&g) {
+                for (pi, gi) in p.iter_mut().zip(&gs) {
                     *pi = -gi;
                 }
                 self.solve_in_place(&mut p);
-                let slope: f64 = p.iter().zip(&g).map(|(a, b)| a * b).sum();
+                let slope: f64 = p.iter().zip(&gs).map(|(a, b)| a * b).sum();
                 if slope.is_nan() || slope >= 0.0 {
                     mu *= 100.0;
                     continue;
                 }
-                if let Some((trial, _)) =
-                    self.line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, ev.energy)
+                if self
+                    .line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, evs.energy)
+                    .is_some()
                 {
                     x.copy_from_slice(&x_trial);
-                    std::mem::swap(&mut g, &mut g_trial);
-                    ev = trial;
+                    ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
                     res = Self::residual(&g);
                     accepted = true;
                     break;
@@ -769,13 +827,15 @@ impl EquilibriumSolver {
                 mu *= 100.0;
             }
             if !accepted {
-                return Err(SolveError::NoConvergence {
+                break Err(SolveError::NoConvergence {
                     phi,
                     iterations,
                     residual: res,
                 });
             }
-        }
+        };
+        self.delta = 0.0;
+        out?;
         Ok(Equilibrium {
             phi,
             energy: ev.energy,
@@ -787,4 +847,45 @@ impl EquilibriumSolver {
             iterations,
         })
     }
+}
+
+/// The smoothed tension law at stretch `s = L - l` [m] with smoothing `d` [m]: tension [N],
+/// energy [J] and stiffness `dt/ds` [N/m]. The Chen-Harker-Kanzow-Smale smoothing of
+/// `k max(s, 0)`,
+///
+/// ```text
+/// t_d(s) = k (s + r) / 2,   E_d(s) = k/4 (s (s + r) + d^2 ln((s + r) / d)),   r = sqrt(s^2 + d^2),
+/// ```
+///
+/// is convex and smooth, exceeds the exact law by at most `k d / 2`, and gives every slack
+/// element a small tension and stiffness: the soft directions of a partly slack net get a
+/// curvature consistent with the gradient, which the constant Levenberg shift does not
+/// give. `None` for `d = 0` and beyond `|s| > SMOOTH_CUTOFF d`, where the exact law plus
+/// [`smooth_offset`] stands for it (the dropped tail tension is below `k d / (4
+/// SMOOTH_CUTOFF)`, and the energy is continuous at the cutoff to `O(k d^2 / SMOOTH_CUTOFF)`).
+/// The forms for `s < 0` avoid the cancellation of `s + r`.
+#[inline]
+fn smooth_law(s: f64, k: f64, d: f64) -> Option<(f64, f64, f64)> {
+    if d.is_nan() || d <= 0.0 || s.abs() > SMOOTH_CUTOFF * d {
+        return None;
+    }
+    let r = s.hypot(d);
+    let (spr, one_plus) = if s >= 0.0 {
+        (s + r, 1.0 + s / r)
+    } else {
+        let q = d * d / (r - s);
+        (q, q / r)
+    };
+    let t = 0.5 * k * spr;
+    let energy = 0.25 * k * (s * spr + d * d * (spr / d).ln());
+    Some((t, energy, 0.5 * k * one_plus))
+}
+
+/// The smoothed energy beyond the cutoff minus the exact one [J]: `+O` for a taut element,
+/// `-O` for a slack one, `O = k d^2 (1/2 + ln(2 SMOOTH_CUTOFF)) / 4`, the limits of `E_d`
+/// at `s = +-SMOOTH_CUTOFF d`.
+#[inline]
+fn smooth_offset(k: f64, d: f64, taut: bool) -> f64 {
+    let o = 0.25 * k * d * d * (0.5 + (2.0 * SMOOTH_CUTOFF).ln());
+    if taut { o } else { -o }
 }
