@@ -5,7 +5,7 @@
 //!     cargo bench --bench rest_load [-- DURATION_S [RATE [CONNECTIONS]]]
 //!
 //! (or `LOAD_DURATION`, `LOAD_RATE`, `LOAD_CONNECTIONS`; defaults 10 s, 10,000 requests/s,
-//! 100 connections).
+//! 100 connections; `LOAD_SERVER_BIN` runs another build of the server instead).
 //!
 //! - Starts the release binary (`CARGO_BIN_EXE_meshdeploy`, built by `cargo bench`) as
 //!   `serve` on free loopback ports with a temporary SQLite database and `RUST_LOG=warn`,
@@ -14,14 +14,17 @@
 //! - Submits `examples/paper-18-bay.json` and polls `GET /v1/jobs/{id}` until it succeeded.
 //! - Then, for `GET /v1/jobs/{id}` and for `GET /healthz` (the harness's own floor): C
 //!   keep-alive HTTP/1.1 connections (hyper), each sending one request every C/RATE seconds
-//!   on a fixed schedule, the connections' schedules staggered evenly. Open loop: each
+//!   on a fixed schedule (a timerfd per connection: tokio's own timers have a resolution of
+//!   1 ms), the connections' schedules staggered evenly. Open loop: each
 //!   request's latency runs from its *scheduled* send time to the end of its response body,
 //!   so a stalled server (or a late generator) shows up as latency instead of as fewer
 //!   requests (no coordinated omission). Each response must be 200 with a non-empty body.
 //!   The first 2 s are a warm-up, not counted.
 //! - Prints the achieved rate, p50/p90/p99/p99.9/max, errors, how late the generator's
-//!   timer sent requests, the generator's and the server's CPU time, the server's RSS
-//!   before and after, and the load average; then stops the server with SIGTERM.
+//!   requests went out after their scheduled time, the generator's and the server's CPU
+//!   time and that of everything else on the machine (figures taken while something else
+//!   ran are not this service's), the server's RSS before and after, and the load average;
+//!   then stops the server with SIGTERM.
 
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
@@ -134,7 +137,10 @@ struct Server {
 
 fn start_server(pin: bool) -> Server {
     let dir = tempfile::tempdir().expect("temporary directory");
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_meshdeploy"));
+    // LOAD_SERVER_BIN: another build of the server to compare with.
+    let exe = std::env::var_os("LOAD_SERVER_BIN")
+        .unwrap_or_else(|| env!("CARGO_BIN_EXE_meshdeploy").into());
+    let mut cmd = Command::new(exe);
     cmd.args(["serve", "--http", "127.0.0.1:0", "--grpc", "127.0.0.1:0"])
         .arg("--database")
         .arg(format!("sqlite:{}", dir.path().join("load.db").display()))
@@ -231,6 +237,24 @@ fn own_cpu() -> f64 {
     unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
+/// Busy CPU time of the whole machine (every CPU, all but idle and iowait) [s].
+fn machine_cpu() -> f64 {
+    let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    let f: Vec<f64> = stat
+        .lines()
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    // user nice system idle iowait irq softirq steal ...
+    let busy: f64 =
+        f.iter().take(8).sum::<f64>() - f.get(3).unwrap_or(&0.0) - f.get(4).unwrap_or(&0.0);
+    // SAFETY: sysconf has no preconditions.
+    busy / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
 }
 
 fn load_average() -> String {
@@ -456,7 +480,7 @@ async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
         end: start + secs(WARMUP + a.duration),
         period: (c as f64 * 1e9 / a.rate) as u64,
     });
-    let (cpu0, server_cpu0) = (own_cpu(), process_cpu(pid));
+    let (cpu0, server_cpu0, machine0) = (own_cpu(), process_cpu(pid), machine_cpu());
     let local = tokio::task::LocalSet::new();
     let tasks: Vec<_> = senders
         .into_iter()
@@ -478,6 +502,7 @@ async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
         .await;
     let wall = (now_ns() - plan.start) as f64 * 1e-9;
     let (cpu, server_cpu) = (own_cpu() - cpu0, process_cpu(pid) - server_cpu0);
+    let others = (machine_cpu() - machine0 - cpu - server_cpu).max(0.0);
 
     let mut lat: Vec<u32> = seen
         .iter()
@@ -512,9 +537,10 @@ async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
         percentile(&lag, 100.0)
     );
     println!(
-        "CPU over {wall:.1} s: generator {cpu:.2} s ({:.0}% of one core), server {server_cpu:.2} s ({:.0}% of one core)",
+        "CPU over {wall:.1} s: generator {cpu:.2} s ({:.0}% of one core), server {server_cpu:.2} s ({:.0}% of one core), everything else on the machine {others:.2} s ({:.0}% of one core)",
         100.0 * cpu / wall,
-        100.0 * server_cpu / wall
+        100.0 * server_cpu / wall,
+        100.0 * others / wall
     );
     println!(
         "server RSS: {rss_before} before, {} after; load average {}",
