@@ -239,8 +239,9 @@ fn own_cpu() -> f64 {
     tv(ru.ru_utime) + tv(ru.ru_stime)
 }
 
-/// Busy CPU time of the whole machine (every CPU, all but idle and iowait) [s].
-fn machine_cpu() -> f64 {
+/// CPU time of the whole machine (all CPUs) [s]: busy in processes (user, nice, system,
+/// steal), and in interrupts (irq, softirq: loopback TCP's receive side mostly runs there).
+fn machine_cpu() -> (f64, f64) {
     let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
     let f: Vec<f64> = stat
         .lines()
@@ -250,11 +251,11 @@ fn machine_cpu() -> f64 {
         .skip(1)
         .filter_map(|v| v.parse().ok())
         .collect();
-    // user nice system idle iowait irq softirq steal ...
-    let busy: f64 =
-        f.iter().take(8).sum::<f64>() - f.get(3).unwrap_or(&0.0) - f.get(4).unwrap_or(&0.0);
+    // user nice system idle iowait irq softirq steal
+    let at = |i: usize| f.get(i).copied().unwrap_or(0.0);
     // SAFETY: sysconf has no preconditions.
-    busy / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    ((at(0) + at(1) + at(2) + at(7)) / hz, (at(5) + at(6)) / hz)
 }
 
 fn load_average() -> String {
@@ -502,7 +503,9 @@ async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
         .await;
     let wall = (now_ns() - plan.start) as f64 * 1e-9;
     let (cpu, server_cpu) = (own_cpu() - cpu0, process_cpu(pid) - server_cpu0);
-    let others = (machine_cpu() - machine0 - cpu - server_cpu).max(0.0);
+    let machine = machine_cpu();
+    let others = (machine.0 - machine0.0 - cpu - server_cpu).max(0.0);
+    let interrupts = machine.1 - machine0.1;
 
     let mut lat: Vec<u32> = seen
         .iter()
@@ -537,9 +540,10 @@ async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
         percentile(&lag, 100.0)
     );
     println!(
-        "CPU over {wall:.1} s: generator {cpu:.2} s ({:.0}% of one core), server {server_cpu:.2} s ({:.0}% of one core), everything else on the machine {others:.2} s ({:.0}% of one core)",
+        "CPU over {wall:.1} s [% of one core]: generator {:.0}, server {:.0}, interrupts (all) {:.0}, other processes {:.0}",
         100.0 * cpu / wall,
         100.0 * server_cpu / wall,
+        100.0 * interrupts / wall,
         100.0 * others / wall
     );
     println!(

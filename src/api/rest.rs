@@ -4,12 +4,13 @@
 //! (`x-request-id`, made if absent, echoed back) in every request's tracing span, a request
 //! body limit, and gzip for responses whose client accepts it (large series).
 
-use std::sync::Arc;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use axum::body::Bytes;
 use axum::extract::rejection::{BytesRejection, QueryRejection};
-use axum::extract::{DefaultBodyLimit, Path, Query, State};
+use axum::extract::{DefaultBodyLimit, FromRef, Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, Request, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
@@ -280,8 +281,52 @@ fn utf8(body: &Bytes) -> ApiResult<&str> {
     std::str::from_utf8(body).map_err(|e| ServiceError::Malformed(format!("not UTF-8: {e}")).into())
 }
 
+/// Most finished-job documents kept (the map is emptied when full).
+const FINISHED_DOCS: usize = 10_000;
+
+/// The serialized `GET /v1/jobs/{id}` documents of finished jobs: a finished job never
+/// changes, so polling one answers with shared bytes, without cloning the record, checking
+/// its summary JSON again and serializing it.
+#[derive(Default)]
+struct FinishedDocs(Mutex<HashMap<String, Bytes>>);
+
+impl FinishedDocs {
+    fn get(&self, id: &str) -> Option<Bytes> {
+        crate::service::lock(&self.0).get(id).cloned()
+    }
+
+    fn insert(&self, id: String, doc: Bytes) {
+        let mut docs = crate::service::lock(&self.0);
+        if docs.len() >= FINISHED_DOCS {
+            docs.clear();
+        }
+        docs.insert(id, doc);
+    }
+}
+
+/// The handlers' state.
+#[derive(Clone)]
+struct RestState {
+    svc: Arc<Service>,
+    docs: Arc<FinishedDocs>,
+}
+
+impl FromRef<RestState> for Arc<Service> {
+    fn from_ref(state: &RestState) -> Self {
+        Arc::clone(&state.svc)
+    }
+}
+
+fn json_response(body: Bytes) -> Response {
+    ([(header::CONTENT_TYPE, "application/json")], body).into_response()
+}
+
 /// The router of the REST API.
 pub fn router(svc: Arc<Service>, body_limit: usize) -> Router {
+    let state = RestState {
+        svc,
+        docs: Arc::default(),
+    };
     let trace = TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {
         let id = req
             .headers()
@@ -303,7 +348,7 @@ pub fn router(svc: Arc<Service>, body_limit: usize) -> Router {
         .route("/metrics", get(metrics))
         .route("/openapi.json", get(openapi))
         .fallback(|| async { ApiError::from(ServiceError::NotFound("route".into())) })
-        .with_state(svc)
+        .with_state(state)
         .layer(DefaultBodyLimit::max(body_limit))
         // gzip where it pays: series and other large bodies. Compressing the small job and
         // summary documents that dashboards poll only adds latency (measured: p99 at 9,000
@@ -403,11 +448,20 @@ async fn get_batch(
 /// A job: status, progress, the summary once succeeded, the error once failed.
 #[utoipa::path(get, path = "/v1/jobs/{id}", params(("id" = String, Path)),
     responses((status = 200, body = JobView), (status = 404, body = Problem, content_type = "application/problem+json")))]
-async fn get_job(
-    State(svc): State<Arc<Service>>,
-    Path(id): Path<String>,
-) -> ApiResult<Json<JobView>> {
-    Ok(Json(JobView::from_record(svc.job(&id).await?)))
+async fn get_job(State(st): State<RestState>, Path(id): Path<String>) -> ApiResult<Response> {
+    if let Some(doc) = st.docs.get(&id) {
+        return Ok(json_response(doc));
+    }
+    let job = st.svc.job(&id).await?;
+    let finished = job.status().is_terminal();
+    let doc = Bytes::from(
+        serde_json::to_vec(&JobView::from_record(job))
+            .map_err(|e| ServiceError::Internal(format!("serializing a job: {e}")))?,
+    );
+    if finished {
+        st.docs.insert(id, doc.clone());
+    }
+    Ok(json_response(doc))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
