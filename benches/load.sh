@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
-# REST throughput and latency of fetching a finished job's summary, with 100 concurrent
-# clients over loopback, and the idle memory of the server:
-# - wrk (2 threads, 100 connections, DURATION s): the saturated throughput and its latency;
-# - hey (100 clients at 100 requests/s each, i.e. 10,000 requests/s, DURATION s): the
-#   latency distribution at the target rate.
+# Saturated REST throughput of fetching a finished job's summary, with 100 concurrent
+# clients over loopback (wrk, 2 threads, 100 connections, DURATION s), and the idle memory
+# of the server. The latency at the target rate (10,000 requests/s from 100 clients) is
+# measured by `cargo bench --bench rest_load` instead: an open-loop generator on a core of
+# its own (a closed-loop or Go generator sharing the cores with the server measured itself).
 #
 #   benches/load.sh [DURATION_SECONDS]
 #
-# Needs wrk and hey (`apt-get install -y wrk hey`). Builds the release binary, starts
+# Needs wrk (`apt-get install -y wrk`). Builds the release binary, starts
 # `meshdeploy serve` on free loopback ports with a temporary SQLite database, measures the
 # idle RSS (VmRSS of /proc/PID/status) after start-up, submits the paper example, waits
 # until it is done, runs wrk against GET /v1/jobs/{id}, measures RSS again, and stops the
@@ -15,9 +15,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration="${1:-10}"
-for tool in wrk hey; do
-    command -v "$tool" > /dev/null || { echo "$tool is needed: apt-get install -y wrk hey" >&2; exit 2; }
-done
+command -v wrk > /dev/null || { echo "wrk is needed: apt-get install -y wrk" >&2; exit 2; }
 cargo build --release --quiet
 dir="$(mktemp -d)"
 trap 'kill -TERM "$pid" 2> /dev/null || true; wait "$pid" 2> /dev/null || true; rm -rf "$dir"' EXIT
@@ -38,8 +36,5 @@ curl -sf "http://$http/v1/jobs/$id" | grep -q '"status":"succeeded"'
 echo "summary document: $(curl -sf "http://$http/v1/jobs/$id" | wc -c) bytes"
 echo "== wrk: saturated, 100 connections"
 wrk -t2 -c100 -d"${duration}s" --latency "http://$http/v1/jobs/$id"
-echo "== hey: 100 clients x 100 requests/s = 10,000 requests/s"
-hey -z "${duration}s" -c 100 -q 100 "http://$http/v1/jobs/$id" \
-    | sed -n '/Summary/,/Total:/p;/Latency distribution/,/99%/p;/Status code/,/responses/p'
-
+echo "(latency at the target rate: cargo bench --bench rest_load)"
 echo "RSS after the load: $(awk '/VmRSS/ {print $2, $3}' /proc/$pid/status)"

@@ -7,7 +7,8 @@
 //!   computed, never a cache hit), then its SSE stream read to the `done` event.
 //! - `get_job_summary`: one `GET /v1/jobs/{id}` of a finished job (summary included).
 //!
-//! Throughput with 100 concurrent clients is measured by `benches/load.sh` (wrk).
+//! Throughput with 100 concurrent clients is measured by `benches/load.sh` (wrk), the
+//! latency at a fixed rate of 10,000 requests/s by `benches/rest_load.rs`.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
