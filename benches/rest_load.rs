@@ -5,9 +5,7 @@
 //!     cargo bench --bench rest_load [-- DURATION_S [RATE [CONNECTIONS]]]
 //!
 //! (or `LOAD_DURATION`, `LOAD_RATE`, `LOAD_CONNECTIONS`; defaults 10 s, 10,000 requests/s,
-//! 100 connections; `LOAD_SERVER_BIN` runs another build of the server instead;
-//! `LOAD_NICE=-10` gives the server and the generator priority over whatever else runs on
-//! the machine, which the figures of other processes' CPU time then show).
+//! 100 connections; `LOAD_SERVER_BIN` runs another build of the server instead).
 //!
 //! - Starts the release binary (`CARGO_BIN_EXE_meshdeploy`, built by `cargo bench`) as
 //!   `serve` on free loopback ports with a temporary SQLite database and `RUST_LOG=warn`,
@@ -27,6 +25,11 @@
 //!   time and that of everything else on the machine (figures taken while something else
 //!   ran are not this service's), the server's RSS before and after, and the load average;
 //!   then stops the server with SIGTERM.
+//!
+//! Measure on an otherwise idle machine: a CPU-bound program running beside it (unpinned,
+//! so on one of the two cores) puts its scheduler slices of a few milliseconds into the
+//! tail, of the server and of the generator alike (p99 7-13 ms here, whatever the nice
+//! value of the two), and starves the generator at times (p99 over 100 ms).
 
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
@@ -137,37 +140,7 @@ struct Server {
     _dir: tempfile::TempDir,
 }
 
-/// `LOAD_NICE`: the nice value of the server and the generator (negative needs root), to
-/// keep another program running on the machine from taking their cores; 0 by default.
-fn nice() -> libc::c_int {
-    std::env::var("LOAD_NICE").map_or(0, |v| {
-        v.trim()
-            .parse()
-            .unwrap_or_else(|_| panic!("LOAD_NICE: not an integer: {v:?}"))
-    })
-}
-
-/// Sets the calling thread's nice value (and so that of the threads it starts later).
-fn set_nice(n: libc::c_int) -> Result<(), String> {
-    // SAFETY: plain system call; `who` 0 is the calling thread.
-    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, n) } == 0 {
-        Ok(())
-    } else {
-        Err(std::io::Error::last_os_error().to_string())
-    }
-}
-
-/// The nice value of a process's main thread (field 19 of /proc/PID/stat).
-fn nice_of(pid: u32) -> String {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    rest.split_whitespace()
-        .nth(19 - 3)
-        .unwrap_or("?")
-        .to_string()
-}
-
-fn start_server(pin: bool, nice: libc::c_int) -> Server {
+fn start_server(pin: bool) -> Server {
     let dir = tempfile::tempdir().expect("temporary directory");
     // LOAD_SERVER_BIN: another build of the server to compare with.
     let exe = std::env::var_os("LOAD_SERVER_BIN")
@@ -179,20 +152,17 @@ fn start_server(pin: bool, nice: libc::c_int) -> Server {
         .env("RUST_LOG", "warn")
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit());
-    let set = cpu_set(SERVER_CPU);
-    // SAFETY: between fork and exec only sched_setaffinity and setpriority (plain system
-    // calls, async-signal-safe) run, on values copied into the closure. A failure is not
-    // fatal here; the affinity and nice value actually in force are printed after the start.
-    unsafe {
-        cmd.pre_exec(move || {
-            if pin {
+    if pin {
+        let set = cpu_set(SERVER_CPU);
+        // SAFETY: between fork and exec only sched_setaffinity (a plain system call, async-
+        // signal-safe) runs, on a set copied into the closure. A failure is not fatal here;
+        // the affinity actually in force is printed after the start.
+        unsafe {
+            cmd.pre_exec(move || {
                 libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &set);
-            }
-            if nice != 0 {
-                libc::setpriority(libc::PRIO_PROCESS, 0, nice);
-            }
-            Ok(())
-        });
+                Ok(())
+            });
+        }
     }
     let mut child = cmd.spawn().expect("starting meshdeploy serve");
     let mut line = String::new();
@@ -632,26 +602,18 @@ fn main() {
             false
         }
     };
-    let nice = nice();
-    let mut server = start_server(pin, nice);
+    let mut server = start_server(pin);
     let pid = server.child.id();
     if pin && let Err(why) = pin_self(GENERATOR_CPU) {
         println!("could not pin the generator to CPU {GENERATOR_CPU}: {why}");
     }
-    if nice != 0
-        && let Err(why) = set_nice(nice)
-    {
-        println!("could not set the generator's nice value to {nice}: {why}");
-    }
     let me = std::process::id();
     println!(
-        "server pid {pid} at http://{} on CPUs {} ({} threads, nice {}); generator on CPUs {} (nice {})",
+        "server pid {pid} at http://{} on CPUs {} ({} threads); generator on CPUs {}",
         server.http,
         proc_status(pid, "Cpus_allowed_list:"),
         proc_status(pid, "Threads:"),
-        nice_of(pid),
         proc_status(me, "Cpus_allowed_list:"),
-        nice_of(me),
     );
     println!("idle server RSS after start: {}", rss_mb(pid));
     let rt = tokio::runtime::Builder::new_current_thread()
