@@ -28,8 +28,8 @@
 //!
 //! Measure on an otherwise idle machine: a CPU-bound program running beside it (unpinned,
 //! so on one of the two cores) puts its scheduler slices of a few milliseconds into the
-//! tail, of the server and of the generator alike (p99 7-13 ms here, whatever the nice
-//! value of the two), and starves the generator at times (p99 over 100 ms).
+//! tail, of the server and of the generator alike (p99 7-13 ms here; a nice value of -10
+//! for both did not help), and starves the generator at times (p99 over 100 ms).
 
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
