@@ -124,8 +124,8 @@ pub struct Equilibrium {
     pub max_tension_element: usize,
     /// Slack elements: tension at most [`SLACK_FRACTION`] of the tension scale.
     pub slack: usize,
-    /// Newton iterations (each one sparse factorisation, plus any retries counted in
-    /// [`EquilibriumSolver::factorisations`]).
+    /// Newton iterations (a modified-Newton step reuses the last factorisation; fresh ones
+    /// and their retries are counted in [`EquilibriumSolver::factorisations`]).
     pub iterations: usize,
 }
 
@@ -155,8 +155,6 @@ pub struct EquilibriumSolver {
     stack: MemBuffer,
     have_factor: bool,
     factorisations: usize,
-    /// Smoothing parameter of the current iteration [m] (0: the exact law).
-    delta: f64,
     /// Parallelism of the factorisation and solves.
     par: Par,
     k_max: f64,
@@ -311,7 +309,6 @@ impl EquilibriumSolver {
             stack,
             have_factor: false,
             factorisations: 0,
-            delta: 0.0,
             par,
             k_max,
             l_mean,
@@ -486,8 +483,8 @@ impl EquilibriumSolver {
     }
 
     /// Assembles `H_d + mu I` at `x` (upper triangle), `H_d` the Hessian of the energy with
-    /// the law of smoothing `self.delta`.
-    fn assemble(&mut self, x: &[f64], bpos: &[Vector3<f64>], mu: f64) {
+    /// the law of smoothing `delta` [m].
+    fn assemble(&mut self, x: &[f64], bpos: &[Vector3<f64>], mu: f64, delta: f64) {
         self.values.fill(0.0);
         for e in 0..self.elements.len() {
             let el = self.elements[e];
@@ -495,7 +492,7 @@ impl EquilibriumSolver {
                 continue;
             }
             let (d, len, t) = self.chord(x, bpos, &el);
-            let (t, axial) = match smooth_law(len - el.rest_length, el.stiffness, self.delta) {
+            let (t, axial) = match smooth_law(len - el.rest_length, el.stiffness, delta) {
                 Some((ts, _, dt)) => (ts, dt),
                 None if t > 0.0 => (t, el.stiffness),
                 None => continue,
@@ -655,12 +652,13 @@ impl EquilibriumSolver {
         s
     }
 
-    /// Line search along `p` from `x` (energy `energy`, slope `g.p < 0`). The full step is
+    /// Line search along `p` from `x` on the energy of smoothing `delta` (energy `energy`,
+    /// slope `g.p < 0` at `x`). The full step is
     /// taken when it satisfies Armijo's condition (or, within the energy's rounding, does
     /// not overshoot). Otherwise, `E` being convex, `s(a) = g(x + a p) . p` is
     /// non-decreasing and its root in `(0, 1)` is bracketed and narrowed by a safeguarded
     /// secant (Illinois) until `|s(a)| <= |s(0)|/2` with Armijo's condition (strong Wolfe
-    /// conditions). On success `x_trial`, `g_trial` hold the new point.
+    /// conditions). On success (`true`) `x_trial`, `g_trial` hold the new point.
     #[expect(
         clippy::too_many_arguments,
         reason = "buffers of the Newton loop, kept allocated"
@@ -674,18 +672,19 @@ impl EquilibriumSolver {
         x_trial: &mut [f64],
         g_trial: &mut [f64],
         energy: f64,
-    ) -> Option<(Eval, f64)> {
+        delta: f64,
+    ) -> bool {
         let at = |alpha: f64, x_trial: &mut [f64], g_trial: &mut [f64]| {
             for i in 0..x.len() {
                 x_trial[i] = x[i] + alpha * p[i];
             }
-            let ev = self.evaluate(x_trial, bpos, Some(g_trial), self.delta);
+            let ev = self.evaluate(x_trial, bpos, Some(g_trial), delta);
             let s: f64 = g_trial.iter().zip(p).map(|(a, b)| a * b).sum();
             (ev, s)
         };
         let (ev1, s1) = at(1.0, x_trial, g_trial);
         if !(ev1.energy.is_finite() && s1.is_finite()) {
-            return None;
+            return false;
         }
         // The full step when it satisfies Armijo's condition, or when the energy change is
         // below its rounding and the slope has not changed sign badly.
@@ -693,7 +692,7 @@ impl EquilibriumSolver {
         if ev1.energy <= energy + 1e-4 * slope
             || ((ev1.energy - energy).abs() <= noise && s1.abs() <= slope.abs())
         {
-            return Some((ev1, 1.0));
+            return true;
         }
         let (mut a_lo, mut s_lo) = (0.0, slope);
         let (mut a_hi, mut s_hi) = (1.0, s1);
@@ -709,7 +708,7 @@ impl EquilibriumSolver {
             if sa.abs() <= 0.5 * slope.abs()
                 && (ev.energy <= energy + 1e-4 * a * slope || (ev.energy - energy).abs() <= noise)
             {
-                return Some((ev, a));
+                return true;
             }
             if sa < 0.0 {
                 a_lo = a;
@@ -727,7 +726,7 @@ impl EquilibriumSolver {
                 side = 1;
             }
         }
-        None
+        false
     }
 
     /// Solves for the equilibrium at `phi`, starting from and overwriting `x`
@@ -769,7 +768,6 @@ impl EquilibriumSolver {
             }
             iterations += 1;
             delta = delta.min(SMOOTHING * res / self.k_max);
-            self.delta = delta;
             let evs = self.evaluate(x, &bpos, Some(&mut gs), delta);
             let res_s = Self::residual(&gs);
             // Modified-Newton steps only early: a solve that needs many iterations is at
@@ -781,9 +779,16 @@ impl EquilibriumSolver {
                 self.solve_in_place(&mut p);
                 let slope: f64 = p.iter().zip(&gs).map(|(a, b)| a * b).sum();
                 if slope < 0.0
-                    && self
-                        .line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, evs.energy)
-                        .is_some()
+                    && self.line_search(
+                        x,
+                        &p,
+                        slope,
+                        &bpos,
+                        &mut x_trial,
+                        &mut g_trial,
+                        evs.energy,
+                        delta,
+                    )
                 {
                     let trial = self.evaluate(&x_trial, &bpos, Some(&mut g_trial), 0.0);
                     let res_trial = Self::residual(&g_trial);
@@ -800,7 +805,7 @@ impl EquilibriumSolver {
             let mut mu = 1e-10 * self.k_max + (res_s / self.l_mean).min(1e-3 * self.k_max);
             let mut accepted = false;
             for _ in 0..8 {
-                self.assemble(x, &bpos, mu);
+                self.assemble(x, &bpos, mu, delta);
                 if self.factor().is_err() {
                     mu *= 100.0;
                     continue;
@@ -814,10 +819,16 @@ impl EquilibriumSolver {
                     mu *= 100.0;
                     continue;
                 }
-                if self
-                    .line_search(x, &p, slope, &bpos, &mut x_trial, &mut g_trial, evs.energy)
-                    .is_some()
-                {
+                if self.line_search(
+                    x,
+                    &p,
+                    slope,
+                    &bpos,
+                    &mut x_trial,
+                    &mut g_trial,
+                    evs.energy,
+                    delta,
+                ) {
                     x.copy_from_slice(&x_trial);
                     ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
                     res = Self::residual(&g);
@@ -834,7 +845,6 @@ impl EquilibriumSolver {
                 });
             }
         };
-        self.delta = 0.0;
         out?;
         Ok(Equilibrium {
             phi,
@@ -888,4 +898,43 @@ fn smooth_law(s: f64, k: f64, d: f64) -> Option<(f64, f64, f64)> {
 fn smooth_offset(k: f64, d: f64, taut: bool) -> f64 {
     let o = 0.25 * k * d * d * (0.5 + (2.0 * SMOOTH_CUTOFF).ln());
     if taut { o } else { -o }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The smoothed law against central differences (energy -> tension -> stiffness), its
+    /// distance from the exact law, and the energy's continuity at the cutoff.
+    #[test]
+    fn smoothed_law_is_consistent_and_close_to_the_exact_one() {
+        let (k, d) = (15000.0, 1e-6);
+        for s in [-5e-4, -3e-6, -1e-6, -2e-7, 0.0, 4e-7, 1e-6, 7e-6, 5e-4] {
+            let (t, _, dt) = smooth_law(s, k, d).unwrap();
+            let h = 1e-3 * d;
+            let (tp, ep, _) = smooth_law(s + h, k, d).unwrap();
+            let (tm, em, _) = smooth_law(s - h, k, d).unwrap();
+            assert!(
+                ((ep - em) / (2.0 * h) - t).abs() <= 1e-6 * (k * d),
+                "E' at {s}"
+            );
+            assert!(((tp - tm) / (2.0 * h) - dt).abs() <= 1e-6 * k, "t' at {s}");
+            let exact = k * s.max(0.0);
+            assert!(
+                t >= exact && t - exact <= 0.5 * k * d + 1e-12,
+                "t - k s+ at {s}"
+            );
+        }
+        assert!(smooth_law(0.0, k, 0.0).is_none());
+        for sign in [1.0, -1.0] {
+            let edge = sign * SMOOTH_CUTOFF * d;
+            let (_, inside, _) = smooth_law(edge, k, d).unwrap();
+            let exact = 0.5 * k * edge.max(0.0).powi(2);
+            let outside = exact + smooth_offset(k, d, sign > 0.0);
+            assert!(
+                (inside - outside).abs() <= 1e-3 * k * d * d,
+                "energy jump at {edge}"
+            );
+        }
+    }
 }
