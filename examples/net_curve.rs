@@ -1,6 +1,7 @@
 //! Full deployment curve of a generated net of the paper's family (`bays = 6 (R+1)`, 4.8 m
 //! aperture, F = 1.5 m), printing its size, time and solver figures; for peak-memory
 //! measurements (`/usr/bin/time -v cargo run --release --example net_curve -- 68`).
+//! `NET_TRACE=1` also prints each solved angle (energy, slope, slack elements, iterations).
 
 use std::time::Instant;
 
@@ -37,6 +38,8 @@ fn main() {
         }
     };
     let t_ff = t0.elapsed();
+    // NET_TRACE=1 prints every accepted angle on stderr.
+    let trace = std::env::var_os("NET_TRACE").is_some();
     let run = || -> Result<(), String> {
         let net = file
             .compile(bays, RestLengths::Required)
@@ -54,7 +57,21 @@ fn main() {
             &mut x,
             &CurveOptions::default(),
             &[],
-            &mut |_, _| true,
+            &mut |pt, _| {
+                if trace {
+                    let s = &pt.state;
+                    eprintln!(
+                        "phi {:8.4} deg  E {:12.5e} J  E' {:12.5e} J/rad  slack {:6}  iterations {:3}  residual {:.1e} N",
+                        s.phi.to_degrees(),
+                        s.energy,
+                        s.derivative,
+                        s.slack,
+                        s.iterations,
+                        s.max_residual
+                    );
+                }
+                true
+            },
         )
         .map_err(|e| e.to_string())?;
         let (nnz, lnnz) = solver.sparsity();

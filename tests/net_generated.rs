@@ -357,3 +357,84 @@ fn bad_nets_in_jobs_name_the_field() {
         other => panic!("{other}"),
     }
 }
+
+/// The interior-point iteration against Newton on the partly slack states of the collapse of
+/// a 967-element net (42 bays, 6 rings): the minimum energy and the tensions of a convex
+/// problem whose objective is strictly convex in the elongations are unique, so both
+/// methods must agree on them, whatever free-node positions each lands on.
+#[test]
+fn interior_point_and_newton_agree_on_partly_slack_states() {
+    let bays = 42;
+    let t = paper_truss(bays);
+    let mut spec = GenerateSpec::paper(bays);
+    spec.rings = 6;
+    let (file, _) = generate_form_found(&t, &spec).unwrap();
+    let net = file.compile(bays, RestLengths::Required).unwrap();
+    let x0: Vec<f64> = net
+        .free_positions
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    let newton_only = SolverOptions {
+        interior_after: usize::MAX,
+        max_iterations: 400,
+        ..SolverOptions::default()
+    };
+    let mut interior_used = 0;
+    for phi_deg in [81.3, 80.6, 80.3] {
+        let phi = f64::to_radians(phi_deg);
+        // Reference: Newton alone, by continuation from the design state.
+        let mut newton = EquilibriumSolver::new(&net, &t, newton_only).unwrap();
+        let mut x_ref = x0.clone();
+        let options = CurveOptions {
+            phi_start: phi,
+            ..CurveOptions::default()
+        };
+        let curve =
+            deployment_curve(&mut newton, &mut x_ref, &options, &[], &mut |_, _| true).unwrap();
+        assert_eq!(curve.interior_iterations, 0);
+        let reference = newton.state(&x_ref, phi, 0);
+        let t_ref = newton.tensions(&x_ref, phi);
+        assert!(reference.slack > 0 && reference.slack < net.elements.len());
+        // The interior-point iteration from the design positions, far from the solution.
+        let first = SolverOptions {
+            interior_after: 0,
+            tension_scale: newton.options().tension_scale,
+            ..SolverOptions::default()
+        };
+        let mut ipm = EquilibriumSolver::new(&net, &t, first).unwrap();
+        let mut x = x0.clone();
+        let s = ipm.solve(phi, &mut x).unwrap();
+        interior_used += s.interior_iterations;
+        assert!(
+            s.interior_iterations > 0 && s.interior_iterations <= 40,
+            "{s:?}"
+        );
+        assert!(s.max_residual <= 1e-8, "{s:?}");
+        let scale = newton.options().tension_scale;
+        assert!(
+            (s.energy - reference.energy).abs() <= 1e-10 * reference.energy + 1e-12,
+            "{phi_deg} deg: energy {} against {}",
+            s.energy,
+            reference.energy
+        );
+        let tensions = ipm.tensions(&x, phi);
+        let worst = tensions
+            .iter()
+            .zip(&t_ref)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= 1e-9 * scale,
+            "{phi_deg} deg: tensions differ by {worst} N"
+        );
+        assert!(
+            (s.derivative - reference.derivative).abs()
+                <= 1e-8 * reference.derivative.abs().max(1.0),
+            "{phi_deg} deg: slope {} against {}",
+            s.derivative,
+            reference.derivative
+        );
+    }
+    assert!(interior_used > 0);
+}

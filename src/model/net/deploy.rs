@@ -4,7 +4,8 @@
 //! their design positions, the equilibrium of [`super::solver`] is followed downward to the
 //! motion's start angle (the paper's inverse process), each angle warm-started by a tangent
 //! predictor `x(phi - h) ~ x(phi) - h dx/dphi` (or the previous state, whichever has the
-//! lower energy). At each solved angle the exact slope `dE_c/dphi` comes from the envelope
+//! lower energy), or by the secant through the last two states when that has the lower
+//! residual. At each solved angle the exact slope `dE_c/dphi` comes from the envelope
 //! result, so the table `(phi_k, E_k, E'_k)` defines a C1 cubic Hermite curve
 //! ([`crate::model::elastic::HermiteCurve`]) with no fitted polynomial.
 //!
@@ -102,8 +103,10 @@ pub struct DeploymentCurve {
     pub tensions: Vec<Vec<f64>>,
     /// Sparse factorisations over the whole continuation (including rejected steps).
     pub factorisations: usize,
-    /// Newton iterations over the whole continuation.
+    /// Newton iterations over the whole continuation (accepted angles).
     pub newton_iterations: usize,
+    /// Of these, interior-point iterations.
+    pub interior_iterations: usize,
     /// Steps rejected by the step control.
     pub rejected_steps: usize,
     /// Angles kept although their solve stalled short of the tolerance.
@@ -168,6 +171,7 @@ impl DeploymentCurve {
             tensions: vec![Vec::new(); recorded],
             factorisations: 0,
             newton_iterations: 0,
+            interior_iterations: 0,
             rejected_steps: 0,
             inexact_angles: 0,
             elements,
@@ -238,6 +242,8 @@ pub fn deployment_curve(
     let mut x_trial = x.to_vec();
     let mut x_alt = x.to_vec();
     let mut checked_slack = false;
+    // The solved state before the last one, for the secant predictor.
+    let mut older: Option<(f64, Vec<f64>)> = None;
     // Third derivative and width of the last accepted Hermite piece.
     let mut last_piece: Option<(f64, f64)> = None;
     while phi > options.phi_start {
@@ -264,6 +270,19 @@ pub fn deployment_curve(
                 x_trial.copy_from_slice(&x_alt);
             }
         }
+        // Secant predictor through the last two solved states, when its residual is lower:
+        // in the partly slack states the path x(phi) bends too fast for the tangent.
+        if let Some((phi_older, x_older)) = older.as_ref()
+            && prev.slack < m
+        {
+            let f = h / (phi_older - phi);
+            for ((a, &xi), &xo) in x_alt.iter_mut().zip(x.iter()).zip(x_older) {
+                *a = xi + (xi - xo) * f;
+            }
+            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
+                x_trial.copy_from_slice(&x_alt);
+            }
+        }
         let state = match solver.solve(phi_new, &mut x_trial) {
             Ok(s) => zero_if_slack(s, m),
             // A solve stalled at kinks close to the solution: kept, and counted, when its
@@ -286,6 +305,7 @@ pub fn deployment_curve(
             }
         };
         curve.newton_iterations += state.iterations;
+        curve.interior_iterations += state.interior_iterations;
         e_ref = e_ref.max(state.energy);
         // The piece runs from phi_new (energy state) to phi (energy prev).
         let c3 = 6.0 * (prev.derivative + state.derivative) / (h * h)
@@ -324,6 +344,13 @@ pub fn deployment_curve(
                 phi,
                 min_step: options.min_step,
             });
+        }
+        match older.as_mut() {
+            Some((p_older, x_older)) => {
+                *p_older = phi;
+                x_older.copy_from_slice(x);
+            }
+            None => older = Some((phi, x.to_vec())),
         }
         x.copy_from_slice(&x_trial);
         phi = phi_new;

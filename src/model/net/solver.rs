@@ -34,9 +34,18 @@
 //! is the exact semismooth Newton method in the end. Convergence is always tested on the
 //! exact residual, and every reported quantity (energy, tensions, slope) is exact.
 //!
-//! The linear system is `(H_d + mu I) p = -g_d`, `mu = 1e-10 k_max + min(|g|_inf / l_mean,
-//! 1e-3 k_max)`, so the shifted matrix is positive definite even when elements are slack
-//! and the shift vanishes as the residual does. The sparsity pattern of `H` (3x3 blocks for
+//! The linear system is `(H_d + mu I) p = -g_d`, `mu = 1e-10 k_max + min(0.1 |g|_inf /
+//! l_mean, 1e-3 k_max)`, so the shifted matrix is positive definite even when elements are
+//! slack and the shift vanishes as the residual does.
+//!
+//! Smoothing does not cure the partly slack states where thousands of elements change
+//! between slack and taut from one angle to the next (the collapse of the net's tension on
+//! large nets): the line search then cuts step after step at elements the Newton model
+//! holds slack, and the iteration needs 60-100 factorisations per angle. A partly slack
+//! state that Newton has not solved in [`INTERIOR_AFTER`] iterations is handed to a
+//! primal-dual interior-point iteration ([`interior`]) with tensions and gaps as unknowns
+//! of their own, which typically needs 5-15 iterations there, whatever the number of
+//! elements that change state. The sparsity pattern of `H` (3x3 blocks for
 //! each pair of free nodes joined by an element) is analysed once with faer's symbolic
 //! Cholesky (AMD ordering); each Newton step refactors numerically into the same buffers
 //! (in parallel on large nets). The last factorisation also gives the tangent
@@ -67,6 +76,8 @@ use nalgebra::{Matrix3, Vector3};
 use super::file::{Element, Ix, Net};
 use crate::model::truss::{NodeForm, Truss};
 
+mod interior;
+
 /// Options of the equilibrium solver.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverOptions {
@@ -79,6 +90,9 @@ pub struct SolverOptions {
     pub tension_scale: f64,
     /// Newton iterations per angle before giving up. Default 100; >= 1.
     pub max_iterations: usize,
+    /// Newton iterations after which a partly slack state goes to the interior-point
+    /// iteration. Default 10; 0 starts there, `usize::MAX` never goes.
+    pub interior_after: usize,
 }
 
 impl Default for SolverOptions {
@@ -87,6 +101,7 @@ impl Default for SolverOptions {
             residual_tolerance: 5e-11,
             tension_scale: 1.0,
             max_iterations: 100,
+            interior_after: INTERIOR_AFTER,
         }
     }
 }
@@ -127,6 +142,8 @@ pub struct Equilibrium {
     /// Newton iterations (a modified-Newton step reuses the last factorisation; fresh ones
     /// and their retries are counted in [`EquilibriumSolver::factorisations`]).
     pub iterations: usize,
+    /// Of these, interior-point iterations ([`interior`]; one factorisation each).
+    pub interior_iterations: usize,
 }
 
 /// Energy, gradient and tension statistics at a state.
@@ -176,6 +193,23 @@ const PARALLEL_FACTOR_NNZ: usize = 1 << 22;
 
 /// Beyond `|s| > SMOOTH_CUTOFF d` the exact law stands for the smoothed one.
 const SMOOTH_CUTOFF: f64 = 1e3;
+
+/// The Levenberg shift is this times the smoothed residual over the mean rest length
+/// [N/m] (at most `1e-3 k_max`): small against the geometric stiffness `t/L` of a taut
+/// net, so the steps and the reused factorisations stay close to Newton's. (1 gave 381
+/// factorisations on the 3,433-element benchmark net, 0.1 gave 296; 0.01 no better.)
+const LEVENBERG: f64 = 0.1;
+
+/// The default of [`SolverOptions::interior_after`]: a partly slack state that Newton has not
+/// solved in this many iterations goes to the interior-point iteration of [`interior`]
+/// (then Newton polishes, if need be). Newton is
+/// cheaper on the taut and mildly slack states and gives the interior-point iteration a
+/// better start; from 6 to 12 the count of factorisations on the benchmark nets changed
+/// by less than 10 %.
+const INTERIOR_AFTER: usize = 10;
+
+/// Interior-point iterations per solve at most.
+const INTERIOR_MAX: usize = 60;
 
 /// Upper-triangle index pairs `(r, c)`, `r <= c`, of a 3x3 diagonal block.
 const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)];
@@ -605,6 +639,7 @@ impl EquilibriumSolver {
             max_tension_element: ev.max_tension_element,
             slack: ev.slack,
             iterations,
+            interior_iterations: 0,
         }
     }
 
@@ -750,6 +785,8 @@ impl EquilibriumSolver {
         let mut iterations = 0;
         let mut reuse = self.have_factor;
         let mut delta = f64::INFINITY;
+        let mut interior_done = false;
+        let mut interior_iterations = 0;
         let out = loop {
             if !(ev.energy.is_finite() && res.is_finite()) {
                 break Err(SolveError::NonFinite { phi });
@@ -765,6 +802,16 @@ impl EquilibriumSolver {
                     iterations,
                     residual: res,
                 });
+            }
+            if !interior_done && iterations >= self.options.interior_after && ev.slack > 0 {
+                interior_done = true;
+                interior_iterations = self.interior(phi, x, &bpos, tol, INTERIOR_MAX)?;
+                iterations += interior_iterations;
+                ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
+                res = Self::residual(&g);
+                delta = f64::INFINITY;
+                reuse = false;
+                continue;
             }
             iterations += 1;
             delta = delta.min(SMOOTHING * res / self.k_max);
@@ -802,7 +849,8 @@ impl EquilibriumSolver {
                 }
             }
             reuse = true;
-            let mut mu = 1e-10 * self.k_max + (res_s / self.l_mean).min(1e-3 * self.k_max);
+            let mut mu =
+                1e-10 * self.k_max + (LEVENBERG * res_s / self.l_mean).min(1e-3 * self.k_max);
             let mut accepted = false;
             for _ in 0..8 {
                 self.assemble(x, &bpos, mu, delta);
@@ -855,6 +903,7 @@ impl EquilibriumSolver {
             max_tension_element: ev.max_tension_element,
             slack: ev.slack,
             iterations,
+            interior_iterations,
         })
     }
 }

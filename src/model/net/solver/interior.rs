@@ -1,0 +1,283 @@
+//! Primal-dual interior-point iteration for the partly slack states.
+//!
+//! The equilibrium is the minimum of `sum_e k_e/2 c_e^2` subject to `L_e(x) - l_e - c_e <= 0`
+//! (the elongation `c_e` is at least the stretch; at the optimum `c_e = max(L_e - l_e, 0)`),
+//! a convex problem since `L_e = |C_e(x)|` is convex. Its multiplier is the tension
+//! `t_e = k_e c_e`, and with the gap `w_e = l_e + t_e/k_e - L_e` the optimality conditions
+//! are
+//!
+//! ```text
+//! sum_e t_e dL_e/dx = 0,   L_e - l_e - t_e/k_e + w_e = 0,   t_e w_e = 0,   t_e, w_e >= 0.
+//! ```
+//!
+//! Newton steps on these with `t_e w_e = mu` (Mehrotra's predictor-corrector for `mu`, a
+//! fraction-to-the-boundary rule for the step) treat tension and gap as unknowns of their
+//! own: an element's slack/taut state is not a combinatorial choice the iteration has to
+//! make one element at a time, which is what makes plain Newton crawl when thousands of
+//! elements change state between two angles. Eliminating `dt_e`, `dw_e` element by element
+//! leaves a system in `dx` with the pattern of the Hessian,
+//!
+//! ```text
+//! sum_e [k_eff u u^T + (t_e/L_e)(I - u u^T)] dx = -r_x - sum_e dL_e/dx k_eff (r_p + mu_c/t_e - w_e),
+//! k_eff = k t_e / (t_e + k w_e),
+//! ```
+//!
+//! factorised with the solver's symbolic Cholesky; predictor and corrector share the
+//! factorisation.
+//!
+//! ## Reference
+//! S. Wright, *Primal-Dual Interior-Point Methods*, SIAM 1997, ch. 10 (Mehrotra's method);
+//! Y. Kanno, M. Ohsaki, J. Ito, "Large-deformation and friction analysis of non-linear
+//! elastic cable networks by second-order cone programming", IJNME 55 (2002) 1079-1114
+//! (cable networks with slack members as a conic convex program).
+
+use nalgebra::Vector3;
+
+use super::{EquilibriumSolver, Ix, SolveError};
+
+/// Fraction of the way to the boundary of `t, w >= 0` a step may go.
+const TO_BOUNDARY: f64 = 0.995;
+
+/// The starting tensions are at least this times the tension scale (and the gaps the same
+/// over `k`): Newton's last point has many tensions and gaps at zero, the boundary of the
+/// region the iteration must stay inside.
+const START_FLOOR: f64 = 1e-3;
+
+/// Iterations without a new best exact residual before a restart.
+const STALL: usize = 3;
+
+/// Restarts before the best point is left to Newton.
+const RESTARTS: usize = 2;
+
+/// Per-element data of one iteration.
+struct Chords {
+    u: Vec<Vector3<f64>>,
+    len: Vec<f64>,
+}
+
+impl EquilibriumSolver {
+    fn chords(&self, x: &[f64], bpos: &[Vector3<f64>]) -> Chords {
+        let m = self.elements.len();
+        let mut u = Vec::with_capacity(m);
+        let mut len = Vec::with_capacity(m);
+        for e in &self.elements {
+            let (d, l, _) = self.chord(x, bpos, e);
+            u.push(d / l);
+            len.push(l);
+        }
+        Chords { u, len }
+    }
+
+    /// `dL_e/dx . v` for element `e`.
+    #[inline]
+    fn stretch_rate(&self, e: usize, u: &Vector3<f64>, v: &[f64]) -> f64 {
+        let el = &self.elements[e];
+        let mut s = 0.0;
+        if let Ix::Free(b) = el.b {
+            s += u.x * v[3 * b] + u.y * v[3 * b + 1] + u.z * v[3 * b + 2];
+        }
+        if let Ix::Free(a) = el.a {
+            s -= u.x * v[3 * a] + u.y * v[3 * a + 1] + u.z * v[3 * a + 2];
+        }
+        s
+    }
+
+    /// Adds `f dL_e/dx` to `out`.
+    #[inline]
+    fn add_along(&self, e: usize, u: &Vector3<f64>, f: f64, out: &mut [f64]) {
+        let el = &self.elements[e];
+        if let Ix::Free(b) = el.b {
+            out[3 * b] += f * u.x;
+            out[3 * b + 1] += f * u.y;
+            out[3 * b + 2] += f * u.z;
+        }
+        if let Ix::Free(a) = el.a {
+            out[3 * a] -= f * u.x;
+            out[3 * a + 1] -= f * u.y;
+            out[3 * a + 2] -= f * u.z;
+        }
+    }
+
+    /// Tensions and gaps from the exact law at the chords `ch`, each at least `floor` [N]
+    /// (and `floor / k` [m]): a start inside `t, w > 0`.
+    fn law_duals(&self, ch: &Chords, floor: f64, t: &mut [f64], w: &mut [f64]) {
+        for (e, el) in self.elements.iter().enumerate() {
+            let s = ch.len[e] - el.rest_length;
+            t[e] = (el.stiffness * s).max(floor);
+            w[e] = (-s).max(floor / el.stiffness);
+        }
+    }
+
+    /// One Newton direction `(dx, dt, dw)` with the factorisation in place, for the
+    /// complementarity target `t_e w_e -> mu_c(e)`.
+    fn interior_direction(
+        &mut self,
+        it: &Iterate<'_>,
+        mu_c: &dyn Fn(usize) -> f64,
+        rhs: &mut [f64],
+        dx: &mut [f64],
+        dt: &mut [f64],
+        dw: &mut [f64],
+    ) {
+        for (r, v) in rhs.iter_mut().zip(it.rx) {
+            *r = -v;
+        }
+        for e in 0..self.elements.len() {
+            let f = it.keff[e] * (it.rp[e] + mu_c(e) / it.t[e] - it.w[e]);
+            self.add_along(e, &it.ch.u[e], -f, rhs);
+        }
+        dx.copy_from_slice(rhs);
+        self.solve_in_place(dx);
+        for e in 0..self.elements.len() {
+            let ds = self.stretch_rate(e, &it.ch.u[e], dx);
+            dt[e] = it.keff[e] * (ds + it.rp[e] + mu_c(e) / it.t[e] - it.w[e]);
+            dw[e] = (mu_c(e) - it.t[e] * it.w[e] - it.w[e] * dt[e]) / it.t[e];
+        }
+    }
+
+    /// Runs the interior-point iteration from `x` (overwritten) at boundary positions
+    /// `bpos`, the tensions starting from the exact law, until the exact law's residual is
+    /// at most `tol` or `max_iter` iterations; a run that stalls short of `tol` (the gaps
+    /// of elements at their kink at rounding level) restarts twice from its best point,
+    /// then leaves that point to the Newton iteration. Returns the iterations done (one
+    /// factorisation each).
+    pub(super) fn interior(
+        &mut self,
+        phi: f64,
+        x: &mut [f64],
+        bpos: &[Vector3<f64>],
+        tol: f64,
+        max_iter: usize,
+    ) -> Result<usize, SolveError> {
+        let m = self.elements.len();
+        let n = x.len();
+        let mut ch = self.chords(x, bpos);
+        let mut t = vec![0.0; m];
+        let mut w = vec![0.0; m];
+        self.law_duals(
+            &ch,
+            START_FLOOR * self.options.tension_scale,
+            &mut t,
+            &mut w,
+        );
+        let (mut rp, mut keff) = (vec![0.0; m], vec![0.0; m]);
+        let (mut rx, mut g, mut rhs) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut dx_aff, mut dt_aff, mut dw_aff) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+        let (mut dx, mut dt, mut dw) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+        let mut x_best = x.to_vec();
+        let (mut best, mut best_at) = (f64::INFINITY, 0);
+        let mut restarts = 0;
+        let mut iterations = 0;
+        while iterations < max_iter {
+            self.evaluate(x, bpos, Some(&mut g), 0.0);
+            let res_exact = Self::residual(&g);
+            if !res_exact.is_finite() {
+                return Err(SolveError::NonFinite { phi });
+            }
+            if res_exact <= tol {
+                break;
+            }
+            if res_exact < best {
+                (best, best_at) = (res_exact, iterations);
+                x_best.copy_from_slice(x);
+            } else if iterations >= best_at + STALL {
+                x.copy_from_slice(&x_best);
+                if restarts == RESTARTS {
+                    break;
+                }
+                restarts += 1;
+                best_at = iterations;
+                ch = self.chords(x, bpos);
+                self.law_duals(&ch, best.max(tol), &mut t, &mut w);
+            }
+            // Residuals: equilibrium with the tensions t, the law, complementarity.
+            rx.fill(0.0);
+            let mut mu = 0.0;
+            for (e, el) in self.elements.iter().enumerate() {
+                rp[e] = ch.len[e] - el.rest_length - t[e] / el.stiffness + w[e];
+                keff[e] = el.stiffness * t[e] / (t[e] + el.stiffness * w[e]);
+                mu += t[e] * w[e];
+            }
+            mu /= m as f64;
+            for (e, (u, te)) in ch.u.iter().zip(&t).enumerate() {
+                self.add_along(e, u, *te, &mut rx);
+            }
+            iterations += 1;
+            // The reduced matrix: axial stiffness k_eff, geometric stiffness t/L.
+            self.values.fill(0.0);
+            for e in 0..m {
+                let el = self.elements[e];
+                if matches!((el.a, el.b), (Ix::Boundary(_), Ix::Boundary(_))) {
+                    continue;
+                }
+                let blk = Self::block(&ch.u[e], 1.0, t[e] / ch.len[e], keff[e]);
+                self.scatter(e, &blk);
+            }
+            let shift = 1e-12 * self.k_max;
+            for &s in &self.diag_slots {
+                self.values[s as usize] += shift;
+            }
+            self.factor()?;
+            let it = Iterate {
+                ch: &ch,
+                t: &t,
+                w: &w,
+                rx: &rx,
+                rp: &rp,
+                keff: &keff,
+            };
+            // Predictor (affine, target 0), then Mehrotra's centring sigma = (mu_aff/mu)^3
+            // and second-order correction, on the same factorisation.
+            self.interior_direction(
+                &it,
+                &|_| 0.0,
+                &mut rhs,
+                &mut dx_aff,
+                &mut dt_aff,
+                &mut dw_aff,
+            );
+            let a_aff = step_to_boundary(&t, &dt_aff, &w, &dw_aff, 1.0);
+            let mu_aff = t
+                .iter()
+                .zip(&w)
+                .zip(dt_aff.iter().zip(&dw_aff))
+                .map(|((te, we), (d_t, d_w))| (te + a_aff * d_t) * (we + a_aff * d_w))
+                .sum::<f64>()
+                / m as f64;
+            let target = (mu_aff / mu).clamp(0.0, 1.0).powi(3) * mu;
+            let corrected = |e: usize| target - dt_aff[e] * dw_aff[e];
+            self.interior_direction(&it, &corrected, &mut rhs, &mut dx, &mut dt, &mut dw);
+            let alpha = step_to_boundary(&t, &dt, &w, &dw, TO_BOUNDARY);
+            for (xi, di) in x.iter_mut().zip(&dx) {
+                *xi += alpha * di;
+            }
+            for (v, d) in t.iter_mut().zip(&dt).chain(w.iter_mut().zip(&dw)) {
+                *v += alpha * d;
+            }
+            ch = self.chords(x, bpos);
+        }
+        Ok(iterations)
+    }
+}
+
+/// The state of an iteration, for [`EquilibriumSolver::interior_direction`].
+struct Iterate<'a> {
+    ch: &'a Chords,
+    t: &'a [f64],
+    w: &'a [f64],
+    rx: &'a [f64],
+    rp: &'a [f64],
+    keff: &'a [f64],
+}
+
+/// Largest `alpha <= cap` with `t + alpha dt >= (1 - cap) t` and the same for `w` (the
+/// whole step when `cap = 1` and nothing crosses zero).
+fn step_to_boundary(t: &[f64], dt: &[f64], w: &[f64], dw: &[f64], cap: f64) -> f64 {
+    let mut a: f64 = 1.0;
+    for (v, d) in t.iter().zip(dt).chain(w.iter().zip(dw)) {
+        if *d < 0.0 {
+            a = a.min(-cap * v / d);
+        }
+    }
+    a.min(1.0)
+}
