@@ -42,13 +42,17 @@
 //! between slack and taut from one angle to the next (the collapse of the net's tension on
 //! large nets): the line search then cuts step after step at elements the Newton model
 //! holds slack, and the iteration needs 60-100 factorisations per angle. A partly slack
-//! state that Newton has not solved in [`INTERIOR_AFTER`] iterations is handed to a
+//! state that Newton has not solved in [`SolverOptions::interior_after`] iterations is handed to a
 //! primal-dual interior-point iteration ([`interior`]) with tensions and gaps as unknowns
 //! of their own, which typically needs 5-15 iterations there, whatever the number of
-//! elements that change state. The sparsity pattern of `H` (3x3 blocks for
+//! elements that change state. In the last, nearly slack states of nets of 3e4 elements
+//! and more it can still stall short of the tolerance (the gaps of elements at their kink
+//! at rounding level), and Newton then polishes for up to [`SolverOptions::max_iterations`].
+//!
+//! The sparsity pattern of `H` (3x3 blocks for
 //! each pair of free nodes joined by an element) is analysed once with faer's symbolic
 //! Cholesky (AMD ordering); each Newton step refactors numerically into the same buffers
-//! (in parallel on large nets). The last factorisation also gives the tangent
+//! (on one thread: see [`PAR`]). The last factorisation also gives the tangent
 //! `dx/dphi = H^{-1} sum_e K_e dr_b/dphi` used as a predictor by the continuation in
 //! [`super::deploy`].
 //!
@@ -172,8 +176,6 @@ pub struct EquilibriumSolver {
     stack: MemBuffer,
     have_factor: bool,
     factorisations: usize,
-    /// Parallelism of the factorisation and solves.
-    par: Par,
     k_max: f64,
     l_mean: f64,
     options: SolverOptions,
@@ -188,8 +190,12 @@ pub const SLACK_FRACTION: f64 = 1e-10;
 /// residual stands for.
 const SMOOTHING: f64 = 0.1;
 
-/// Factors with at least this many entries are computed in parallel.
-const PARALLEL_FACTOR_NNZ: usize = 1 << 22;
+/// Factorisations and solves run on one thread. faer parallelises only inside the dense
+/// blocks of the supernodal factor, and on this project's 2-core machine its rayon pool was
+/// slower at every size tried: 374 ms against 283 ms per numeric factorisation of the
+/// 99,361-element net (1.9e7 factor entries), 88 against 64 ms at 34,933 elements (idle
+/// machine, buffers reused). One thread also leaves the other core to a second job.
+const PAR: Par = Par::Seq;
 
 /// Beyond `|s| > SMOOTH_CUTOFF d` the exact law stands for the smoothed one.
 const SMOOTH_CUTOFF: f64 = 1e3;
@@ -302,16 +308,9 @@ impl EquilibriumSolver {
             Default::default(),
         )
         .map_err(|e| SolveError::Factorisation(format!("{e:?}")))?;
-        // Large factors are factorised on the rayon pool: a supernodal factorisation of a net
-        // of 1e5 elements (about 2e7 factor entries) takes a good part of a second alone.
-        let par = if symbolic.len_val() >= PARALLEL_FACTOR_NNZ {
-            Par::rayon(0)
-        } else {
-            Par::Seq
-        };
         let req = StackReq::any_of(&[
-            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-            symbolic.solve_in_place_scratch::<f64>(1, par),
+            symbolic.factorize_numeric_llt_scratch::<f64>(PAR, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, PAR),
         ]);
         let stack = MemBuffer::try_new(req)
             .map_err(|e| SolveError::Factorisation(format!("workspace: {e:?}")))?;
@@ -343,7 +342,6 @@ impl EquilibriumSolver {
             stack,
             have_factor: false,
             factorisations: 0,
-            par,
             k_max,
             l_mean,
             options,
@@ -571,7 +569,7 @@ impl EquilibriumSolver {
             a,
             Side::Upper,
             LltRegularization::default(),
-            self.par,
+            PAR,
             MemStack::new(&mut self.stack),
             Default::default(),
         );
@@ -589,7 +587,7 @@ impl EquilibriumSolver {
         let n = rhs.len();
         let llt = LltRef::new(&self.symbolic, &self.l_values);
         let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, mat, self.par, MemStack::new(&mut self.stack));
+        llt.solve_in_place_with_conj(Conj::No, mat, PAR, MemStack::new(&mut self.stack));
     }
 
     /// Whether a factorisation is available for [`Self::tangent`].
