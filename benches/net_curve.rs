@@ -4,7 +4,7 @@
 //! the solver figures of one run (angles, factorisations per angle).
 //!
 //! `cargo bench --bench net_curve` runs R = 2, 6, 12 and 21 (163, 967, 3433 and 9967
-//! elements); `NET_BENCH_LARGE=1` adds R = 68 (99265 elements) with the smallest sample
+//! elements); `NET_BENCH_LARGE=1` adds R = 68 (99,361 elements) with the smallest sample
 //! size criterion allows (one curve takes minutes on the 2-core machine).
 
 use std::time::Duration;
