@@ -590,6 +590,16 @@ impl EquilibriumSolver {
         llt.solve_in_place_with_conj(Conj::No, mat, PAR, MemStack::new(&mut self.stack));
     }
 
+    /// The step `p = -F^{-1} g` with the factorisation `F` in place; returns the slope
+    /// `g . p` (negative for a descent direction).
+    fn newton_direction(&mut self, g: &[f64], p: &mut [f64]) -> f64 {
+        for (pi, gi) in p.iter_mut().zip(g) {
+            *pi = -gi;
+        }
+        self.solve_in_place(p);
+        p.iter().zip(g).map(|(a, b)| a * b).sum()
+    }
+
     /// Whether a factorisation is available for [`Self::tangent`].
     pub fn has_factor(&self) -> bool {
         self.have_factor
@@ -818,11 +828,7 @@ impl EquilibriumSolver {
             // Modified-Newton steps only early: a solve that needs many iterations is at
             // kinks, where fresh factorisations do better.
             if reuse && self.have_factor && iterations <= 10 {
-                for (pi, gi) in p.iter_mut().zip(&gs) {
-                    *pi = -gi;
-                }
-                self.solve_in_place(&mut p);
-                let slope: f64 = p.iter().zip(&gs).map(|(a, b)| a * b).sum();
+                let slope = self.newton_direction(&gs, &mut p);
                 if slope < 0.0
                     && self.line_search(
                         x,
@@ -856,11 +862,7 @@ impl EquilibriumSolver {
                     mu *= 100.0;
                     continue;
                 }
-                for (pi, gi) in p.iter_mut().zip(&gs) {
-                    *pi = -gi;
-                }
-                self.solve_in_place(&mut p);
-                let slope: f64 = p.iter().zip(&gs).map(|(a, b)| a * b).sum();
+                let slope = self.newton_direction(&gs, &mut p);
                 if slope.is_nan() || slope >= 0.0 {
                     mu *= 100.0;
                     continue;

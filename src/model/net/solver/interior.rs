@@ -56,16 +56,13 @@ struct Chords {
 }
 
 impl EquilibriumSolver {
-    fn chords(&self, x: &[f64], bpos: &[Vector3<f64>]) -> Chords {
-        let m = self.elements.len();
-        let mut u = Vec::with_capacity(m);
-        let mut len = Vec::with_capacity(m);
-        for e in &self.elements {
+    /// Unit chords and lengths of every element at `x`, into `ch`'s buffers.
+    fn chords(&self, x: &[f64], bpos: &[Vector3<f64>], ch: &mut Chords) {
+        for ((e, u), len) in self.elements.iter().zip(&mut ch.u).zip(&mut ch.len) {
             let (d, l, _) = self.chord(x, bpos, e);
-            u.push(d / l);
-            len.push(l);
+            *u = d / l;
+            *len = l;
         }
-        Chords { u, len }
     }
 
     /// `dL_e/dx . v` for element `e`.
@@ -151,7 +148,11 @@ impl EquilibriumSolver {
     ) -> Result<usize, SolveError> {
         let m = self.elements.len();
         let n = x.len();
-        let mut ch = self.chords(x, bpos);
+        let mut ch = Chords {
+            u: vec![Vector3::zeros(); m],
+            len: vec![0.0; m],
+        };
+        self.chords(x, bpos, &mut ch);
         let mut t = vec![0.0; m];
         let mut w = vec![0.0; m];
         self.law_duals(
@@ -187,7 +188,7 @@ impl EquilibriumSolver {
                 }
                 restarts += 1;
                 best_at = iterations;
-                ch = self.chords(x, bpos);
+                self.chords(x, bpos, &mut ch);
                 self.law_duals(&ch, best.max(tol), &mut t, &mut w);
             }
             // Residuals: equilibrium with the tensions t, the law, complementarity.
@@ -254,7 +255,7 @@ impl EquilibriumSolver {
             for (v, d) in t.iter_mut().zip(&dt).chain(w.iter_mut().zip(&dw)) {
                 *v += alpha * d;
             }
-            ch = self.chords(x, bpos);
+            self.chords(x, bpos, &mut ch);
         }
         Ok(iterations)
     }
