@@ -16,10 +16,39 @@ use service_common::paper_job;
 mod service_common;
 
 const EXE: &str = env!("CARGO_BIN_EXE_meshdeploy");
+/// How long a server may take to exit after SIGKILL or SIGTERM (a checkpoint is one
+/// store write; this is generous for a loaded machine).
+const EXIT_LIMIT: Duration = Duration::from_secs(60);
 
 struct Proc {
     child: Child,
     http: String,
+}
+
+/// A server left running by a failed assertion is killed, not leaked.
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Waits at most `limit` for the server to exit, so that a server that ignores its signal
+/// fails the test instead of hanging it.
+fn wait_exit(p: &mut Proc, limit: Duration) -> std::process::ExitStatus {
+    let deadline = std::time::Instant::now() + limit;
+    loop {
+        if let Some(status) = p.child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the server did not exit within {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 fn serve(dir: &Path, hold: Option<&Path>) -> Proc {
@@ -118,7 +147,7 @@ async fn sigkill_while_running_then_restart_completes_every_job() {
     assert_eq!(wait_status(&c, &first, &b, "queued").await["attempts"], 0);
 
     first.child.kill().unwrap(); // SIGKILL
-    let status = first.child.wait().unwrap();
+    let status = wait_exit(&mut first, EXIT_LIMIT);
     assert_eq!(
         std::os::unix::process::ExitStatusExt::signal(&status),
         Some(libc::SIGKILL)
@@ -140,10 +169,10 @@ async fn sigkill_while_running_then_restart_completes_every_job() {
     }
     // SIGTERM: a clean exit.
     unsafe { libc::kill(second.child.id() as i32, libc::SIGTERM) };
-    assert!(second.child.wait().unwrap().success());
+    assert!(wait_exit(&mut second, EXIT_LIMIT).success());
 
     // The results outlive the process: readable from a third start.
-    let mut third = serve(dir.path(), None);
+    let third = serve(dir.path(), None);
     let j: Value = c
         .get(format!("{}/v1/jobs/{a}", third.http))
         .send()
@@ -153,8 +182,7 @@ async fn sigkill_while_running_then_restart_completes_every_job() {
         .await
         .unwrap();
     assert_eq!(j["summary"], done_a["summary"]);
-    third.child.kill().unwrap();
-    third.child.wait().unwrap();
+    drop(third);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -168,11 +196,11 @@ async fn sigterm_checkpoints_a_running_job_back_to_the_queue() {
     wait_status(&c, &first, &a, "running").await;
     unsafe { libc::kill(first.child.id() as i32, libc::SIGTERM) };
     assert!(
-        first.child.wait().unwrap().success(),
+        wait_exit(&mut first, EXIT_LIMIT).success(),
         "exit 0 after SIGTERM"
     );
 
-    let mut second = serve(dir.path(), Some(&hold));
+    let second = serve(dir.path(), Some(&hold));
     // Back in the queue with the attempt not counted; held again, so it is running now.
     let j = wait_status(&c, &second, &a, "running").await;
     assert_eq!(
@@ -182,6 +210,5 @@ async fn sigterm_checkpoints_a_running_job_back_to_the_queue() {
     std::fs::write(&hold, b"").unwrap();
     wait_status(&c, &second, &a, "succeeded").await;
     assert_eq!(series(&c, &second, &a).await, reference(&job));
-    second.child.kill().unwrap();
-    second.child.wait().unwrap();
+    drop(second);
 }

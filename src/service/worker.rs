@@ -98,6 +98,12 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
 
     let running = Arc::new(Running::new());
     lock(&svc.running).insert(job.id.clone(), Arc::clone(&running));
+    // A shutdown that began after the claim but before the insertion did not see this job
+    // in `running`: checkpoint it here. Shutdown raises `stopping` before it takes the lock,
+    // so one of the two always sees the other.
+    if *svc.stopping.borrow() {
+        running.stop(StopReason::Checkpoint);
+    }
     let (done_tx, done_rx) = oneshot::channel::<()>();
     let beat = rt.spawn(heartbeat(
         Arc::clone(svc),
