@@ -6,8 +6,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use meshdeploy::engine::{self, EngineError, RunContext, parse_job};
 use meshdeploy::model::net::{
-    CurveOptions, EquilibriumSolver, GenerateSpec, NetFile, NetTruss, RestLengths, SolverOptions,
-    deployment_curve, generate, generate_form_found,
+    CurveOptions, DeploymentCurve, EquilibriumSolver, GenerateSpec, NetFile, NetTruss, RestLengths,
+    SolverOptions, deployment_curve, generate, generate_form_found,
 };
 use meshdeploy::model::truss::{Truss, TrussParams};
 
@@ -31,6 +31,29 @@ fn paper_solver(bays: usize) -> (meshdeploy::model::net::Net, EquilibriumSolver,
         .flat_map(|p| [p.x, p.y, p.z])
         .collect();
     (net, solver, x)
+}
+
+/// The form-found net of the paper's family with `rings` rings (`bays = 6 (rings + 1)`), its
+/// truss and its design positions.
+fn family_net(rings: usize) -> (Truss, meshdeploy::model::net::Net, Vec<f64>) {
+    let bays = 6 * (rings + 1);
+    let t = paper_truss(bays);
+    let mut spec = GenerateSpec::paper(bays);
+    spec.rings = rings;
+    let (file, _) = generate_form_found(&t, &spec).unwrap();
+    let net = file.compile(bays, RestLengths::Required).unwrap();
+    let x0 = net
+        .free_positions
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    (t, net, x0)
+}
+
+/// The default deployment curve from `x`, recording every element's tension.
+fn full_curve(solver: &mut EquilibriumSolver, x: &mut [f64]) -> DeploymentCurve {
+    let all: Vec<usize> = (0..solver.element_count()).collect();
+    deployment_curve(solver, x, &CurveOptions::default(), &all, &mut |_, _| true).unwrap()
 }
 
 fn counts(file: &NetFile) -> [usize; 3] {
@@ -157,16 +180,8 @@ fn envelope_slope_matches_central_differences_of_the_energy() {
 #[test]
 fn every_solved_angle_is_in_equilibrium() {
     for bays in [12, 18] {
-        let (net, mut solver, mut x) = paper_solver(bays);
-        let all: Vec<usize> = (0..net.elements.len()).collect();
-        let curve = deployment_curve(
-            &mut solver,
-            &mut x,
-            &CurveOptions::default(),
-            &all,
-            &mut |_, _| true,
-        )
-        .unwrap();
+        let (_, mut solver, mut x) = paper_solver(bays);
+        let curve = full_curve(&mut solver, &mut x);
         let (peak, _, _) = curve.peak_tension().unwrap();
         for p in &curve.points {
             assert!(p.state.max_residual <= 1e-8, "{bays}: {:?}", p.state);
@@ -364,17 +379,7 @@ fn bad_nets_in_jobs_name_the_field() {
 /// methods must agree on them, whatever free-node positions each lands on.
 #[test]
 fn interior_point_and_newton_agree_on_partly_slack_states() {
-    let bays = 42;
-    let t = paper_truss(bays);
-    let mut spec = GenerateSpec::paper(bays);
-    spec.rings = 6;
-    let (file, _) = generate_form_found(&t, &spec).unwrap();
-    let net = file.compile(bays, RestLengths::Required).unwrap();
-    let x0: Vec<f64> = net
-        .free_positions
-        .iter()
-        .flat_map(|p| [p.x, p.y, p.z])
-        .collect();
+    let (t, net, x0) = family_net(6);
     let newton_only = SolverOptions {
         interior_after: usize::MAX,
         max_iterations: 400,
@@ -437,4 +442,61 @@ fn interior_point_and_newton_agree_on_partly_slack_states() {
         );
     }
     assert!(interior_used > 0);
+}
+
+/// The nearly slack end of the collapse on a 3,433-element net (78 bays, 12 rings), where
+/// a few hundred elements still carry hundredths of a newton and the rest are slack, many
+/// at their kink. The continuation must pass through it with every angle solved to the
+/// tolerance; and the interior-point iteration, started from the design positions (far
+/// from the solution, not warm), must reach the same unique energy and tensions there.
+#[test]
+fn the_nearly_slack_end_of_the_collapse_is_solved() {
+    let (t, net, x0) = family_net(12);
+    let m = net.elements.len();
+    assert_eq!(m, 3433);
+    let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
+    let mut x = x0.clone();
+    let curve = full_curve(&mut solver, &mut x);
+    let scale = solver.options().tension_scale;
+    let design = curve.points[curve.points.len() - 1].state.energy;
+    assert_eq!(curve.inexact_angles, 0);
+    for p in &curve.points {
+        assert!(p.state.max_residual <= 1e-10 * scale, "{:?}", p.state);
+    }
+    // The last taut angle above the fully slack ones is nearly slack.
+    let (k, last) = curve
+        .points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.state.slack < m)
+        .unwrap();
+    let s = last.state;
+    assert!(
+        s.energy > 0.0 && s.energy < 1e-3 * design && s.slack > m / 2,
+        "{s:?} against {design} J"
+    );
+    // The interior-point iteration first, from the design positions.
+    let first = SolverOptions {
+        interior_after: 0,
+        tension_scale: scale,
+        ..SolverOptions::default()
+    };
+    let mut ipm = EquilibriumSolver::new(&net, &t, first).unwrap();
+    let mut y = x0;
+    let r = ipm.solve(s.phi, &mut y).unwrap();
+    assert!(r.interior_iterations > 0, "{r:?}");
+    assert!(r.max_residual <= 1e-10 * scale, "{r:?}");
+    assert!(
+        (r.energy - s.energy).abs() <= 1e-8 * s.energy,
+        "energy {} against {}",
+        r.energy,
+        s.energy
+    );
+    let worst = ipm
+        .tensions(&y, s.phi)
+        .iter()
+        .zip(&curve.tensions)
+        .map(|(a, h)| (a - h[k]).abs())
+        .fold(0.0, f64::max);
+    assert!(worst <= 1e-9 * scale, "tensions differ by {worst} N");
 }

@@ -5,7 +5,10 @@
 //! motion's start angle (the paper's inverse process), each angle warm-started by a tangent
 //! predictor `x(phi - h) ~ x(phi) - h dx/dphi` (or the previous state, whichever has the
 //! lower energy), or by the secant through the last two states when that has the lower
-//! residual. At each solved angle the exact slope `dE_c/dphi` comes from the envelope
+//! residual. A step that the step control below rejects has solved an equilibrium all the
+//! same: it is kept, the shorter retry is predicted by interpolating between the last
+//! accepted state and it, and a later step that reaches most of the way there
+//! ([`SNAP`]) steps onto it without solving again. At each solved angle the exact slope `dE_c/dphi` comes from the envelope
 //! result, so the table `(phi_k, E_k, E'_k)` defines a C1 cubic Hermite curve
 //! ([`crate::model::elastic::HermiteCurve`]) with no fitted polynomial.
 //!
@@ -54,8 +57,9 @@ pub struct CurveOptions {
     pub event_resolution: f64,
     /// A solve that stops short of the solver's tolerance (stalled at kinks of nearly
     /// slack elements) is kept when its residual is at most this times the tension scale;
-    /// such angles are counted in [`DeploymentCurve::inexact_angles`]. Default 1e-7;
-    /// 0 keeps only converged solves.
+    /// such angles are counted in [`DeploymentCurve::inexact_angles`]. Default 1e-8, the
+    /// equilibrium bound the project holds every solved angle to; 0 keeps only converged
+    /// solves.
     pub inexact_tolerance: f64,
 }
 
@@ -70,7 +74,7 @@ impl Default for CurveOptions {
             min_step: 1e-7,
             energy_tolerance: 1e-5,
             event_resolution: 0.05 * deg,
-            inexact_tolerance: 1e-7,
+            inexact_tolerance: 1e-8,
         }
     }
 }
@@ -181,6 +185,20 @@ impl DeploymentCurve {
 
 /// A fully slack state carries only rounding-level tensions: its energy and slope are
 /// zero (so the Hermite curve is exactly zero where the net is slack).
+/// A state at which a step was rejected as too coarse ([`deployment_curve`]).
+struct Pending {
+    phi: f64,
+    x: Vec<f64>,
+    state: Equilibrium,
+    /// Kept under [`CurveOptions::inexact_tolerance`].
+    inexact: bool,
+    /// The angle from which a step onto this state was last rejected (NaN: none).
+    rejected_from: f64,
+}
+
+/// A step reaching at least this fraction of the way to a pending solved state goes there.
+const SNAP: f64 = 0.7;
+
 fn zero_if_slack(mut s: Equilibrium, elements: usize) -> Equilibrium {
     if s.slack == elements {
         s.energy = 0.0;
@@ -246,12 +264,28 @@ pub fn deployment_curve(
     let mut older: Option<(f64, Vec<f64>)> = None;
     // Third derivative and width of the last accepted Hermite piece.
     let mut last_piece: Option<(f64, f64)> = None;
+    // Equilibria solved at steps that the step control rejected as too coarse, nearest
+    // last (each rejection retries closer to `phi`). They are exact states: the
+    // continuation steps onto them instead of solving there again, and interpolates
+    // between `x` and the nearest of them as its predictor for the angles in between.
+    let mut pending: Vec<Pending> = Vec::new();
     while phi > options.phi_start {
+        pending.retain(|p| p.phi < phi);
         let remaining = phi - options.phi_start;
         if h >= remaining || remaining - h < 0.1 * h {
             h = remaining;
         }
-        let phi_new = if h == remaining {
+        // Step onto the nearest solved state when the step would reach most of the way.
+        let stored = match pending.last() {
+            Some(p) if h >= SNAP * (phi - p.phi) && p.rejected_from != phi => {
+                h = phi - p.phi;
+                true
+            }
+            _ => false,
+        };
+        let phi_new = if stored {
+            pending[pending.len() - 1].phi
+        } else if h == remaining {
             options.phi_start
         } else {
             phi - h
@@ -260,6 +294,7 @@ pub fn deployment_curve(
         // Predictor: tangent step or previous state, whichever has the lower energy.
         x_trial.copy_from_slice(x);
         if prev.slack < m
+            && !stored
             && let Some(dx) = solver.tangent(x, phi)
         {
             x_alt.copy_from_slice(x);
@@ -274,6 +309,7 @@ pub fn deployment_curve(
         // in the partly slack states the path x(phi) bends too fast for the tangent.
         if let Some((phi_older, x_older)) = older.as_ref()
             && prev.slack < m
+            && !stored
         {
             let f = h / (phi_older - phi);
             for ((a, &xi), &xo) in x_alt.iter_mut().zip(x.iter()).zip(x_older) {
@@ -283,7 +319,30 @@ pub fn deployment_curve(
                 x_trial.copy_from_slice(&x_alt);
             }
         }
-        let state = match solver.solve(phi_new, &mut x_trial) {
+        // Interpolation towards the nearest solved state below, when its residual is lower.
+        // (Not towards a fully slack state: its free nodes are anywhere the net is slack.)
+        if let Some(p) = pending.last()
+            && !stored
+            && p.state.slack < m
+        {
+            let f = h / (phi - p.phi);
+            for ((a, &xi), &xp) in x_alt.iter_mut().zip(x.iter()).zip(&p.x) {
+                *a = xi + (xp - xi) * f;
+            }
+            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
+                x_trial.copy_from_slice(&x_alt);
+            }
+        }
+        let mut inexact = false;
+        let solved = if stored {
+            let p = &pending[pending.len() - 1];
+            x_trial.copy_from_slice(&p.x);
+            inexact = p.inexact;
+            Ok(p.state)
+        } else {
+            solver.solve(phi_new, &mut x_trial)
+        };
+        let state = match solved {
             Ok(s) => zero_if_slack(s, m),
             // A solve stalled at kinks close to the solution: kept, and counted, when its
             // residual is within `inexact_tolerance` of the tension scale.
@@ -292,7 +351,7 @@ pub fn deployment_curve(
                 residual,
                 ..
             }) if residual <= options.inexact_tolerance * solver.options().tension_scale => {
-                curve.inexact_angles += 1;
+                inexact = true;
                 zero_if_slack(solver.state(&x_trial, phi_new, iterations), m)
             }
             Err(e) => {
@@ -304,8 +363,10 @@ pub fn deployment_curve(
                 continue;
             }
         };
-        curve.newton_iterations += state.iterations;
-        curve.interior_iterations += state.interior_iterations;
+        if !stored {
+            curve.newton_iterations += state.iterations;
+            curve.interior_iterations += state.interior_iterations;
+        }
         e_ref = e_ref.max(state.energy);
         // The piece runs from phi_new (energy state) to phi (energy prev).
         let c3 = 6.0 * (prev.derivative + state.derivative) / (h * h)
@@ -329,6 +390,20 @@ pub fn deployment_curve(
         let too_coarse = err > tol || (event && h > options.event_resolution) || onset_too_coarse;
         if too_coarse && h > options.min_step {
             curve.rejected_steps += 1;
+            if stored {
+                // Not again from this angle: the next try solves closer.
+                if let Some(p) = pending.last_mut() {
+                    p.rejected_from = phi;
+                }
+            } else {
+                pending.push(Pending {
+                    phi: phi_new,
+                    x: x_trial.clone(),
+                    state,
+                    inexact,
+                    rejected_from: f64::NAN,
+                });
+            }
             let shrink = if onset_too_coarse {
                 (2.8 * prev.energy / (prev.derivative * h)).clamp(0.01, 0.9)
             } else if err > tol {
@@ -344,6 +419,9 @@ pub fn deployment_curve(
                 phi,
                 min_step: options.min_step,
             });
+        }
+        if inexact {
+            curve.inexact_angles += 1;
         }
         match older.as_mut() {
             Some((p_older, x_older)) => {

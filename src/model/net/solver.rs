@@ -44,10 +44,12 @@
 //! holds slack, and the iteration needs 60-100 factorisations per angle. A partly slack
 //! state that Newton has not solved in [`SolverOptions::interior_after`] iterations is handed to a
 //! primal-dual interior-point iteration ([`interior`]) with tensions and gaps as unknowns
-//! of their own, which typically needs 5-15 iterations there, whatever the number of
-//! elements that change state. In the last, nearly slack states of nets of 3e4 elements
-//! and more it can still stall short of the tolerance (the gaps of elements at their kink
-//! at rounding level), and Newton then polishes for up to [`SolverOptions::max_iterations`].
+//! of their own, which typically needs 5-30 iterations there, whatever the number of
+//! elements that change state, and converges superlinearly to the tolerance once its
+//! complementarity `mu` is small, also in the last, nearly slack states where most
+//! elements sit at their kink. What it leaves within [`POLISH_WITHIN`] times the tolerance
+//! Newton polishes; a solve it leaves farther off fails, and the continuation shortens its
+//! step.
 //!
 //! The sparsity pattern of `H` (3x3 blocks for
 //! each pair of free nodes joined by an element) is analysed once with faer's symbolic
@@ -216,6 +218,12 @@ const INTERIOR_AFTER: usize = 10;
 
 /// Interior-point iterations per solve at most.
 const INTERIOR_MAX: usize = 60;
+
+/// Newton polishes what the interior-point iteration leaves within this factor of the
+/// tolerance; a solve it leaves farther off fails at once. (A Newton polish from 5e6 times
+/// the tolerance ran to its iteration limit on the 99,361-element net: 30 factorisations
+/// for a step the continuation then retried shorter anyway.)
+const POLISH_WITHIN: f64 = 1e3;
 
 /// Upper-triangle index pairs `(r, c)`, `r <= c`, of a 3x3 diagonal block.
 const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)];
@@ -817,6 +825,15 @@ impl EquilibriumSolver {
                 iterations += interior_iterations;
                 ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
                 res = Self::residual(&g);
+                if res > POLISH_WITHIN * tol {
+                    // Newton does not finish what the interior-point iteration left this
+                    // far off; the continuation retries with a shorter step.
+                    break Err(SolveError::NoConvergence {
+                        phi,
+                        iterations,
+                        residual: res,
+                    });
+                }
                 delta = f64::INFINITY;
                 reuse = false;
                 continue;

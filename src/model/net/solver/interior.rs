@@ -43,8 +43,13 @@ const TO_BOUNDARY: f64 = 0.995;
 /// region the iteration must stay inside.
 const START_FLOOR: f64 = 1e-3;
 
-/// Iterations without a new best exact residual before a restart.
-const STALL: usize = 3;
+/// Iterations without a new best exact residual before a restart. The exact residual (of
+/// the law's tensions at `x`) is not the iteration's merit: it rises and falls while `mu`
+/// is large and falls superlinearly once `mu` is small, so the count must let a run
+/// through its first iterations. (At 3, runs that would have converged in 10 iterations
+/// were restarted and stalled: the 3,433-element net then failed a solve, and the
+/// 34,933- and 99,361-element nets did not finish their curve.)
+const STALL: usize = 8;
 
 /// Restarts before the best point is left to Newton.
 const RESTARTS: usize = 2;
