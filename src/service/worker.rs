@@ -83,11 +83,15 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
                 series: String::new(),
                 samples,
             };
-            if let Ok(true) =
-                rt.block_on(svc.store.complete(&job.id, worker, &result, true, now_ms()))
-            {
-                svc.metrics.cache_hits.inc();
-                svc.metrics.finished("succeeded");
+            match rt.block_on(svc.store.complete(&job.id, worker, &result, true, now_ms())) {
+                Ok(true) => {
+                    svc.metrics.cache_hits.inc();
+                    svc.metrics.finished("succeeded");
+                }
+                // The result found is most likely that of the worker that took this job
+                // over while this one was stalled before its lookup.
+                Ok(false) => tracing::warn!("lease lost before the cached result was recorded"),
+                Err(e) => tracing::error!(error = %e, "recording a cached result failed"),
             }
             changed();
             return;
