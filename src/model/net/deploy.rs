@@ -183,8 +183,6 @@ impl DeploymentCurve {
     }
 }
 
-/// A fully slack state carries only rounding-level tensions: its energy and slope are
-/// zero (so the Hermite curve is exactly zero where the net is slack).
 /// A state at which a step was rejected as too coarse ([`deployment_curve`]).
 struct Pending {
     phi: f64,
@@ -199,6 +197,8 @@ struct Pending {
 /// A step reaching at least this fraction of the way to a pending solved state goes there.
 const SNAP: f64 = 0.7;
 
+/// A fully slack state carries only rounding-level tensions: its energy and slope are
+/// zero (so the Hermite curve is exactly zero where the net is slack).
 fn zero_if_slack(mut s: Equilibrium, elements: usize) -> Equilibrium {
     if s.slack == elements {
         s.energy = 0.0;
@@ -401,7 +401,8 @@ pub fn deployment_curve(
                     x: x_trial.clone(),
                     state,
                     inexact,
-                    rejected_from: f64::NAN,
+                    // The step from here onto it was just rejected.
+                    rejected_from: phi,
                 });
             }
             let shrink = if onset_too_coarse {

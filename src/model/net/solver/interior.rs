@@ -262,6 +262,14 @@ impl EquilibriumSolver {
             }
             self.chords(x, bpos, &mut ch);
         }
+        // Out of iterations: the last iterate may be worse than the best one.
+        if iterations == max_iter && best.is_finite() {
+            self.evaluate(x, bpos, Some(&mut g), 0.0);
+            let last = Self::residual(&g);
+            if last.is_nan() || last > best {
+                x.copy_from_slice(&x_best);
+            }
+        }
         Ok(iterations)
     }
 }
