@@ -173,6 +173,8 @@ impl EquilibriumSolver {
         let mut x_best = x.to_vec();
         let (mut best, mut best_at) = (f64::INFINITY, 0);
         let mut restarts = 0;
+        // The best residual when the last restart was made.
+        let mut restarted_at = f64::INFINITY;
         let mut iterations = 0;
         while iterations < max_iter {
             self.evaluate(x, bpos, Some(&mut g), 0.0);
@@ -188,10 +190,12 @@ impl EquilibriumSolver {
                 x_best.copy_from_slice(x);
             } else if iterations >= best_at + STALL {
                 x.copy_from_slice(&x_best);
-                if restarts == RESTARTS {
+                // A restart from the point of the last one would replay it exactly.
+                if restarts == RESTARTS || best >= restarted_at {
                     break;
                 }
                 restarts += 1;
+                restarted_at = best;
                 best_at = iterations;
                 self.chords(x, bpos, &mut ch);
                 self.law_duals(&ch, best.max(tol), &mut t, &mut w);
