@@ -8,9 +8,10 @@
 //! residual. A step that the step control below rejects has solved an equilibrium all the
 //! same: it is kept, the shorter retry is predicted by interpolating between the last
 //! accepted state and it, and a later step that reaches most of the way there
-//! ([`SNAP`]) steps onto it without solving again. At each solved angle the exact slope `dE_c/dphi` comes from the envelope
-//! result, so the table `(phi_k, E_k, E'_k)` defines a C1 cubic Hermite curve
-//! ([`crate::model::elastic::HermiteCurve`]) with no fitted polynomial.
+//! ([`SNAP`]) steps onto it without solving again. At each solved angle the exact slope
+//! `dE_c/dphi` comes from the envelope result, so the table `(phi_k, E_k, E'_k)` defines a
+//! C1 cubic Hermite curve ([`crate::model::elastic::HermiteCurve`]) with no fitted
+//! polynomial.
 //!
 //! Step control: on each interval the cubic Hermite piece has a constant third derivative
 //! `c3 = 6 (E'_0 + E'_1)/h^2 + 12 (E_0 - E_1)/h^3`. The interpolation error of the piece is
