@@ -22,11 +22,21 @@
 //! k_eff = k t_e / (t_e + k w_e),
 //! ```
 //!
-//! factorised with the solver's symbolic Cholesky; predictor and corrector share the
-//! factorisation.
+//! factorised with the solver's symbolic Cholesky; predictor, corrector and up to
+//! [`CENTRALITY_CORRECTORS`] of Gondzio's centrality correctors share the factorisation.
+//! In the partly slack states the fraction-to-the-boundary rule cuts the steps to 0.3-0.5:
+//! a few elements whose tension the step would take far below zero (slack elements beside
+//! the soft transverse modes of taut chains, whose length the step changes most) block the
+//! whole step. A centrality corrector asks the elements whose complementarity products would
+//! leave a box around the target to stay in it, at the cost of one more solve; it is kept
+//! when it lengthens the step.
 //!
 //! ## Reference
 //! S. Wright, *Primal-Dual Interior-Point Methods*, SIAM 1997, ch. 10 (Mehrotra's method);
+//! J. Gondzio, "Multiple centrality corrections in a primal-dual method for linear
+//! programming", Comput. Optim. Appl. 6 (1996) 137-156; M. Colombo, J. Gondzio, "Further
+//! development of multiple centrality correctors for interior point methods", Comput.
+//! Optim. Appl. 41 (2008) 277-305 (the box `[BETA_MIN, BETA_MAX]` and the acceptance rule);
 //! Y. Kanno, M. Ohsaki, J. Ito, "Large-deformation and friction analysis of non-linear
 //! elastic cable networks by second-order cone programming", IJNME 55 (2002) 1079-1114
 //! (cable networks with slack members as a conic convex program).
@@ -53,6 +63,20 @@ const STALL: usize = 8;
 
 /// Restarts before the best point is left to Newton.
 const RESTARTS: usize = 2;
+
+/// Gondzio centrality correctors per iteration at most (one solve each, no factorisation).
+/// With two, the curve of the 99,361-element net took 352 factorisations instead of 559
+/// (141 s instead of 218 s) and that of the 34,933-element net 232 instead of 242.
+const CENTRALITY_CORRECTORS: usize = 2;
+
+/// A corrector aims at the step `min(1, CORRECTOR_REACH alpha)` and is kept when it gains
+/// at least `CORRECTOR_GAIN` of the way there.
+const CORRECTOR_REACH: f64 = 1.5;
+const CORRECTOR_GAIN: f64 = 0.1;
+
+/// The box `[BETA_MIN, BETA_MAX] mu_target` the correctors keep the products `t_e w_e` in.
+const BETA_MIN: f64 = 0.1;
+const BETA_MAX: f64 = 10.0;
 
 /// Per-element data of one iteration.
 struct Chords {
@@ -170,6 +194,9 @@ impl EquilibriumSolver {
         let (mut rx, mut g, mut rhs) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let (mut dx_aff, mut dt_aff, mut dw_aff) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
         let (mut dx, mut dt, mut dw) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+        let (mut dx_c, mut dt_c, mut dw_c) = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+        // Complementarity targets of the direction in hand and of a corrector's trial.
+        let (mut target_e, mut trial_e) = (vec![0.0; m], vec![0.0; m]);
         let mut x_best = x.to_vec();
         let (mut best, mut best_at) = (f64::INFINITY, 0);
         let mut restarts = 0;
@@ -237,7 +264,10 @@ impl EquilibriumSolver {
                 keff: &keff,
             };
             // Predictor (affine, target 0), then Mehrotra's centring sigma = (mu_aff/mu)^3
-            // and second-order correction, on the same factorisation.
+            // and second-order correction, on the same factorisation. (Capping sigma at
+            // 0.03, since the correctors lengthen the steps, took the 34,933-element net's
+            // curve from 232 factorisations to 219, but left the nearly slack solves of the
+            // 99,361-element net stalled at 6e-6 N, and its curve failed.)
             self.interior_direction(
                 &it,
                 &|_| 0.0,
@@ -255,9 +285,48 @@ impl EquilibriumSolver {
                 .sum::<f64>()
                 / m as f64;
             let target = (mu_aff / mu).clamp(0.0, 1.0).powi(3) * mu;
-            let corrected = |e: usize| target - dt_aff[e] * dw_aff[e];
-            self.interior_direction(&it, &corrected, &mut rhs, &mut dx, &mut dt, &mut dw);
-            let alpha = step_to_boundary(&t, &dt, &w, &dw, TO_BOUNDARY);
+            for (e, c) in target_e.iter_mut().enumerate() {
+                *c = target - dt_aff[e] * dw_aff[e];
+            }
+            self.interior_direction(&it, &|e| target_e[e], &mut rhs, &mut dx, &mut dt, &mut dw);
+            let mut alpha = step_to_boundary(&t, &dt, &w, &dw, TO_BOUNDARY);
+            // Gondzio's centrality correctors: the products t w at the aimed-at step are
+            // pulled into the box around the target, the feasibility residuals unchanged.
+            for _ in 0..CENTRALITY_CORRECTORS {
+                if alpha >= 1.0 {
+                    break;
+                }
+                let aim = (CORRECTOR_REACH * alpha).min(1.0);
+                let (lo, hi) = (BETA_MIN * target, BETA_MAX * target);
+                for e in 0..m {
+                    let v = (t[e] + aim * dt[e]) * (w[e] + aim * dw[e]);
+                    let pull = if v < lo {
+                        lo - v
+                    } else if v > hi {
+                        (hi - v).max(-hi)
+                    } else {
+                        0.0
+                    };
+                    trial_e[e] = target_e[e] + pull;
+                }
+                self.interior_direction(
+                    &it,
+                    &|e| trial_e[e],
+                    &mut rhs,
+                    &mut dx_c,
+                    &mut dt_c,
+                    &mut dw_c,
+                );
+                let a_c = step_to_boundary(&t, &dt_c, &w, &dw_c, TO_BOUNDARY);
+                if a_c < alpha + CORRECTOR_GAIN * (aim - alpha) {
+                    break;
+                }
+                alpha = a_c;
+                std::mem::swap(&mut dx, &mut dx_c);
+                std::mem::swap(&mut dt, &mut dt_c);
+                std::mem::swap(&mut dw, &mut dw_c);
+                std::mem::swap(&mut target_e, &mut trial_e);
+            }
             for (xi, di) in x.iter_mut().zip(&dx) {
                 *xi += alpha * di;
             }
