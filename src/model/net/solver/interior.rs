@@ -65,9 +65,10 @@ const STALL: usize = 8;
 const RESTARTS: usize = 2;
 
 /// Gondzio centrality correctors per iteration at most (one solve each, no factorisation).
-/// With two, the curve of the 99,361-element net took 352 factorisations instead of 559
-/// (141 s instead of 218 s) and that of the 34,933-element net 232 instead of 242.
-const CENTRALITY_CORRECTORS: usize = 2;
+/// The curve of the 99,361-element net took 559 factorisations with none, 352 with two,
+/// 266 with four (and 20 s less than with two), 269 with eight; that of the 34,933-element
+/// net 242, 232 and 230 (none, two, four).
+const CENTRALITY_CORRECTORS: usize = 4;
 
 /// A corrector aims at the step `min(1, CORRECTOR_REACH alpha)` and is kept when it gains
 /// at least `CORRECTOR_GAIN` of the way there.
