@@ -18,8 +18,10 @@ async fn client(s: &TestServer) -> MeshdeployClient<Channel> {
 }
 
 /// Collects a stream: (statuses seen, rows of t, rows of x, rows of even, final job).
+/// `running` is told when the stream delivers its first `Running` status.
 async fn collect(
     mut stream: tonic::Streaming<pb::JobEvent>,
+    mut running: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> (
     Vec<i32>,
     Vec<f64>,
@@ -32,7 +34,14 @@ async fn collect(
     loop {
         match stream.message().await {
             Ok(Some(ev)) => match ev.event.unwrap() {
-                pb::job_event::Event::Status(j) => statuses.push(j.status),
+                pb::job_event::Event::Status(j) => {
+                    if j.status == pb::JobStatus::Running as i32
+                        && let Some(tx) = running.take()
+                    {
+                        let _ = tx.send(());
+                    }
+                    statuses.push(j.status)
+                }
                 pb::job_event::Event::Chunk(c) => {
                     assert_eq!(c.offset as usize, t.len(), "contiguous chunks");
                     assert_eq!(c.columns.len(), 3);
@@ -67,7 +76,8 @@ async fn analyze_and_stream_series_deliver_every_sample_once_in_order() {
         .await
         .unwrap()
         .into_inner();
-    let reader = tokio::spawn(collect(stream));
+    let (seen_running, running) = tokio::sync::oneshot::channel();
+    let reader = tokio::spawn(collect(stream, Some(seen_running)));
     let id = loop {
         let page = c
             .list_jobs(pb::ListJobsRequest {
@@ -83,6 +93,14 @@ async fn analyze_and_stream_series_deliver_every_sample_once_in_order() {
         }
         tokio::time::sleep(std::time::Duration::from_millis(10)).await;
     };
+    // The stream reports the job's state when it is polled, not every transition: the gate
+    // stays shut until the stream has shown the job running. (Opening it as soon as the job
+    // list showed it running let a loaded machine's stream first look after the job had
+    // finished, with no Running status in it.)
+    tokio::time::timeout(std::time::Duration::from_secs(60), running)
+        .await
+        .expect("the stream showed the job running within 60 s")
+        .expect("the reader is alive");
     s.engine.open_gate();
     let (statuses, t, x, even, done, error) = reader.await.unwrap();
     assert!(error.is_none(), "{error:?}");
@@ -108,7 +126,7 @@ async fn analyze_and_stream_series_deliver_every_sample_once_in_order() {
         .await
         .unwrap()
         .into_inner();
-    let (_, t2, x2, _, done2, error) = collect(stream).await;
+    let (_, t2, x2, _, done2, error) = collect(stream, None).await;
     assert!(error.is_none());
     assert_eq!(t2, t);
     assert_eq!(x2, x);
@@ -214,7 +232,7 @@ async fn errors_map_to_codes_with_the_rest_text() {
         .await
         .unwrap()
         .into_inner();
-    let (statuses, t, _, _, done, error) = collect(stream).await;
+    let (statuses, t, _, _, done, error) = collect(stream, None).await;
     assert!(t.is_empty() && done.is_none());
     assert_eq!(*statuses.last().unwrap(), pb::JobStatus::Cancelled as i32);
     assert_eq!(error.unwrap().code(), Code::Cancelled);
