@@ -66,7 +66,7 @@ const RESTARTS: usize = 2;
 
 /// Gondzio centrality correctors per iteration at most (one solve each, no factorisation).
 /// The curve of the 99,361-element net took 559 factorisations with none, 352 with two,
-/// 266 with four (and 20 s less than with two), 269 with eight; that of the 34,933-element
+/// 266 with four (and 19 s less than with two), 269 with eight; that of the 34,933-element
 /// net 242, 232 and 230 (none, two, four).
 const CENTRALITY_CORRECTORS: usize = 4;
 
