@@ -4,8 +4,8 @@
 //! their design positions, the equilibrium of [`super::solver`] is followed downward to the
 //! motion's start angle (the paper's inverse process), each angle warm-started by a tangent
 //! predictor `x(phi - h) ~ x(phi) - h dx/dphi` (or the previous state, whichever has the
-//! lower energy), or by the secant through the last two states when that has the lower
-//! residual. A step that the step control below rejects has solved an equilibrium all the
+//! lower energy), or by the quadratic through that tangent and the state before, or by the
+//! secant through the last two states, when these have the lower residual. A step that the step control below rejects has solved an equilibrium all the
 //! same: it is kept, the shorter retry is predicted by interpolating between the last
 //! accepted state and it, and a later step that reaches most of the way there
 //! ([`SNAP`]) steps onto it without solving again. At each solved angle the exact slope
@@ -198,6 +198,10 @@ struct Pending {
 /// A step reaching at least this fraction of the way to a pending solved state goes there.
 const SNAP: f64 = 0.7;
 
+/// Energies below this fraction of the largest are rounding (tensions at the solver's
+/// residual): the onset cut of the step control does not apply to them.
+const ROUNDING_ENERGY: f64 = 1e-12;
+
 /// A fully slack state carries only rounding-level tensions: its energy and slope are
 /// zero (so the Hermite curve is exactly zero where the net is slack).
 fn zero_if_slack(mut s: Equilibrium, elements: usize) -> Equilibrium {
@@ -294,6 +298,7 @@ pub fn deployment_curve(
         let prev = descending[descending.len() - 1].state;
         // Predictor: tangent step or previous state, whichever has the lower energy.
         x_trial.copy_from_slice(x);
+        let mut tangent = None;
         if prev.slack < m
             && !stored
             && let Some(dx) = solver.tangent(x, phi)
@@ -303,6 +308,20 @@ pub fn deployment_curve(
                 *xi -= h * di;
             }
             if solver.energy(&x_alt, phi_new) < solver.energy(&x_trial, phi_new) {
+                x_trial.copy_from_slice(&x_alt);
+            }
+            tangent = Some(dx);
+        }
+        // Quadratic predictor through the tangent and the state before, when its residual
+        // is lower: the stiff cables turn the tangent's O(h^2) position error into
+        // residuals of the order of the tensions on the steps of the partly slack states.
+        if let (Some(dx), Some((phi_older, x_older))) = (tangent.as_ref(), older.as_ref()) {
+            let h1 = phi_older - phi;
+            for (((a, &xi), &xo), &di) in x_alt.iter_mut().zip(x.iter()).zip(x_older).zip(dx) {
+                let c = (xo - xi - h1 * di) / (h1 * h1);
+                *a = xi - h * di + c * h * h;
+            }
+            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
                 x_trial.copy_from_slice(&x_alt);
             }
         }
@@ -387,7 +406,12 @@ pub fn deployment_curve(
         // `h E'_1 <= 3 E_1`. Near the onset `E ~ c (phi - phi_on)^2`, so the step is cut to
         // `2.8 E_1 / E'_1`, just below the onset that this quadratic predicts (where the
         // net should be slack, and the solve is cheap).
-        let onset_too_coarse = r1 == 0 && r0 > 0 && h * prev.derivative > 3.0 * prev.energy;
+        // (Not from a state whose energy is at rounding level: its few "taut" elements carry
+        // tensions at the solver's residual, and the cut would shrink the step to nothing.)
+        let onset_too_coarse = r1 == 0
+            && r0 > 0
+            && prev.energy > ROUNDING_ENERGY * e_ref
+            && h * prev.derivative > 3.0 * prev.energy;
         let too_coarse = err > tol || (event && h > options.event_resolution) || onset_too_coarse;
         if too_coarse && h > options.min_step {
             curve.rejected_steps += 1;

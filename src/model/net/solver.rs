@@ -97,7 +97,8 @@ pub struct SolverOptions {
     /// Newton iterations per angle before giving up. Default 100; >= 1.
     pub max_iterations: usize,
     /// Newton iterations after which a partly slack state goes to the interior-point
-    /// iteration. Default 10; 0 starts there, `usize::MAX` never goes.
+    /// iteration (unless Newton is converging on modified-Newton steps). Default 10; 0
+    /// starts there, `usize::MAX` never goes.
     pub interior_after: usize,
 }
 
@@ -134,9 +135,9 @@ pub enum SolveError {
 pub struct Equilibrium {
     /// Deployment angle [rad].
     pub phi: f64,
-    /// `E_c` at the equilibrium [J].
+    /// `E_c` at the equilibrium [J]; exactly 0 when every element is slack.
     pub energy: f64,
-    /// `dE_c/dphi` by the envelope result [J/rad].
+    /// `dE_c/dphi` by the envelope result [J/rad]; exactly 0 when every element is slack.
     pub derivative: f64,
     /// Largest free-node force residual [N].
     pub max_residual: f64,
@@ -210,7 +211,10 @@ const LEVENBERG: f64 = 0.1;
 
 /// The default of [`SolverOptions::interior_after`]: a partly slack state that Newton has not
 /// solved in this many iterations goes to the interior-point iteration of [`interior`]
-/// (then Newton polishes, if need be). Newton is
+/// (then Newton polishes, if need be), unless Newton's last step was a modified-Newton
+/// step that divided the residual by 4: it is then converging on its slack set, and goes
+/// on. (Switching such solves cost the 34,933-element curve two interior-point
+/// factorisations at each of its partly slack angles with a settled slack set.) Newton is
 /// cheaper on the taut and mildly slack states and gives the interior-point iteration a
 /// better start; from 6 to 12 the count of factorisations on the benchmark nets changed
 /// by less than 10 %.
@@ -803,6 +807,8 @@ impl EquilibriumSolver {
         let mut delta = f64::INFINITY;
         let mut interior_done = false;
         let mut interior_iterations = 0;
+        // The last iteration was a modified-Newton step that divided the residual by 4.
+        let mut converging = false;
         let out = loop {
             if !(ev.energy.is_finite() && res.is_finite()) {
                 break Err(SolveError::NonFinite { phi });
@@ -819,7 +825,11 @@ impl EquilibriumSolver {
                     residual: res,
                 });
             }
-            if !interior_done && iterations >= self.options.interior_after && ev.slack > 0 {
+            if !interior_done
+                && iterations >= self.options.interior_after
+                && ev.slack > 0
+                && !converging
+            {
                 interior_done = true;
                 interior_iterations = self.interior(phi, x, &bpos, tol, INTERIOR_MAX)?;
                 iterations += interior_iterations;
@@ -842,9 +852,10 @@ impl EquilibriumSolver {
             delta = delta.min(SMOOTHING * res / self.k_max);
             let evs = self.evaluate(x, &bpos, Some(&mut gs), delta);
             let res_s = Self::residual(&gs);
-            // Modified-Newton steps only early: a solve that needs many iterations is at
-            // kinks, where fresh factorisations do better.
-            if reuse && self.have_factor && iterations <= 10 {
+            // Modified-Newton steps only early, or while they keep dividing the residual by
+            // 4: a solve that needs many iterations is at kinks, where fresh factorisations
+            // do better.
+            if reuse && self.have_factor && (iterations <= 10 || converging) {
                 let slope = self.newton_direction(&gs, &mut p);
                 if slope < 0.0
                     && self.line_search(
@@ -861,6 +872,7 @@ impl EquilibriumSolver {
                     let trial = self.evaluate(&x_trial, &bpos, Some(&mut g_trial), 0.0);
                     let res_trial = Self::residual(&g_trial);
                     if res_trial <= 0.25 * res {
+                        converging = true;
                         x.copy_from_slice(&x_trial);
                         std::mem::swap(&mut g, &mut g_trial);
                         ev = trial;
@@ -870,6 +882,7 @@ impl EquilibriumSolver {
                 }
             }
             reuse = true;
+            converging = false;
             let mut mu =
                 1e-10 * self.k_max + (LEVENBERG * res_s / self.l_mean).min(1e-3 * self.k_max);
             let mut accepted = false;
@@ -911,10 +924,17 @@ impl EquilibriumSolver {
             }
         };
         out?;
+        // A fully slack net (every tension at most SLACK_FRACTION of the scale, rounding
+        // within the residual tolerance) has E_c = 0 and a zero slope.
+        let fully_slack = ev.slack == self.elements.len();
         Ok(Equilibrium {
             phi,
-            energy: ev.energy,
-            derivative: self.envelope_derivative(x, phi),
+            energy: if fully_slack { 0.0 } else { ev.energy },
+            derivative: if fully_slack {
+                0.0
+            } else {
+                self.envelope_derivative(x, phi)
+            },
             max_residual: res,
             max_tension: ev.max_tension,
             max_tension_element: ev.max_tension_element,
