@@ -5,10 +5,11 @@
 //! motion's start angle (the paper's inverse process), each angle warm-started by a tangent
 //! predictor `x(phi - h) ~ x(phi) - h dx/dphi` (or the previous state, whichever has the
 //! lower energy), or by the quadratic through that tangent and the state before, or by the
-//! secant through the last two states, when these have the lower residual. A step that the step control below rejects has solved an equilibrium all the
-//! same: it is kept, the shorter retry is predicted by interpolating between the last
-//! accepted state and it, and a later step that reaches most of the way there
-//! ([`SNAP`]) steps onto it without solving again. At each solved angle the exact slope
+//! secant through the last two states, when these have the lower residual. A step that the
+//! step control below rejects has solved an equilibrium all the same: it is kept, the
+//! shorter retry is predicted by interpolating between the last accepted state and it, and
+//! a later step that reaches most of the way there ([`SNAP`]) steps onto it without solving
+//! again. At each solved angle the exact slope
 //! `dE_c/dphi` comes from the envelope result, so the table `(phi_k, E_k, E'_k)` defines a
 //! C1 cubic Hermite curve ([`crate::model::elastic::HermiteCurve`]) with no fitted
 //! polynomial.
