@@ -45,8 +45,21 @@ use nalgebra::Vector3;
 
 use super::{EquilibriumSolver, Ix, SolveError};
 
-/// Fraction of the way to the boundary of `t, w >= 0` a step may go.
+/// Fraction of the way to the boundary of `t, w >= 0` a step may go: 0.995, and once the
+/// slack set has settled (the affine step at least [`SETTLED_AFFINE_STEP`]) `max(0.995, 1 -
+/// mu/mu_0)`, `mu_0` the complementarity at the start of the run, at most `1 - 1e-12`
+/// (IPOPT's `tau = max(tau_min, 1 - mu)`, with `mu` relative to the run's start). At the
+/// fixed cap every element sits at it in the last iterations of a nearly slack solve, and
+/// `mu` falls by only 200 times an iteration; the rising cap took the curves of the
+/// benchmark nets of 3,433 / 9,967 / 34,933 / 99,361 elements from 81 / 87 / 191 / 226
+/// factorisations to 79 / 86 / 188 / 221. (A cap rising with `mu` alone, the slack set
+/// unsettled, left a run from the design positions at the nearly slack end of a
+/// 3,433-element net's collapse stalled at 2.5e-8 N after 27 iterations.)
 const TO_BOUNDARY: f64 = 0.995;
+const TO_BOUNDARY_MAX: f64 = 1.0 - 1e-12;
+
+/// The affine step from which the slack set counts as settled, for [`TO_BOUNDARY`].
+const SETTLED_AFFINE_STEP: f64 = 0.9;
 
 /// The starting tensions are at least this times the tension scale (and the gaps the same
 /// over `k`): Newton's last point has many tensions and gaps at zero, the boundary of the
@@ -204,6 +217,8 @@ impl EquilibriumSolver {
         // The best residual when the last restart was made.
         let mut restarted_at = f64::INFINITY;
         let mut iterations = 0;
+        // The complementarity at the start of the run (or of its last restart).
+        let mut mu_start = f64::NAN;
         while iterations < max_iter {
             self.evaluate(x, bpos, Some(&mut g), 0.0);
             let res_exact = Self::residual(&g);
@@ -227,6 +242,7 @@ impl EquilibriumSolver {
                 best_at = iterations;
                 self.chords(x, bpos, &mut ch);
                 self.law_duals(&ch, best.max(tol), &mut t, &mut w);
+                mu_start = f64::NAN;
             }
             // Residuals: equilibrium with the tensions t, the law, complementarity.
             rx.fill(0.0);
@@ -237,6 +253,9 @@ impl EquilibriumSolver {
                 mu += t[e] * w[e];
             }
             mu /= m as f64;
+            if mu_start.is_nan() {
+                mu_start = mu;
+            }
             for (e, (u, te)) in ch.u.iter().zip(&t).enumerate() {
                 self.add_along(e, u, *te, &mut rx);
             }
@@ -278,6 +297,11 @@ impl EquilibriumSolver {
                 &mut dw_aff,
             );
             let a_aff = step_to_boundary(&t, &dt_aff, &w, &dw_aff, 1.0);
+            let tau = if a_aff >= SETTLED_AFFINE_STEP {
+                (1.0 - mu / mu_start).clamp(TO_BOUNDARY, TO_BOUNDARY_MAX)
+            } else {
+                TO_BOUNDARY
+            };
             let mu_aff = t
                 .iter()
                 .zip(&w)
@@ -290,7 +314,7 @@ impl EquilibriumSolver {
                 *c = target - dt_aff[e] * dw_aff[e];
             }
             self.interior_direction(&it, &|e| target_e[e], &mut rhs, &mut dx, &mut dt, &mut dw);
-            let mut alpha = step_to_boundary(&t, &dt, &w, &dw, TO_BOUNDARY);
+            let mut alpha = step_to_boundary(&t, &dt, &w, &dw, tau);
             // Gondzio's centrality correctors: the products t w at the aimed-at step are
             // pulled into the box around the target, the feasibility residuals unchanged.
             for _ in 0..CENTRALITY_CORRECTORS {
@@ -318,7 +342,7 @@ impl EquilibriumSolver {
                     &mut dt_c,
                     &mut dw_c,
                 );
-                let a_c = step_to_boundary(&t, &dt_c, &w, &dw_c, TO_BOUNDARY);
+                let a_c = step_to_boundary(&t, &dt_c, &w, &dw_c, tau);
                 if a_c < alpha + CORRECTOR_GAIN * (aim - alpha) {
                     break;
                 }
