@@ -42,7 +42,9 @@
 //! between slack and taut from one angle to the next (the collapse of the net's tension on
 //! large nets): the line search then cuts step after step at elements the Newton model
 //! holds slack, and the iteration needs 60-100 factorisations per angle. A partly slack
-//! state that Newton has not solved in [`SolverOptions::interior_after`] iterations is handed to a
+//! state that Newton has not solved in [`SolverOptions::interior_after`] iterations
+//! ([`SolverOptions::interior_after_repeat`] when the solver's last solve went there too)
+//! is handed to a
 //! primal-dual interior-point iteration ([`interior`]) with tensions and gaps as unknowns
 //! of their own, which typically needs 5-30 iterations there, whatever the number of
 //! elements that change state, and converges superlinearly to the tolerance once its
@@ -100,6 +102,10 @@ pub struct SolverOptions {
     /// iteration (unless Newton is converging on modified-Newton steps). Default 10; 0
     /// starts there, `usize::MAX` never goes.
     pub interior_after: usize,
+    /// The same, in place of `interior_after` when it is smaller, for a solve that follows
+    /// one that went to the interior-point iteration: the states of the collapse come in a
+    /// run, and Newton's iterations there are mostly spent. Default 3.
+    pub interior_after_repeat: usize,
 }
 
 impl Default for SolverOptions {
@@ -109,6 +115,7 @@ impl Default for SolverOptions {
             tension_scale: 1.0,
             max_iterations: 100,
             interior_after: INTERIOR_AFTER,
+            interior_after_repeat: INTERIOR_AFTER_REPEAT,
         }
     }
 }
@@ -179,6 +186,9 @@ pub struct EquilibriumSolver {
     stack: MemBuffer,
     have_factor: bool,
     factorisations: usize,
+    /// The last solve went to the interior-point iteration (for
+    /// [`SolverOptions::interior_after_repeat`]).
+    last_interior: bool,
     k_max: f64,
     l_mean: f64,
     options: SolverOptions,
@@ -219,6 +229,16 @@ const LEVENBERG: f64 = 0.1;
 /// better start; from 6 to 12 the count of factorisations on the benchmark nets changed
 /// by less than 10 %.
 const INTERIOR_AFTER: usize = 10;
+
+/// The default of [`SolverOptions::interior_after_repeat`]. In the collapse each solve
+/// spent about 10 fresh factorisations on Newton iterations that did not converge before
+/// its interior-point run (about 76 of the 99,361-element curve's 221). After a solve that
+/// went there, 3 Newton iterations took the curves of the 3,433 / 9,967 / 34,933 / 99,361
+/// element nets from 79 / 86 / 188 / 221 factorisations to 73 / 80 / 173 / 199; 5 gave
+/// 75 / 82 / 181 (the paper's net and the 967-element one never get there: 44 and 57).
+/// Going there at once is worse (209 at 34,933 elements): from the predictor the
+/// interior-point iteration needs 10-27 iterations, from a few Newton steps 6-20.
+const INTERIOR_AFTER_REPEAT: usize = 3;
 
 /// Interior-point iterations per solve at most.
 const INTERIOR_MAX: usize = 60;
@@ -354,6 +374,7 @@ impl EquilibriumSolver {
             stack,
             have_factor: false,
             factorisations: 0,
+            last_interior: false,
             k_max,
             l_mean,
             options,
@@ -825,11 +846,14 @@ impl EquilibriumSolver {
                     residual: res,
                 });
             }
-            if !interior_done
-                && iterations >= self.options.interior_after
-                && ev.slack > 0
-                && !converging
-            {
+            let interior_after = if self.last_interior {
+                self.options
+                    .interior_after
+                    .min(self.options.interior_after_repeat)
+            } else {
+                self.options.interior_after
+            };
+            if !interior_done && iterations >= interior_after && ev.slack > 0 && !converging {
                 interior_done = true;
                 interior_iterations = self.interior(phi, x, &bpos, tol, INTERIOR_MAX)?;
                 iterations += interior_iterations;
@@ -923,6 +947,7 @@ impl EquilibriumSolver {
                 });
             }
         };
+        self.last_interior = interior_done;
         out?;
         // A fully slack net (every tension at most SLACK_FRACTION of the scale, rounding
         // within the residual tolerance) has E_c = 0 and a zero slope.
