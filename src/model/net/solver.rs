@@ -103,8 +103,9 @@ pub struct SolverOptions {
     /// starts there, `usize::MAX` never goes.
     pub interior_after: usize,
     /// The same, in place of `interior_after` when it is smaller, for a solve that follows
-    /// one that went to the interior-point iteration: the states of the collapse come in a
-    /// run, and Newton's iterations there are mostly spent. Default 3.
+    /// one that went to the interior-point iteration (the solver's previous `solve` call,
+    /// whatever its angle and outcome): the states of the collapse come in a run, and
+    /// Newton's iterations there are mostly spent. Default 3.
     pub interior_after_repeat: usize,
 }
 
@@ -855,6 +856,8 @@ impl EquilibriumSolver {
             };
             if !interior_done && iterations >= interior_after && ev.slack > 0 && !converging {
                 interior_done = true;
+                // Set before the run, so that a run that fails still counts.
+                self.last_interior = true;
                 interior_iterations = self.interior(phi, x, &bpos, tol, INTERIOR_MAX)?;
                 iterations += interior_iterations;
                 ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);

@@ -47,7 +47,8 @@ use super::{EquilibriumSolver, Ix, SolveError};
 
 /// Fraction of the way to the boundary of `t, w >= 0` a step may go: 0.995, and once the
 /// slack set has settled (the affine step at least [`SETTLED_AFFINE_STEP`]) `max(0.995, 1 -
-/// mu/mu_0)`, `mu_0` the complementarity at the start of the run, at most `1 - 1e-12`
+/// mu/mu_0)`, `mu_0` the complementarity at the start of the run (or of its last restart),
+/// at most [`TO_BOUNDARY_MAX`]
 /// (IPOPT's `tau = max(tau_min, 1 - mu)`, with `mu` relative to the run's start). At the
 /// fixed cap every element sits at it in the last iterations of a nearly slack solve, and
 /// `mu` falls by only 200 times an iteration; the rising cap took the curves of the
@@ -56,6 +57,7 @@ use super::{EquilibriumSolver, Ix, SolveError};
 /// unsettled, left a run from the design positions at the nearly slack end of a
 /// 3,433-element net's collapse stalled at 2.5e-8 N after 27 iterations.)
 const TO_BOUNDARY: f64 = 0.995;
+/// The largest fraction of the way to the boundary a step may go: iterates stay inside.
 const TO_BOUNDARY_MAX: f64 = 1.0 - 1e-12;
 
 /// The affine step from which the slack set counts as settled, for [`TO_BOUNDARY`].
@@ -297,8 +299,9 @@ impl EquilibriumSolver {
                 &mut dw_aff,
             );
             let a_aff = step_to_boundary(&t, &dt_aff, &w, &dw_aff, 1.0);
-            let tau = if a_aff >= SETTLED_AFFINE_STEP {
-                (1.0 - mu / mu_start).clamp(TO_BOUNDARY, TO_BOUNDARY_MAX)
+            let rising = 1.0 - mu / mu_start;
+            let tau = if a_aff >= SETTLED_AFFINE_STEP && rising.is_finite() {
+                rising.clamp(TO_BOUNDARY, TO_BOUNDARY_MAX)
             } else {
                 TO_BOUNDARY
             };
