@@ -831,6 +831,16 @@ impl EquilibriumSolver {
         let mut interior_iterations = 0;
         // The last iteration was a modified-Newton step that divided the residual by 4.
         let mut converging = false;
+        // Newton iterations before the interior-point iteration: fewer when the last solve
+        // went there; this solve's own flag is raised if and when it does.
+        let interior_after = if self.last_interior {
+            self.options
+                .interior_after
+                .min(self.options.interior_after_repeat)
+        } else {
+            self.options.interior_after
+        };
+        self.last_interior = false;
         let out = loop {
             if !(ev.energy.is_finite() && res.is_finite()) {
                 break Err(SolveError::NonFinite { phi });
@@ -847,13 +857,6 @@ impl EquilibriumSolver {
                     residual: res,
                 });
             }
-            let interior_after = if self.last_interior {
-                self.options
-                    .interior_after
-                    .min(self.options.interior_after_repeat)
-            } else {
-                self.options.interior_after
-            };
             if !interior_done && iterations >= interior_after && ev.slack > 0 && !converging {
                 interior_done = true;
                 // Set before the run, so that a run that fails still counts.
@@ -950,7 +953,6 @@ impl EquilibriumSolver {
                 });
             }
         };
-        self.last_interior = interior_done;
         out?;
         // A fully slack net (every tension at most SLACK_FRACTION of the scale, rounding
         // within the residual tolerance) has E_c = 0 and a zero slope.
