@@ -500,3 +500,92 @@ fn the_nearly_slack_end_of_the_collapse_is_solved() {
         .fold(0.0, f64::max);
     assert!(worst <= 1e-9 * scale, "tensions differ by {worst} N");
 }
+
+/// The cubic Hermite interpolant of a curve's `(phi, E, E')` table at `phi` (written here
+/// from its definition, independently of the engine's curve).
+fn hermite_energy(curve: &DeploymentCurve, phi: f64) -> f64 {
+    let p = &curve.points;
+    let i = p
+        .windows(2)
+        .position(|w| w[0].state.phi <= phi && phi <= w[1].state.phi)
+        .unwrap();
+    let (a, b) = (&p[i].state, &p[i + 1].state);
+    let h = b.phi - a.phi;
+    let s = (phi - a.phi) / h;
+    let (h00, h10) = (
+        2.0 * s.powi(3) - 3.0 * s * s + 1.0,
+        s.powi(3) - 2.0 * s * s + s,
+    );
+    let (h01, h11) = (-2.0 * s.powi(3) + 3.0 * s * s, s.powi(3) - s * s);
+    h00 * a.energy + h10 * h * a.derivative + h01 * b.energy + h11 * h * b.derivative
+}
+
+/// Entering the interior-point iteration after 3 Newton iterations instead of 10 when the
+/// solve before went there (`interior_after_repeat`) changes the path to each equilibrium,
+/// not the equilibria: on the 3,433-element net, whose collapse goes there, the curve with
+/// the option and the one without give the same energy curve (every solved angle of one on
+/// the other's Hermite interpolant within the step control's tolerance, and equal energies
+/// where both solved the same angle; when measured, both solved the same 28 angles, their
+/// energies 1e-17 J apart), every angle in equilibrium, with fewer factorisations with the
+/// option (73 against 79 when measured).
+#[test]
+fn the_interior_point_repeat_rule_changes_the_cost_not_the_curve() {
+    let (t, net, x0) = family_net(12);
+    let run = |options: SolverOptions| {
+        let mut solver = EquilibriumSolver::new(&net, &t, options).unwrap();
+        let mut x = x0.clone();
+        let curve = deployment_curve(
+            &mut solver,
+            &mut x,
+            &CurveOptions::default(),
+            &[],
+            &mut |_, _| true,
+        )
+        .unwrap();
+        (curve, solver.options().tension_scale)
+    };
+    let defaults = SolverOptions::default();
+    assert!(defaults.interior_after_repeat < defaults.interior_after);
+    let (with, scale) = run(defaults);
+    let (without, _) = run(SolverOptions {
+        interior_after_repeat: defaults.interior_after,
+        ..defaults
+    });
+    for c in [&with, &without] {
+        assert!(c.interior_iterations > 0);
+        assert_eq!(c.inexact_angles, 0);
+        for p in &c.points {
+            assert!(p.state.max_residual <= 1e-10 * scale, "{:?}", p.state);
+        }
+    }
+    assert!(
+        with.factorisations < without.factorisations,
+        "{} factorisations with the rule, {} without",
+        with.factorisations,
+        without.factorisations
+    );
+    let e_max = with
+        .points
+        .iter()
+        .map(|p| p.state.energy)
+        .fold(0.0, f64::max);
+    let (mut worst, mut common) = (0.0f64, 0);
+    for (a, b) in [(&with, &without), (&without, &with)] {
+        for p in &b.points {
+            let s = p.state;
+            worst = worst.max((hermite_energy(a, s.phi) - s.energy).abs());
+            if let Some(q) = a.points.iter().find(|q| q.state.phi == s.phi) {
+                common += 1;
+                assert!(
+                    (q.state.energy - s.energy).abs() <= 1e-9 * e_max,
+                    "{} deg: {} J against {} J",
+                    s.phi.to_degrees(),
+                    q.state.energy,
+                    s.energy
+                );
+            }
+        }
+    }
+    assert!(common >= 2);
+    assert!(worst <= 1e-4 * e_max, "{worst} J of {e_max} J");
+}

@@ -299,12 +299,7 @@ impl EquilibriumSolver {
                 &mut dw_aff,
             );
             let a_aff = step_to_boundary(&t, &dt_aff, &w, &dw_aff, 1.0);
-            let rising = 1.0 - mu / mu_start;
-            let tau = if a_aff >= SETTLED_AFFINE_STEP && rising.is_finite() {
-                rising.clamp(TO_BOUNDARY, TO_BOUNDARY_MAX)
-            } else {
-                TO_BOUNDARY
-            };
+            let tau = to_boundary_cap(a_aff, mu, mu_start);
             let mu_aff = t
                 .iter()
                 .zip(&w)
@@ -385,6 +380,17 @@ struct Iterate<'a> {
     keff: &'a [f64],
 }
 
+/// The fraction of the way to the boundary a step may go ([`TO_BOUNDARY`]), from the
+/// affine step `a_aff`, the complementarity `mu` and that of the run's start `mu_start`.
+fn to_boundary_cap(a_aff: f64, mu: f64, mu_start: f64) -> f64 {
+    let rising = 1.0 - mu / mu_start;
+    if a_aff >= SETTLED_AFFINE_STEP && rising.is_finite() {
+        rising.clamp(TO_BOUNDARY, TO_BOUNDARY_MAX)
+    } else {
+        TO_BOUNDARY
+    }
+}
+
 /// Largest `alpha <= cap` with `t + alpha dt >= (1 - cap) t` and the same for `w` (the
 /// whole step when `cap = 1` and nothing crosses zero).
 fn step_to_boundary(t: &[f64], dt: &[f64], w: &[f64], dw: &[f64], cap: f64) -> f64 {
@@ -395,4 +401,54 @@ fn step_to_boundary(t: &[f64], dt: &[f64], w: &[f64], dw: &[f64], cap: f64) -> f
         }
     }
     a.min(1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The cap is 0.995 while the slack set is unsettled (whatever `mu`), rises as `1 -
+    /// mu/mu_0` once the affine step is long, stays inside `(0, 1)`, and falls back to
+    /// 0.995 for a `mu` that is not finite.
+    #[test]
+    fn the_step_cap_rises_only_on_a_settled_slack_set() {
+        let mu0 = 4e-5;
+        // Unsettled: the fixed cap, even at a tiny mu.
+        assert_eq!(to_boundary_cap(0.5, 1e-20, mu0), TO_BOUNDARY);
+        assert_eq!(
+            to_boundary_cap(SETTLED_AFFINE_STEP - 1e-9, 1e-20, mu0),
+            TO_BOUNDARY
+        );
+        // Settled, mu still near its start: the floor.
+        assert_eq!(to_boundary_cap(0.95, 0.5 * mu0, mu0), TO_BOUNDARY);
+        // Settled, mu a millionth of its start: 1 - 1e-6.
+        let tau = to_boundary_cap(SETTLED_AFFINE_STEP, 1e-6 * mu0, mu0);
+        assert!((tau - (1.0 - 1e-6)).abs() <= 1e-15, "{tau}");
+        // The top of the range keeps iterates strictly inside.
+        assert_eq!(to_boundary_cap(1.0, 0.0, mu0), TO_BOUNDARY_MAX);
+        const { assert!(TO_BOUNDARY_MAX < 1.0) };
+        // Not finite: the fixed cap.
+        assert_eq!(to_boundary_cap(1.0, f64::NAN, mu0), TO_BOUNDARY);
+        assert_eq!(to_boundary_cap(1.0, f64::INFINITY, mu0), TO_BOUNDARY);
+        assert_eq!(to_boundary_cap(1.0, 1e-10, f64::NAN), TO_BOUNDARY);
+    }
+
+    /// The step to the boundary against a hand count: the most limiting decrease sets it,
+    /// increases never do, and a whole step is allowed when nothing crosses zero.
+    #[test]
+    fn the_step_to_the_boundary_is_set_by_the_most_limiting_variable() {
+        let t = [1.0, 2.0];
+        let w = [0.5, 4.0];
+        // t0 would reach 0 at 0.5, w1 at 2: 0.5 of the way, times the cap.
+        let a = step_to_boundary(&t, &[-2.0, 1.0], &w, &[0.1, -2.0], 0.9);
+        assert!((a - 0.45).abs() <= 1e-15, "{a}");
+        assert_eq!(
+            step_to_boundary(&t, &[1.0, 0.0], &w, &[0.0, 3.0], 0.995),
+            1.0
+        );
+        assert_eq!(
+            step_to_boundary(&t, &[-0.1, 0.0], &w, &[0.0, -0.1], 0.995),
+            1.0
+        );
+    }
 }
