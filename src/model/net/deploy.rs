@@ -32,7 +32,9 @@
 //! within 1.4 times its distance to the first taut angle. Once the net is fully slack (every tension below
 //! [`super::solver::SLACK_FRACTION`] of the design's largest), `E_c = 0` for the rest of the
 //! way down: one solve at the start angle checks that (if the net is taut there after all,
-//! the continuation goes on), and the curve is zero in between.
+//! the continuation goes on), and the curve is zero in between. That solve starts from the
+//! free nodes carried by the affine map that best fits the boundary's motion (when their
+//! energy is lower than that of the slack state's own positions).
 //!
 //! ## Reference
 //! `shared/reference/model-notes.md`, "Potential energy"; the reference paper, Sect. 3.2.
@@ -471,6 +473,16 @@ pub fn deployment_curve(
             // start angle checks it (and the continuation goes on if it is not).
             checked_slack = true;
             x_alt.copy_from_slice(x);
+            // Started from the free nodes carried along by the boundary's motion, when that
+            // has the lower energy: the fully slack state's own positions, with the
+            // boundary at the start angle, stretch the rim elements (1.6e6 J against 113 J
+            // on the paper's net; the check took 9 factorisations on the 34,933-element
+            // net, 1 from the carried positions).
+            carried_with_boundary(solver, x, phi, options.phi_start, &mut x_trial);
+            if solver.energy(&x_trial, options.phi_start) < solver.energy(&x_alt, options.phi_start)
+            {
+                x_alt.copy_from_slice(&x_trial);
+            }
             if let Ok(end) = solver.solve(options.phi_start, &mut x_alt) {
                 curve.newton_iterations += end.iterations;
                 if end.slack == m || end.energy <= 1e-12 * e_ref {
@@ -505,4 +517,37 @@ pub fn deployment_curve(
     }
     curve.factorisations = solver.factorisations() - f0;
     Ok(curve)
+}
+
+/// The free positions `x` at `phi` carried to `phi_new` by the affine map that best fits
+/// (in least squares) the boundary nodes' motion, into `out`; `x` itself when the boundary
+/// nodes do not span space.
+fn carried_with_boundary(
+    solver: &EquilibriumSolver,
+    x: &[f64],
+    phi: f64,
+    phi_new: f64,
+    out: &mut [f64],
+) {
+    let (from, to) = (
+        solver.boundary_positions(phi),
+        solver.boundary_positions(phi_new),
+    );
+    let mut ptp = nalgebra::Matrix4::<f64>::zeros();
+    let mut ytp = nalgebra::Matrix3x4::<f64>::zeros();
+    for (p, y) in from.iter().zip(&to) {
+        let q = nalgebra::Vector4::new(p.x, p.y, p.z, 1.0);
+        ptp += q * q.transpose();
+        ytp += y * q.transpose();
+    }
+    out.copy_from_slice(x);
+    if let Some(inv) = ptp.try_inverse() {
+        let map = ytp * inv;
+        if map.iter().all(|v| v.is_finite()) {
+            for (a, xi) in out.chunks_exact_mut(3).zip(x.chunks_exact(3)) {
+                let y = map * nalgebra::Vector4::new(xi[0], xi[1], xi[2], 1.0);
+                a.copy_from_slice(y.as_slice());
+            }
+        }
+    }
 }
