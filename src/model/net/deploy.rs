@@ -551,3 +551,59 @@ fn carried_with_boundary(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::net::{GenerateSpec, RestLengths, generate_form_found};
+    use crate::model::truss::{Truss, TrussParams};
+
+    /// The carried positions: the identity for no motion. From 90 deg to 1 deg on the
+    /// paper's net the batten ends travel up to 4.8 m and the fit misses them by at most
+    /// 0.42 m (the linkage is not affine; asserted below a tenth of the travel), and the
+    /// carried design positions hold 0.17 J against 1.7e6 J for the design positions left
+    /// where they are (asserted below 1e-5 of it).
+    #[test]
+    fn free_nodes_carried_with_the_boundary() {
+        let truss = Truss::new(TrussParams::paper_18_bay()).unwrap();
+        let (file, _) = generate_form_found(&truss, &GenerateSpec::paper(18)).unwrap();
+        let net = file.compile(18, RestLengths::Required).unwrap();
+        let solver = EquilibriumSolver::new(&net, &truss, Default::default()).unwrap();
+        let x: Vec<f64> = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let deg = std::f64::consts::PI / 180.0;
+        let mut y = vec![0.0; x.len()];
+        carried_with_boundary(&solver, &x, 90.0 * deg, 90.0 * deg, &mut y);
+        let moved = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(moved <= 1e-12, "{moved} m");
+        let (from, to) = (
+            solver.boundary_positions(90.0 * deg),
+            solver.boundary_positions(deg),
+        );
+        let flat: Vec<f64> = from.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        let mut carried = vec![0.0; flat.len()];
+        carried_with_boundary(&solver, &flat, 90.0 * deg, deg, &mut carried);
+        let (mut miss, mut travel) = (0.0f64, 0.0f64);
+        for ((c, b), a) in carried.chunks_exact(3).zip(&to).zip(&from) {
+            miss = miss.max((nalgebra::Vector3::new(c[0], c[1], c[2]) - b).norm());
+            travel = travel.max((b - a).norm());
+        }
+        assert!(
+            miss < 0.1 * travel,
+            "fit misses by {miss} m, travel {travel} m"
+        );
+        carried_with_boundary(&solver, &x, 90.0 * deg, deg, &mut y);
+        let (e_carried, e_design) = (solver.energy(&y, deg), solver.energy(&x, deg));
+        assert!(
+            e_carried < 1e-5 * e_design,
+            "{e_carried} J carried against {e_design} J"
+        );
+    }
+}
