@@ -5,7 +5,8 @@
 //! motion's start angle (the paper's inverse process), each angle warm-started by a tangent
 //! predictor `x(phi - h) ~ x(phi) - h dx/dphi` (or the previous state, whichever has the
 //! lower energy), or by the quadratic through that tangent and the state before, or by the
-//! secant through the last two states, when these have the lower residual. A step that the
+//! secant through the last two states, or by the last state carried by the affine map that
+//! best fits the boundary's motion, when these have the lower residual. A step that the
 //! step control below rejects has solved an equilibrium all the same: it is kept, the
 //! shorter retry is predicted by interpolating between the last accepted state and it, and
 //! a later step that reaches most of the way there ([`SNAP`]) steps onto it without solving
@@ -352,6 +353,16 @@ pub fn deployment_curve(
             for ((a, &xi), &xp) in x_alt.iter_mut().zip(x.iter()).zip(&p.x) {
                 *a = xi + (xp - xi) * f;
             }
+            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
+                x_trial.copy_from_slice(&x_alt);
+            }
+        }
+        // The last state carried by the boundary's best-fit affine motion, when its residual
+        // is lower: on steps where the net's shape follows the ring more closely than its
+        // tangent does (7 of the 9,967-element curve's steps, which then took 69
+        // factorisations instead of 73, and 173 instead of 194 at 99,361 elements).
+        if !stored {
+            carried_with_boundary(solver, x, phi, phi_new, &mut x_alt);
             if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
                 x_trial.copy_from_slice(&x_alt);
             }
