@@ -6,7 +6,8 @@
 //! predictor `x(phi - h) ~ x(phi) - h dx/dphi` (or the previous state, whichever has the
 //! lower energy), or by the quadratic through that tangent and the state before, or by the
 //! secant through the last two states, or by the last state carried by the affine map that
-//! best fits the boundary's motion, when these have the lower residual. A step that the
+//! best fits the boundary's motion, or by the secant through the last two states carried
+//! that way, when these have the lower residual. A step that the
 //! step control below rejects has solved an equilibrium all the same: it is kept, the
 //! shorter retry is predicted by interpolating between the last accepted state and it, and
 //! a later step that reaches most of the way there ([`SNAP`]) steps onto it without solving
@@ -268,6 +269,7 @@ pub fn deployment_curve(
     let mut h = options.initial_step.min(options.max_step);
     let mut x_trial = x.to_vec();
     let mut x_alt = x.to_vec();
+    let mut x_far = x.to_vec();
     let mut checked_slack = false;
     // The solved state before the last one, for the secant predictor.
     let mut older: Option<(f64, Vec<f64>)> = None;
@@ -363,8 +365,28 @@ pub fn deployment_curve(
         // factorisations instead of 73, and 173 instead of 194 at 99,361 elements).
         if !stored {
             carried_with_boundary(solver, x, phi, phi_new, &mut x_alt);
-            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
+            let carried_residual = solver.max_residual(&x_alt, phi_new);
+            let mut best = solver.max_residual(&x_trial, phi_new);
+            if carried_residual < best {
                 x_trial.copy_from_slice(&x_alt);
+                best = carried_residual;
+            }
+            // The secant through the last two states, both carried to the new angle: the
+            // net's motion relative to the ring, extrapolated. (It won on 15 of the 9,967-
+            // element curve's steps, in the collapse with 3.3-8.3 N against 8.6-22 N, and
+            // took the curves of 3,433 / 9,967 / 34,933 elements from 67 / 69 / 159
+            // factorisations to 61 / 62 / 150.)
+            if let Some((phi_older, x_older)) = older.as_ref()
+                && prev.slack < m
+            {
+                carried_with_boundary(solver, x_older, *phi_older, phi_new, &mut x_far);
+                let f = h / (phi_older - phi);
+                for (o, &c) in x_far.iter_mut().zip(x_alt.iter()) {
+                    *o = c + f * (c - *o);
+                }
+                if solver.max_residual(&x_far, phi_new) < best {
+                    x_trial.copy_from_slice(&x_far);
+                }
             }
         }
         let mut inexact = false;
