@@ -634,6 +634,12 @@ impl EquilibriumSolver {
         p.iter().zip(g).map(|(a, b)| a * b).sum()
     }
 
+    /// The residual a solve must reach [N]: [`SolverOptions::residual_tolerance`] times the
+    /// largest tension at the point, or the tension scale when that is larger.
+    fn tolerance(&self, max_tension: f64) -> f64 {
+        self.options.residual_tolerance * max_tension.max(self.options.tension_scale)
+    }
+
     /// Whether a factorisation is available for [`Self::tangent`].
     pub fn has_factor(&self) -> bool {
         self.have_factor
@@ -845,8 +851,7 @@ impl EquilibriumSolver {
             if !(ev.energy.is_finite() && res.is_finite()) {
                 break Err(SolveError::NonFinite { phi });
             }
-            let tol =
-                self.options.residual_tolerance * ev.max_tension.max(self.options.tension_scale);
+            let tol = self.tolerance(ev.max_tension);
             if res <= tol {
                 break Ok(());
             }
@@ -861,11 +866,11 @@ impl EquilibriumSolver {
                 interior_done = true;
                 // Set before the run, so that a run that fails still counts.
                 self.last_interior = true;
-                interior_iterations = self.interior(phi, x, &bpos, tol, INTERIOR_MAX)?;
+                interior_iterations = self.interior(phi, x, &bpos, INTERIOR_MAX)?;
                 iterations += interior_iterations;
                 ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
                 res = Self::residual(&g);
-                if res > POLISH_WITHIN * tol {
+                if res > POLISH_WITHIN * self.tolerance(ev.max_tension) {
                     // Newton does not finish what the interior-point iteration left this
                     // far off; the continuation retries with a shorter step.
                     break Err(SolveError::NoConvergence {

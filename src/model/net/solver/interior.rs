@@ -179,7 +179,10 @@ impl EquilibriumSolver {
 
     /// Runs the interior-point iteration from `x` (overwritten) at boundary positions
     /// `bpos`, the tensions starting from the exact law, until the exact law's residual is
-    /// at most `tol` or `max_iter` iterations; a run that stalls short of `tol` (the gaps
+    /// within the solver's tolerance at the current point ([`EquilibriumSolver::tolerance`]
+    /// of its largest tension, not of the start's: from positions far off, such as the
+    /// design positions at a nearly slack angle, the start's tensions are hundreds of times
+    /// the solution's) or `max_iter` iterations; a run that stalls short of it (the gaps
     /// of elements at their kink at rounding level) restarts twice from its best point,
     /// then leaves that point to the Newton iteration. Returns the iterations done (one
     /// factorisation each).
@@ -188,7 +191,6 @@ impl EquilibriumSolver {
         phi: f64,
         x: &mut [f64],
         bpos: &[Vector3<f64>],
-        tol: f64,
         max_iter: usize,
     ) -> Result<usize, SolveError> {
         let m = self.elements.len();
@@ -222,11 +224,12 @@ impl EquilibriumSolver {
         // The complementarity at the start of the run (or of its last restart).
         let mut mu_start = f64::NAN;
         while iterations < max_iter {
-            self.evaluate(x, bpos, Some(&mut g), 0.0);
+            let ev = self.evaluate(x, bpos, Some(&mut g), 0.0);
             let res_exact = Self::residual(&g);
             if !res_exact.is_finite() {
                 return Err(SolveError::NonFinite { phi });
             }
+            let tol = self.tolerance(ev.max_tension);
             if res_exact <= tol {
                 break;
             }
