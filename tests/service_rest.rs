@@ -94,14 +94,19 @@ async fn sse_delivers_every_sample_once_in_order() {
     let n = 1234;
     let submitted = s.submit(&job("gate", n, 3.0)).await;
     let id = submitted["id"].as_str().unwrap().to_string();
-    // Subscribe before the job can finish, so progress events precede the chunks.
-    let client = s.client.clone();
+    // Subscribe before the job can finish, so progress events precede the chunks: the
+    // gate holds the job until the stream's first event (its status) has arrived. (Opening
+    // it once the job ran, with the request still in flight, let the job finish before the
+    // subscription, and the stream then held no progress event.)
     let url = format!("{}/v1/jobs/{id}/events?chunk_rows=100", s.http);
-    let reader =
-        tokio::spawn(async move { client.get(url).send().await.unwrap().text().await.unwrap() });
+    let mut res = s.client.get(url).send().await.unwrap();
+    let mut bytes = res.chunk().await.unwrap().expect("a first event").to_vec();
     s.wait_status(&id, "running").await;
     s.engine.open_gate();
-    let body = reader.await.unwrap();
+    while let Some(chunk) = res.chunk().await.unwrap() {
+        bytes.extend_from_slice(&chunk);
+    }
+    let body = String::from_utf8(bytes).unwrap();
     let events = sse_events(&body);
     let kinds: Vec<&str> = events.iter().map(|(e, _)| e.as_str()).collect();
     assert!(kinds.contains(&"progress"), "{kinds:?}");
