@@ -534,14 +534,7 @@ fn the_interior_point_repeat_rule_changes_the_cost_not_the_curve() {
     let run = |options: SolverOptions| {
         let mut solver = EquilibriumSolver::new(&net, &t, options).unwrap();
         let mut x = x0.clone();
-        let curve = deployment_curve(
-            &mut solver,
-            &mut x,
-            &CurveOptions::default(),
-            &[],
-            &mut |_, _| true,
-        )
-        .unwrap();
+        let curve = full_curve(&mut solver, &mut x);
         (curve, solver.options().tension_scale)
     };
     let defaults = SolverOptions::default();

@@ -553,7 +553,7 @@ pub fn deployment_curve(
 }
 
 /// The free positions `x` at `phi` carried to `phi_new` by the affine map that best fits
-/// (in least squares) the boundary nodes' motion, into `out`; `x` itself when the boundary
+/// the boundary nodes' motion ([`affine_fit`]), into `out`; `x` itself when the boundary
 /// nodes do not span space.
 fn carried_with_boundary(
     solver: &EquilibriumSolver,
@@ -562,27 +562,32 @@ fn carried_with_boundary(
     phi_new: f64,
     out: &mut [f64],
 ) {
-    let (from, to) = (
-        solver.boundary_positions(phi),
-        solver.boundary_positions(phi_new),
-    );
+    out.copy_from_slice(x);
+    let from = solver.boundary_positions(phi);
+    let to = solver.boundary_positions(phi_new);
+    if let Some(map) = affine_fit(&from, &to) {
+        for (a, xi) in out.chunks_exact_mut(3).zip(x.chunks_exact(3)) {
+            let y = map * nalgebra::Vector4::new(xi[0], xi[1], xi[2], 1.0);
+            a.copy_from_slice(y.as_slice());
+        }
+    }
+}
+
+/// The affine map `y = A p + b`, as the 3x4 matrix `[A b]`, that maps the points `from`
+/// onto `to` in least squares (normal equations); `None` when `from` does not span space.
+fn affine_fit(
+    from: &[nalgebra::Vector3<f64>],
+    to: &[nalgebra::Vector3<f64>],
+) -> Option<nalgebra::Matrix3x4<f64>> {
     let mut ptp = nalgebra::Matrix4::<f64>::zeros();
     let mut ytp = nalgebra::Matrix3x4::<f64>::zeros();
-    for (p, y) in from.iter().zip(&to) {
+    for (p, y) in from.iter().zip(to) {
         let q = nalgebra::Vector4::new(p.x, p.y, p.z, 1.0);
         ptp += q * q.transpose();
         ytp += y * q.transpose();
     }
-    out.copy_from_slice(x);
-    if let Some(inv) = ptp.try_inverse() {
-        let map = ytp * inv;
-        if map.iter().all(|v| v.is_finite()) {
-            for (a, xi) in out.chunks_exact_mut(3).zip(x.chunks_exact(3)) {
-                let y = map * nalgebra::Vector4::new(xi[0], xi[1], xi[2], 1.0);
-                a.copy_from_slice(y.as_slice());
-            }
-        }
-    }
+    let map = ytp * ptp.try_inverse()?;
+    map.iter().all(|v| v.is_finite()).then_some(map)
 }
 
 #[cfg(test)]
@@ -591,6 +596,20 @@ mod tests {
     use crate::model::net::{GenerateSpec, RestLengths, generate_form_found};
     use crate::model::truss::{Truss, TrussParams};
 
+    /// The paper's 18-bay net, form-found: its solver and design positions.
+    fn paper_net() -> (EquilibriumSolver, Vec<f64>) {
+        let truss = Truss::new(TrussParams::paper_18_bay()).unwrap();
+        let (file, _) = generate_form_found(&truss, &GenerateSpec::paper(18)).unwrap();
+        let net = file.compile(18, RestLengths::Required).unwrap();
+        let solver = EquilibriumSolver::new(&net, &truss, Default::default()).unwrap();
+        let x = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        (solver, x)
+    }
+
     /// The carried positions: the identity for no motion. From 90 deg to 1 deg on the
     /// paper's net the batten ends travel up to 4.8 m and the fit misses them by at most
     /// 0.42 m (the linkage is not affine; asserted below a tenth of the travel), and the
@@ -598,15 +617,7 @@ mod tests {
     /// where they are (asserted below 1e-5 of it).
     #[test]
     fn free_nodes_carried_with_the_boundary() {
-        let truss = Truss::new(TrussParams::paper_18_bay()).unwrap();
-        let (file, _) = generate_form_found(&truss, &GenerateSpec::paper(18)).unwrap();
-        let net = file.compile(18, RestLengths::Required).unwrap();
-        let solver = EquilibriumSolver::new(&net, &truss, Default::default()).unwrap();
-        let x: Vec<f64> = net
-            .free_positions
-            .iter()
-            .flat_map(|p| [p.x, p.y, p.z])
-            .collect();
+        let (solver, x) = paper_net();
         let deg = std::f64::consts::PI / 180.0;
         let mut y = vec![0.0; x.len()];
         carried_with_boundary(&solver, &x, 90.0 * deg, 90.0 * deg, &mut y);
@@ -620,12 +631,11 @@ mod tests {
             solver.boundary_positions(90.0 * deg),
             solver.boundary_positions(deg),
         );
-        let flat: Vec<f64> = from.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-        let mut carried = vec![0.0; flat.len()];
-        carried_with_boundary(&solver, &flat, 90.0 * deg, deg, &mut carried);
+        let map = affine_fit(&from, &to).unwrap();
         let (mut miss, mut travel) = (0.0f64, 0.0f64);
-        for ((c, b), a) in carried.chunks_exact(3).zip(&to).zip(&from) {
-            miss = miss.max((nalgebra::Vector3::new(c[0], c[1], c[2]) - b).norm());
+        for (a, b) in from.iter().zip(&to) {
+            let c = map * nalgebra::Vector4::new(a.x, a.y, a.z, 1.0);
+            miss = miss.max((c - b).norm());
             travel = travel.max((b - a).norm());
         }
         assert!(
@@ -638,5 +648,29 @@ mod tests {
             e_carried < 1e-5 * e_design,
             "{e_carried} J carried against {e_design} J"
         );
+    }
+
+    /// The fit recovers a known affine map (a rotation, a stretch and a shift) exactly from
+    /// the paper truss's batten ends at 60 deg, and finds no map for points in one plane.
+    #[test]
+    fn the_affine_fit_recovers_an_affine_motion() {
+        let (solver, _) = paper_net();
+        let from = solver.boundary_positions(60f64.to_radians());
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        let a = nalgebra::Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+            * nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(0.7, 1.2, 0.9));
+        let b = nalgebra::Vector3::new(0.25, -1.5, 3.0);
+        let to: Vec<_> = from.iter().map(|p| a * p + b).collect();
+        let map = affine_fit(&from, &to).unwrap();
+        let worst = (map.fixed_view::<3, 3>(0, 0) - a)
+            .abs()
+            .max()
+            .max((map.column(3) - b).abs().max());
+        assert!(worst <= 1e-12, "{worst}");
+        let flat: Vec<_> = from
+            .iter()
+            .map(|p| nalgebra::Vector3::new(p.x, p.y, 0.0))
+            .collect();
+        assert!(affine_fit(&flat, &to).is_none());
     }
 }
