@@ -1,7 +1,10 @@
 //! Full deployment curve of a generated net of the paper's family (`bays = 6 (R+1)`, 4.8 m
 //! aperture, F = 1.5 m), printing its size, time and solver figures; for peak-memory
 //! measurements (`/usr/bin/time -v cargo run --release --example net_curve -- 68`).
-//! `NET_TRACE=1` also prints each solved angle (energy, slope, slack elements, iterations).
+//! `NET_TRACE=1` also prints the continuation's debug events (each solved angle with its
+//! energy, slope, slack elements, iterations and the factorisations so far; each rejected
+//! step and why; each interior-point run); the service and the CLI log the same events
+//! under `RUST_LOG=meshdeploy::model::net=debug`.
 
 use std::time::Instant;
 
@@ -38,8 +41,16 @@ fn main() {
         }
     };
     let t_ff = t0.elapsed();
-    // NET_TRACE=1 prints every accepted angle on stderr.
-    let trace = std::env::var_os("NET_TRACE").is_some();
+    // NET_TRACE=1 prints the continuation's debug events on stderr: every solved angle
+    // (with the factorisations so far), every rejected step and every interior-point run.
+    if std::env::var_os("NET_TRACE").is_some() {
+        tracing_subscriber::fmt()
+            .with_writer(std::io::stderr)
+            .with_env_filter(tracing_subscriber::EnvFilter::new(
+                "meshdeploy::model::net=debug",
+            ))
+            .init();
+    }
     let run = || -> Result<(), String> {
         let net = file
             .compile(bays, RestLengths::Required)
@@ -57,21 +68,7 @@ fn main() {
             &mut x,
             &CurveOptions::default(),
             &[],
-            &mut |pt, _| {
-                if trace {
-                    let s = &pt.state;
-                    eprintln!(
-                        "phi {:8.4} deg  E {:12.5e} J  E' {:12.5e} J/rad  slack {:6}  iterations {:3}  residual {:.1e} N",
-                        s.phi.to_degrees(),
-                        s.energy,
-                        s.derivative,
-                        s.slack,
-                        s.iterations,
-                        s.max_residual
-                    );
-                }
-                true
-            },
+            &mut |_, _| true,
         )
         .map_err(|e| e.to_string())?;
         let (nnz, lnnz) = solver.sparsity();

@@ -105,6 +105,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let out_quiet_stdout = out.stdout.clone();
     let eq: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let states = eq["states"].as_array().unwrap();
     assert_eq!(states.len(), 3);
@@ -143,6 +144,37 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         err.lines()
             .any(|l| l.starts_with("progress:") && l.contains("net curve")),
         "{err}"
+    );
+
+    // RUST_LOG shows the continuation's debug events on stderr, none without it; stdout
+    // is the same JSON either way.
+    let logged = bin()
+        .arg("equilibrium")
+        .arg(&job_path)
+        .args(["--phi-deg", "90,85,82", "--quiet"])
+        .env("RUST_LOG", "meshdeploy::model::net=debug")
+        .output()
+        .unwrap();
+    assert!(logged.status.success());
+    let log = String::from_utf8_lossy(&logged.stderr);
+    let solved = log
+        .lines()
+        .filter(|l| l.contains("DEBUG") && l.contains("net curve: angle solved"))
+        .count();
+    assert!(solved >= 2, "{log}");
+    assert_eq!(logged.stdout, out_quiet_stdout);
+    let quiet = bin()
+        .arg("equilibrium")
+        .arg(&job_path)
+        .args(["--phi-deg", "85", "--quiet"])
+        .env_remove("RUST_LOG")
+        .output()
+        .unwrap();
+    assert!(quiet.status.success());
+    assert!(
+        quiet.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&quiet.stderr)
     );
 
     let out = bin()

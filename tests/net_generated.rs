@@ -9,15 +9,10 @@ use meshdeploy::model::net::{
     CurveOptions, DeploymentCurve, EquilibriumSolver, GenerateSpec, NetFile, NetTruss, RestLengths,
     SolverOptions, deployment_curve, generate, generate_form_found,
 };
-use meshdeploy::model::truss::{Truss, TrussParams};
+mod net_common;
 
-fn paper_truss(bays: usize) -> Truss {
-    let mut p = TrussParams::paper_18_bay();
-    p.bays = bays;
-    // The paper keeps the 4.8 m aperture for its 12-bay model.
-    p.longeron_length = 4.8 * (std::f64::consts::PI / bays as f64).sin();
-    Truss::new(p).unwrap()
-}
+use meshdeploy::model::truss::Truss;
+use net_common::{family_net, paper_truss};
 
 /// The paper net of `bays` bays, its solver and the design state.
 fn paper_solver(bays: usize) -> (meshdeploy::model::net::Net, EquilibriumSolver, Vec<f64>) {
@@ -31,23 +26,6 @@ fn paper_solver(bays: usize) -> (meshdeploy::model::net::Net, EquilibriumSolver,
         .flat_map(|p| [p.x, p.y, p.z])
         .collect();
     (net, solver, x)
-}
-
-/// The form-found net of the paper's family with `rings` rings (`bays = 6 (rings + 1)`), its
-/// truss and its design positions.
-fn family_net(rings: usize) -> (Truss, meshdeploy::model::net::Net, Vec<f64>) {
-    let bays = 6 * (rings + 1);
-    let t = paper_truss(bays);
-    let mut spec = GenerateSpec::paper(bays);
-    spec.rings = rings;
-    let (file, _) = generate_form_found(&t, &spec).unwrap();
-    let net = file.compile(bays, RestLengths::Required).unwrap();
-    let x0 = net
-        .free_positions
-        .iter()
-        .flat_map(|p| [p.x, p.y, p.z])
-        .collect();
-    (t, net, x0)
 }
 
 /// The default deployment curve from `x`, recording every element's tension.
@@ -581,4 +559,44 @@ fn the_interior_point_repeat_rule_changes_the_cost_not_the_curve() {
     }
     assert!(common >= 2);
     assert!(worst <= 1e-4 * e_max, "{worst} J of {e_max} J");
+}
+
+/// A continuation resumed at an angle already solved keeps the design's tension scale when
+/// given it (`CurveOptions::tension_scale`, as the `equilibrium` command does), so the
+/// residual test and the slack count below do not depend on the angles asked for before;
+/// without it the scale is the largest tension where the leg starts.
+#[test]
+fn a_resumed_continuation_keeps_the_design_tension_scale() {
+    let (_, mut solver, mut x) = paper_solver(18);
+    let deg = std::f64::consts::PI / 180.0;
+    let design = solver.solve(90.0 * deg, &mut x).unwrap().max_tension;
+    assert!(design > 1.0, "{design}");
+    let leg = |solver: &mut EquilibriumSolver, x: &mut [f64], from: f64, to: f64, scale| {
+        let options = CurveOptions {
+            phi_start: to * deg,
+            phi_end: from * deg,
+            tension_scale: scale,
+            ..CurveOptions::default()
+        };
+        deployment_curve(solver, x, &options, &[], &mut |_, _| true).unwrap()
+    };
+    leg(&mut solver, &mut x, 90.0, 85.0, Some(design));
+    assert_eq!(solver.options().tension_scale, design);
+    let at_85 = solver.state(&x, 85.0 * deg, 0).max_tension;
+    // (The largest tension changes on the way down: it rises to twice the design's here.)
+    assert!(
+        (at_85 - design).abs() > 0.1 * design,
+        "{at_85} against {design}"
+    );
+    let mut x_resumed = x.clone();
+    leg(&mut solver, &mut x, 85.0, 82.0, Some(design));
+    assert_eq!(solver.options().tension_scale, design);
+    // Without it: the largest tension at 85 deg.
+    let (_, mut fresh, _) = paper_solver(18);
+    leg(&mut fresh, &mut x_resumed, 85.0, 82.0, None);
+    assert!(
+        (fresh.options().tension_scale - at_85).abs() <= 1e-9 * design,
+        "{} against {at_85}",
+        fresh.options().tension_scale
+    );
 }

@@ -61,6 +61,9 @@ impl CliError {
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Serve(_)) {
+        log_to_stderr();
+    }
     let result = match cli.command {
         Command::Run(args) => run::run(&args),
         Command::Serve(args) => return serve::run(&args),
@@ -76,6 +79,21 @@ pub fn main() -> ExitCode {
             e.exit_code()
         }
     }
+}
+
+/// The computing commands log to stderr only when `RUST_LOG` asks (e.g.
+/// `RUST_LOG=meshdeploy::model::net=debug` for the net continuation's angles, rejected
+/// steps and interior-point runs); otherwise stderr carries the progress and errors alone.
+/// (`serve` sets up its own log, `info` by default.)
+fn log_to_stderr() {
+    let Ok(filter) = tracing_subscriber::EnvFilter::try_from_default_env() else {
+        return;
+    };
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_env_filter(filter)
+        .try_init();
 }
 
 /// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a

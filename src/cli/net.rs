@@ -259,6 +259,12 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
         .iter()
         .flat_map(|p| [p.x, p.y, p.z])
         .collect();
+    // The design state first: its largest tension is the tension scale of every solve
+    // below (what counts as slack and as converged), whichever angles are asked for.
+    let design = solver
+        .solve(std::f64::consts::FRAC_PI_2, &mut x)
+        .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
+    solver.set_tension_scale(design.max_tension);
     // Continuation from the design downward through the angles in decreasing order.
     let mut order: Vec<usize> = (0..angles.len()).collect();
     order.sort_by(|&i, &j| angles[j].total_cmp(&angles[i]));
@@ -277,6 +283,7 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
                 phi_start: target,
                 phi_end: from,
                 energy_tolerance: spec.energy_tolerance,
+                tension_scale: Some(design.max_tension),
                 ..CurveOptions::default()
             };
             let mut progress = |p: &crate::model::net::CurvePoint, _: f64| {

@@ -20,7 +20,7 @@
 //! `c3 = 6 (E'_0 + E'_1)/h^2 + 12 (E_0 - E_1)/h^3`. The interpolation error of the piece is
 //! `h^4 |E''''| / 384` at its middle, and `E''''` is estimated by the change of `c3` from the
 //! previous accepted interval: `err = h^4 |c3 - c3_prev| / (384 (h + h_prev)/2)`. On the
-//! first interval (no previous one) the estimate is the trapezoid defect `|E_0 - E_1 - h
+//! first interval (no previous one) the estimate is the trapezoid defect `|E_0 - E_1 + h
 //! (E'_0 + E'_1)/2| = h^3 |c3| / 12`, a bound that does not assume smoothness. The step is
 //! accepted when `err <= energy_tolerance * E_ref` (`E_ref` the largest energy seen, at
 //! least 1e-9 J); the next step is scaled by `0.9 (tol/err)^(1/4)` within `[h/5, 2h]` and
@@ -67,6 +67,13 @@ pub struct CurveOptions {
     /// equilibrium bound the project holds every solved angle to; 0 keeps only converged
     /// solves.
     pub inexact_tolerance: f64,
+    /// Tension scale of the solver's residual test and slack count [N]
+    /// ([`SolverOptions::tension_scale`](super::SolverOptions::tension_scale)): `None`, the
+    /// default, takes the largest tension of the state solved at `phi_end`, the design state
+    /// when `phi_end` is the design angle. A curve that starts lower (a continuation resumed
+    /// at an angle already solved) passes the design's, so that what counts as slack and
+    /// as converged does not depend on where it starts. Ignored unless finite and > 0.
+    pub tension_scale: Option<f64>,
 }
 
 impl Default for CurveOptions {
@@ -81,6 +88,7 @@ impl Default for CurveOptions {
             energy_tolerance: 1e-5,
             event_resolution: 0.05 * deg,
             inexact_tolerance: 1e-8,
+            tension_scale: None,
         }
     }
 }
@@ -113,11 +121,14 @@ pub struct DeploymentCurve {
     pub tensions: Vec<Vec<f64>>,
     /// Sparse factorisations over the whole continuation (including rejected steps).
     pub factorisations: usize,
-    /// Newton iterations over the whole continuation (accepted angles).
+    /// Solver iterations over the whole continuation: of every solve that returned a
+    /// state (accepted angles, steps the step control rejected, the check at the start
+    /// angle), not of solves that failed.
     pub newton_iterations: usize,
-    /// Of these, interior-point iterations.
+    /// Of these, interior-point iterations (an inexact angle's are counted as Newton
+    /// iterations: its failed solve reports only their sum).
     pub interior_iterations: usize,
-    /// Steps rejected by the step control.
+    /// Steps rejected, by the step control or because their solve failed.
     pub rejected_steps: usize,
     /// Angles kept although their solve stalled short of the tolerance.
     pub inexact_angles: usize,
@@ -257,9 +268,14 @@ pub fn deployment_curve(
 
     let mut phi = options.phi_end;
     let first = solver.solve(phi, x)?;
-    solver.set_tension_scale(first.max_tension);
+    solver.set_tension_scale(match options.tension_scale {
+        Some(scale) if scale.is_finite() && scale > 0.0 => scale,
+        _ => first.max_tension,
+    });
     curve.newton_iterations += first.iterations;
+    curve.interior_iterations += first.interior_iterations;
     let mut e_ref = first.energy.max(1e-9);
+    trace_angle(&first, false, solver.factorisations() - f0);
     let point = CurvePoint { state: first };
     descending.push(point);
     tension_rows.push(keep(solver, x, phi));
@@ -411,6 +427,13 @@ pub fn deployment_curve(
                 zero_if_slack(solver.state(&x_trial, phi_new, iterations), m)
             }
             Err(e) => {
+                tracing::debug!(
+                    from_deg = phi.to_degrees(),
+                    to_deg = phi_new.to_degrees(),
+                    error = %e,
+                    factorisations = solver.factorisations() - f0,
+                    "net curve: solve failed, step shortened"
+                );
                 curve.rejected_steps += 1;
                 h *= 0.25;
                 if h < options.min_step {
@@ -450,6 +473,17 @@ pub fn deployment_curve(
             && h * prev.derivative > 3.0 * prev.energy;
         let too_coarse = err > tol || (event && h > options.event_resolution) || onset_too_coarse;
         if too_coarse && h > options.min_step {
+            tracing::debug!(
+                from_deg = phi.to_degrees(),
+                to_deg = phi_new.to_degrees(),
+                stored,
+                error_over_tolerance = err / tol,
+                event,
+                onset = onset_too_coarse,
+                energy = state.energy,
+                factorisations = solver.factorisations() - f0,
+                "net curve: step rejected"
+            );
             curve.rejected_steps += 1;
             if stored {
                 // Not again from this angle: the next try solves closer.
@@ -495,13 +529,20 @@ pub fn deployment_curve(
         x.copy_from_slice(&x_trial);
         phi = phi_new;
         last_piece = Some((c3, h));
+        trace_angle(&state, stored, solver.factorisations() - f0);
         let point = CurvePoint { state };
         descending.push(point);
         tension_rows.push(keep(solver, x, phi));
         if !on_point(&point, (options.phi_end - phi) / span) {
             return Err(CurveError::Cancelled);
         }
-        if state.slack == m && !checked_slack && phi > options.phi_start {
+        // (Not while a state solved below is taut: the net tightens again there, and the
+        // curve must not be set to zero across it.)
+        if state.slack == m
+            && !checked_slack
+            && phi > options.phi_start
+            && pending.iter().all(|p| p.state.slack == m)
+        {
             // The net has gone fully slack: the rest of the curve is zero. One solve at the
             // start angle checks it (and the continuation goes on if it is not).
             checked_slack = true;
@@ -518,12 +559,14 @@ pub fn deployment_curve(
             }
             if let Ok(end) = solver.solve(options.phi_start, &mut x_alt) {
                 curve.newton_iterations += end.iterations;
+                curve.interior_iterations += end.interior_iterations;
                 if end.slack == m || end.energy <= 1e-12 * e_ref {
                     x.copy_from_slice(&x_alt);
                     phi = options.phi_start;
                     let point = CurvePoint {
                         state: zero_if_slack(end, m),
                     };
+                    trace_angle(&point.state, false, solver.factorisations() - f0);
                     descending.push(point);
                     tension_rows.push(keep(solver, x, phi));
                     if !on_point(&point, 1.0) {
@@ -550,6 +593,23 @@ pub fn deployment_curve(
     }
     curve.factorisations = solver.factorisations() - f0;
     Ok(curve)
+}
+
+/// The debug event of an angle the curve keeps (`stored`: stepped onto a state solved
+/// earlier), with the factorisations of the curve so far.
+fn trace_angle(state: &Equilibrium, stored: bool, factorisations: usize) {
+    tracing::debug!(
+        phi_deg = state.phi.to_degrees(),
+        energy = state.energy,
+        derivative = state.derivative,
+        slack = state.slack,
+        iterations = state.iterations,
+        interior_iterations = state.interior_iterations,
+        residual = state.max_residual,
+        stored,
+        factorisations,
+        "net curve: angle solved"
+    );
 }
 
 /// The free positions `x` at `phi` carried to `phi_new` by the affine map that best fits

@@ -506,11 +506,19 @@ impl EquilibriumSolver {
         out
     }
 
-    /// Largest per-node force residual `max_i |g_i|` [N].
+    /// Largest per-node force residual `max_i |g_i|` [N]; NaN when any component is NaN
+    /// (`f64::max` would drop it, and the callers' finiteness checks would pass a NaN
+    /// state).
     fn residual(grad: &[f64]) -> f64 {
         grad.chunks_exact(3)
             .map(|g| (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt())
-            .fold(0.0, f64::max)
+            .fold(0.0, |m: f64, r| {
+                if m.is_nan() || r.is_nan() {
+                    f64::NAN
+                } else {
+                    m.max(r)
+                }
+            })
     }
 
     /// Element stiffness block `K_e = k_a u u^T + (t/L)(I - u u^T)`, `k_a = dt/dL`.
@@ -866,10 +874,20 @@ impl EquilibriumSolver {
                 interior_done = true;
                 // Set before the run, so that a run that fails still counts.
                 self.last_interior = true;
+                let newton = iterations;
                 interior_iterations = self.interior(phi, x, &bpos, INTERIOR_MAX)?;
                 iterations += interior_iterations;
                 ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
                 res = Self::residual(&g);
+                tracing::debug!(
+                    phi_deg = phi.to_degrees(),
+                    newton_iterations = newton,
+                    interior_iterations,
+                    residual = res,
+                    tolerance = self.tolerance(ev.max_tension),
+                    slack = ev.slack,
+                    "equilibrium: interior-point run"
+                );
                 if res > POLISH_WITHIN * self.tolerance(ev.max_tension) {
                     // Newton does not finish what the interior-point iteration left this
                     // far off; the continuation retries with a shorter step.
@@ -1024,6 +1042,20 @@ fn smooth_offset(k: f64, d: f64, taut: bool) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The residual is the largest node force, and NaN when any component is NaN, wherever
+    /// it sits.
+    #[test]
+    fn the_residual_is_the_largest_node_force_and_keeps_nan() {
+        let g = [3.0, 4.0, 0.0, 0.0, 0.0, 12.0, 1.0, 0.0, 0.0];
+        assert_eq!(EquilibriumSolver::residual(&g), 12.0);
+        assert_eq!(EquilibriumSolver::residual(&[]), 0.0);
+        for k in 0..g.len() {
+            let mut bad = g;
+            bad[k] = f64::NAN;
+            assert!(EquilibriumSolver::residual(&bad).is_nan(), "NaN at {k}");
+        }
+    }
 
     /// The smoothed law against central differences (energy -> tension -> stiffness), its
     /// distance from the exact law, and the energy's continuity at the cutoff.

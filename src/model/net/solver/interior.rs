@@ -394,8 +394,8 @@ fn to_boundary_cap(a_aff: f64, mu: f64, mu_start: f64) -> f64 {
     }
 }
 
-/// Largest `alpha <= cap` with `t + alpha dt >= (1 - cap) t` and the same for `w` (the
-/// whole step when `cap = 1` and nothing crosses zero).
+/// Largest `alpha <= 1` with `t + alpha dt >= (1 - cap) t` and the same for `w`: the
+/// whole step when no variable would go below `1 - cap` of its value.
 fn step_to_boundary(t: &[f64], dt: &[f64], w: &[f64], dw: &[f64], cap: f64) -> f64 {
     let mut a: f64 = 1.0;
     for (v, d) in t.iter().zip(dt).chain(w.iter().zip(dw)) {
