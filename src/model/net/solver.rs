@@ -879,16 +879,17 @@ impl EquilibriumSolver {
                 iterations += interior_iterations;
                 ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
                 res = Self::residual(&g);
+                let tol = self.tolerance(ev.max_tension);
                 tracing::debug!(
                     phi_deg = phi.to_degrees(),
                     newton_iterations = newton,
                     interior_iterations,
                     residual = res,
-                    tolerance = self.tolerance(ev.max_tension),
+                    tolerance = tol,
                     slack = ev.slack,
                     "equilibrium: interior-point run"
                 );
-                if res > POLISH_WITHIN * self.tolerance(ev.max_tension) {
+                if res > POLISH_WITHIN * tol {
                     // Newton does not finish what the interior-point iteration left this
                     // far off; the continuation retries with a shorter step.
                     break Err(SolveError::NoConvergence {
