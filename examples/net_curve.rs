@@ -4,7 +4,8 @@
 //! `NET_TRACE=1` also prints the continuation's debug events (each solved angle with its
 //! energy, slope, slack elements, iterations and the factorisations so far; each rejected
 //! step and why; each interior-point run); the service and the CLI log the same events
-//! under `RUST_LOG=meshdeploy::model::net=debug`.
+//! under `RUST_LOG=meshdeploy::model::net=debug`. `NET_SPLIT_MIN_FREE=N` sets
+//! `SolverOptions::split_min_free` (0 splits any net in two domains, a large number none).
 
 use std::time::Instant;
 
@@ -55,8 +56,15 @@ fn main() {
         let net = file
             .compile(bays, RestLengths::Required)
             .map_err(|e| e.to_string())?;
-        let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())
-            .map_err(|e| e.to_string())?;
+        let mut options = SolverOptions::default();
+        if let Some(v) = std::env::var("NET_SPLIT_MIN_FREE")
+            .ok()
+            .and_then(|v| v.parse().ok())
+        {
+            options.split_min_free = v;
+        }
+        let mut solver =
+            EquilibriumSolver::new(&net, &truss, options).map_err(|e| e.to_string())?;
         let mut x: Vec<f64> = net
             .free_positions
             .iter()
@@ -73,7 +81,7 @@ fn main() {
         .map_err(|e| e.to_string())?;
         let (nnz, lnnz) = solver.sparsity();
         println!(
-            "rings {rings} bays {bays} elements {} free nodes {} | form finding {:.3} s, front RMS {:.2e} m | curve {:.3} s, {} angles, {} factorisations ({:.2}/angle), {} Newton iterations, {} rejected, {} inexact, max residual {:.2e} N | nnz(H) {nnz}, nnz(L) {lnnz}",
+            "rings {rings} bays {bays} elements {} free nodes {} | form finding {:.3} s, front RMS {:.2e} m | curve {:.3} s, {} angles, {} factorisations ({:.2}/angle), {} Newton iterations, {} rejected, {} inexact, max residual {:.2e} N | nnz(H) {nnz}, nnz(L) {lnnz}, separator {} dofs",
             net.elements.len(),
             net.free_count(),
             t_ff.as_secs_f64(),
@@ -90,6 +98,7 @@ fn main() {
                 .iter()
                 .map(|p| p.state.max_residual)
                 .fold(0.0, f64::max),
+            solver.separator_dofs(),
         );
         Ok(())
     };

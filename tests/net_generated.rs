@@ -535,13 +535,19 @@ fn the_interior_point_repeat_rule_changes_the_cost_not_the_curve() {
         with.factorisations,
         without.factorisations
     );
-    let e_max = with
-        .points
-        .iter()
-        .map(|p| p.state.energy)
-        .fold(0.0, f64::max);
+    let (worst, common, e_max) = curve_difference(&with, &without);
+    assert!(common >= 2);
+    assert!(worst <= 1e-4 * e_max, "{worst} J of {e_max} J");
+}
+
+/// How far two curves of one net are apart: the largest distance of a solved energy of
+/// either from the other's Hermite interpolant [J], and the number of angles both solved
+/// (asserting that their energies agree there within 1e-9 of the largest energy); with the
+/// largest energy [J].
+fn curve_difference(a: &DeploymentCurve, b: &DeploymentCurve) -> (f64, usize, f64) {
+    let e_max = a.points.iter().map(|p| p.state.energy).fold(0.0, f64::max);
     let (mut worst, mut common) = (0.0f64, 0);
-    for (a, b) in [(&with, &without), (&without, &with)] {
+    for (a, b) in [(a, b), (b, a)] {
         for p in &b.points {
             let s = p.state;
             worst = worst.max((hermite_energy(a, s.phi) - s.energy).abs());
@@ -557,6 +563,42 @@ fn the_interior_point_repeat_rule_changes_the_cost_not_the_curve() {
             }
         }
     }
+    (worst, common, e_max)
+}
+
+/// Splitting the linear systems in two domains solved on two threads
+/// (`SolverOptions::split_min_free`) changes how each Newton and interior-point system is
+/// solved, not its solution. On the 3,433-element net, forced to split, the separator is
+/// one row of 2R + 1 = 25 free nodes in each net, and the curve is the whole
+/// factorisation's: every solved angle of one on the other's Hermite interpolant within the
+/// step control's tolerance, equal energies at common angles, every angle in equilibrium.
+/// (When measured, both solved the same 28 angles with 61 factorisations.)
+#[test]
+fn the_split_linear_systems_give_the_curve_of_the_whole_factorisation() {
+    let (t, net, x0) = family_net(12);
+    let run = |split_min_free: usize| {
+        let options = SolverOptions {
+            split_min_free,
+            ..SolverOptions::default()
+        };
+        let mut solver = EquilibriumSolver::new(&net, &t, options).unwrap();
+        let separator = solver.separator_dofs();
+        let mut x = x0.clone();
+        let curve = full_curve(&mut solver, &mut x);
+        (curve, separator, solver.options().tension_scale)
+    };
+    let (split, separator, scale) = run(0);
+    let (whole, none, _) = run(usize::MAX);
+    assert_eq!(none, 0);
+    assert_eq!(separator, 3 * 2 * 25);
+    for c in [&split, &whole] {
+        assert!(c.interior_iterations > 0, "the collapse is solved");
+        assert_eq!(c.inexact_angles, 0);
+        for p in &c.points {
+            assert!(p.state.max_residual <= 1e-10 * scale, "{:?}", p.state);
+        }
+    }
+    let (worst, common, e_max) = curve_difference(&split, &whole);
     assert!(common >= 2);
     assert!(worst <= 1e-4 * e_max, "{worst} J of {e_max} J");
 }

@@ -55,8 +55,11 @@
 //!
 //! The sparsity pattern of `H` (3x3 blocks for
 //! each pair of free nodes joined by an element) is analysed once with faer's symbolic
-//! Cholesky (AMD ordering); each Newton step refactors numerically into the same buffers
-//! (on one thread: see [`PAR`]). The last factorisation also gives the tangent
+//! Cholesky (AMD ordering); each Newton step refactors numerically into the same buffers.
+//! On nets of [`SolverOptions::split_min_free`] free nodes and more the matrix is split in
+//! two domains joined by a separator, factorised and solved on two threads
+//! ([`linear`]); smaller ones are factorised whole on one (see [`PAR`]). The last
+//! factorisation also gives the tangent
 //! `dx/dphi = H^{-1} sum_e K_e dr_b/dphi` used as a predictor by the continuation in
 //! [`super::deploy`].
 //!
@@ -72,19 +75,15 @@
 //! parameter tied to the residual).
 
 use faer::Par;
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{
-    LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
-};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
-use faer::{Conj, MatMut, Side};
 use nalgebra::{Matrix3, Vector3};
 
 use super::file::{Element, Ix, Net};
 use crate::model::truss::{NodeForm, Truss};
 
 mod interior;
+mod linear;
+
+use linear::Factor;
 
 /// Options of the equilibrium solver.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,6 +106,10 @@ pub struct SolverOptions {
     /// whatever its angle and outcome): the states of the collapse come in a run, and
     /// Newton's iterations there are mostly spent. Default 3.
     pub interior_after_repeat: usize,
+    /// Nets with at least this many free nodes have their linear systems split in two
+    /// domains, factorised and solved on two threads (see [`linear`]); others are
+    /// factorised whole on one. Default 2000; `usize::MAX` never splits.
+    pub split_min_free: usize,
 }
 
 impl Default for SolverOptions {
@@ -117,6 +120,7 @@ impl Default for SolverOptions {
             max_iterations: 100,
             interior_after: INTERIOR_AFTER,
             interior_after_repeat: INTERIOR_AFTER_REPEAT,
+            split_min_free: SPLIT_MIN_FREE,
         }
     }
 }
@@ -175,16 +179,13 @@ pub struct EquilibriumSolver {
     nf: usize,
     elements: Vec<Element>,
     boundary: Vec<NodeForm>,
-    pattern: SymbolicSparseColMat<usize>,
     /// Value slots of each element's blocks, `slot_start[e]..slot_start[e+1]`.
     slots: Vec<u32>,
     slot_start: Vec<u32>,
     /// Value slot of each diagonal entry.
     diag_slots: Vec<u32>,
-    symbolic: SymbolicCholesky<usize>,
     values: Vec<f64>,
-    l_values: Vec<f64>,
-    stack: MemBuffer,
+    system: Factor,
     have_factor: bool,
     factorisations: usize,
     /// The last solve went to the interior-point iteration (for
@@ -241,6 +242,9 @@ const INTERIOR_AFTER: usize = 10;
 /// interior-point iteration needs 10-27 iterations, from a few Newton steps 6-20.
 const INTERIOR_AFTER_REPEAT: usize = 3;
 
+/// The default of [`SolverOptions::split_min_free`].
+const SPLIT_MIN_FREE: usize = 2000;
+
 /// Interior-point iterations per solve at most.
 const INTERIOR_MAX: usize = 60;
 
@@ -259,7 +263,8 @@ impl std::fmt::Debug for EquilibriumSolver {
             .field("free_nodes", &self.nf)
             .field("elements", &self.elements.len())
             .field("nnz", &self.values.len())
-            .field("factor_nnz", &self.l_values.len())
+            .field("factor_nnz", &self.system.sparsity().1)
+            .field("system", &self.system)
             .finish()
     }
 }
@@ -269,85 +274,12 @@ impl EquilibriumSolver {
     /// length (before form finding) are allowed here; solving needs rest lengths.
     pub fn new(net: &Net, truss: &Truss, options: SolverOptions) -> Result<Self, SolveError> {
         let nf = net.free_count();
-        let n = 3 * nf;
-        // Collect the (col, row) pairs of the upper triangle.
-        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(6 * nf + 9 * net.elements.len());
-        for i in 0..nf {
-            for (r, c) in UPPER {
-                entries.push((3 * i + c, 3 * i + r));
-            }
-        }
-        for el in &net.elements {
-            if let (Ix::Free(a), Ix::Free(b)) = (el.a, el.b) {
-                let (p, q) = (a.min(b), a.max(b));
-                if p != q {
-                    for r in 0..3 {
-                        for c in 0..3 {
-                            entries.push((3 * q + c, 3 * p + r));
-                        }
-                    }
-                }
-            }
-        }
-        entries.sort_unstable();
-        entries.dedup();
-        let mut col_ptr = vec![0usize; n + 1];
-        let mut row_idx = Vec::with_capacity(entries.len());
-        for &(c, r) in &entries {
-            col_ptr[c + 1] += 1;
-            row_idx.push(r);
-        }
-        for c in 0..n {
-            col_ptr[c + 1] += col_ptr[c];
-        }
-        let slot = |row: usize, col: usize| -> u32 {
-            let lo = col_ptr[col];
-            let hi = col_ptr[col + 1];
-            // The pair was inserted above, so the search finds it.
-            let k = row_idx[lo..hi].binary_search(&row).unwrap_or_else(|k| k);
-            (lo + k) as u32
-        };
-        let mut diag_slots = Vec::with_capacity(n);
-        for d in 0..n {
-            diag_slots.push(slot(d, d));
-        }
-        let mut slots = Vec::new();
-        let mut slot_start = Vec::with_capacity(net.elements.len() + 1);
-        slot_start.push(0u32);
-        for el in &net.elements {
-            for end in [el.a, el.b] {
-                if let Ix::Free(i) = end {
-                    for (r, c) in UPPER {
-                        slots.push(slot(3 * i + r, 3 * i + c));
-                    }
-                }
-            }
-            if let (Ix::Free(a), Ix::Free(b)) = (el.a, el.b) {
-                let (p, q) = (a.min(b), a.max(b));
-                for r in 0..3 {
-                    for c in 0..3 {
-                        slots.push(slot(3 * p + r, 3 * q + c));
-                    }
-                }
-            }
-            slot_start.push(slots.len() as u32);
-        }
-        let nnz = row_idx.len();
-        let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        let symbolic = factorize_symbolic_cholesky(
-            pattern.as_ref(),
-            Side::Upper,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .map_err(|e| SolveError::Factorisation(format!("{e:?}")))?;
-        let req = StackReq::any_of(&[
-            symbolic.factorize_numeric_llt_scratch::<f64>(PAR, Default::default()),
-            symbolic.solve_in_place_scratch::<f64>(1, PAR),
-        ]);
-        let stack = MemBuffer::try_new(req)
-            .map_err(|e| SolveError::Factorisation(format!("workspace: {e:?}")))?;
-        let l_values = vec![0.0; symbolic.len_val()];
+        let (factor, layout) = Factor::new(
+            nf,
+            &net.free_positions,
+            &net.elements,
+            options.split_min_free,
+        )?;
         let boundary = net.boundary.iter().map(|&b| truss.node_form(b)).collect();
         let k_max = net.elements.iter().map(|e| e.stiffness).fold(0.0, f64::max);
         let finite_l: Vec<f64> = net
@@ -365,14 +297,11 @@ impl EquilibriumSolver {
             nf,
             elements: net.elements.clone(),
             boundary,
-            pattern,
-            slots,
-            slot_start,
-            diag_slots,
-            symbolic,
-            values: vec![0.0; nnz],
-            l_values,
-            stack,
+            slots: layout.slots,
+            slot_start: layout.slot_start,
+            diag_slots: layout.diag_slots,
+            values: vec![0.0; layout.nnz],
+            system: factor,
             have_factor: false,
             factorisations: 0,
             last_interior: false,
@@ -406,7 +335,11 @@ impl EquilibriumSolver {
     }
     /// Non-zeros of the upper triangle of `H` and of the Cholesky factor.
     pub fn sparsity(&self) -> (usize, usize) {
-        (self.values.len(), self.l_values.len())
+        self.system.sparsity()
+    }
+    /// Dofs of the separator between the two domains of a split solver (0 when whole).
+    pub fn separator_dofs(&self) -> usize {
+        self.system.separator_dofs()
     }
     /// The elements in index form.
     pub fn elements(&self) -> &[Element] {
@@ -605,31 +538,14 @@ impl EquilibriumSolver {
     fn factor(&mut self) -> Result<(), SolveError> {
         self.factorisations += 1;
         self.have_factor = false;
-        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
-        let res = self.symbolic.factorize_numeric_llt::<f64>(
-            &mut self.l_values,
-            a,
-            Side::Upper,
-            LltRegularization::default(),
-            PAR,
-            MemStack::new(&mut self.stack),
-            Default::default(),
-        );
-        match res {
-            Ok(_) => {
-                self.have_factor = true;
-                Ok(())
-            }
-            Err(e) => Err(SolveError::Factorisation(format!("{e:?}"))),
-        }
+        self.system.factor(&mut self.values)?;
+        self.have_factor = true;
+        Ok(())
     }
 
     /// Solves with the last factorisation in place.
     pub(crate) fn solve_in_place(&mut self, rhs: &mut [f64]) {
-        let n = rhs.len();
-        let llt = LltRef::new(&self.symbolic, &self.l_values);
-        let mat = MatMut::from_column_major_slice_mut(rhs, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, mat, PAR, MemStack::new(&mut self.stack));
+        self.system.solve_in_place(rhs);
     }
 
     /// The step `p = -F^{-1} g` with the factorisation `F` in place; returns the slope
