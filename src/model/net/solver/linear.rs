@@ -87,6 +87,23 @@ fn element_entries(el: &Element, mut f: impl FnMut(usize, usize)) {
     }
 }
 
+/// The pattern of the `(col, row)` pairs (sorted and deduplicated here) of an `n x n`
+/// matrix, column by column.
+fn csc(n: usize, entries: &mut Vec<(u32, u32)>) -> SymbolicSparseColMat<usize> {
+    entries.sort_unstable();
+    entries.dedup();
+    let mut col_ptr = vec![0usize; n + 1];
+    let mut row_idx = Vec::with_capacity(entries.len());
+    for &(c, r) in entries.iter() {
+        col_ptr[c as usize + 1] += 1;
+        row_idx.push(r as usize);
+    }
+    for c in 0..n {
+        col_ptr[c + 1] += col_ptr[c];
+    }
+    SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx)
+}
+
 /// One sparse symmetric matrix on a subset of the dofs, and its factor.
 struct Domain {
     /// Global dof of each local dof.
@@ -95,8 +112,6 @@ struct Domain {
     local: Vec<u32>,
     /// Local dofs from here on are the separator's (`global.len()` without one).
     sep: usize,
-    /// The triangle stored.
-    side: Side,
     /// Offset of this domain's values in the solver's value array.
     offset: usize,
     pattern: SymbolicSparseColMat<usize>,
@@ -132,19 +147,14 @@ impl Domain {
         for (l, &g) in global.iter().enumerate() {
             local[g as usize] = l as u32;
         }
-        // (col, row) pairs of one triangle in local numbering: the lower one for a whole
-        // matrix (faer's supernodal factorisation reads the lower triangle; an upper one
-        // would be transposed at every factorisation), the upper one for a split domain
-        // (faer 0.24's symbolic analysis with the identity ordering misreads a lower one).
-        let side = if supernodal { Side::Upper } else { Side::Lower };
+        // (col, row) pairs of the lower triangle in local numbering: faer's supernodal
+        // factorisation reads the lower triangle (an upper one would be transposed at
+        // every factorisation).
         let mut entries: Vec<(u32, u32)> = Vec::with_capacity(2 * n + 27 * elements.len());
         let mut push = |r: usize, c: usize| {
             let (lr, lc) = (local[r], local[c]);
             debug_assert!(lr != NONE && lc != NONE, "element outside its domain");
-            entries.push(match side {
-                Side::Lower => (lr.min(lc), lr.max(lc)),
-                Side::Upper => (lr.max(lc), lr.min(lc)),
-            });
+            entries.push((lr.min(lc), lr.max(lc)));
         };
         // The diagonal block of every node (all three of its dofs are in the domain).
         for &g in &global {
@@ -158,18 +168,7 @@ impl Domain {
         for el in elements {
             element_entries(el, &mut push);
         }
-        entries.sort_unstable();
-        entries.dedup();
-        let mut col_ptr = vec![0usize; n + 1];
-        let mut row_idx = Vec::with_capacity(entries.len());
-        for &(c, r) in &entries {
-            col_ptr[c as usize + 1] += 1;
-            row_idx.push(r as usize);
-        }
-        for c in 0..n {
-            col_ptr[c + 1] += col_ptr[c];
-        }
-        let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let pattern = csc(n, &mut entries);
         let params = CholeskySymbolicParams {
             supernodal_flop_ratio_threshold: if supernodal {
                 SupernodalThreshold::FORCE_SUPERNODAL
@@ -178,8 +177,16 @@ impl Domain {
             },
             ..Default::default()
         };
-        let symbolic = factorize_symbolic_cholesky(pattern.as_ref(), side, ordering, params)
-            .map_err(|e| SolveError::Factorisation(format!("{e:?}")))?;
+        // faer 0.24's symbolic analysis with the identity ordering misreads a lower
+        // triangle; the upper one has the same structure.
+        let symbolic = if matches!(ordering, SymmetricOrdering::Identity) {
+            let mut upper: Vec<(u32, u32)> = entries.iter().map(|&(c, r)| (r, c)).collect();
+            let upper = csc(n, &mut upper);
+            factorize_symbolic_cholesky(upper.as_ref(), Side::Upper, ordering, params)
+        } else {
+            factorize_symbolic_cholesky(pattern.as_ref(), Side::Lower, ordering, params)
+        }
+        .map_err(|e| SolveError::Factorisation(format!("{e:?}")))?;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(PAR, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(1, PAR),
@@ -191,7 +198,6 @@ impl Domain {
             global,
             local,
             sep,
-            side,
             offset: 0,
             pattern,
             symbolic,
@@ -210,10 +216,7 @@ impl Domain {
 
     /// Value slot (in this domain) of the local pair `(r, c)` (either way round).
     fn slot(&self, r: usize, c: usize) -> usize {
-        let (r, c) = match self.side {
-            Side::Lower => (r.max(c), r.min(c)),
-            Side::Upper => (r.min(c), r.max(c)),
-        };
+        let (r, c) = (r.max(c), r.min(c));
         let lo = self.pattern.col_ptr()[c];
         let hi = self.pattern.col_ptr()[c + 1];
         // Every pair of the domain's elements is in the pattern.
@@ -252,7 +255,7 @@ impl Domain {
         let res = self.symbolic.factorize_numeric_llt::<f64>(
             &mut self.l_values,
             SparseColMatRef::new(self.pattern.as_ref(), values),
-            self.side,
+            Side::Lower,
             LltRegularization::default(),
             PAR,
             MemStack::new(&mut self.stack),
