@@ -5,7 +5,9 @@
 //!
 //! `cargo bench --bench net_curve` runs R = 2, 6, 12 and 21 (163, 967, 3433 and 9967
 //! elements); `NET_BENCH_LARGE=1` adds R = 68 (99,361 elements) with the smallest sample
-//! size criterion allows (one curve takes minutes on the 2-core machine).
+//! size criterion allows (one curve takes about a minute on the 2-core machine). Nets that
+//! the default options split in two domains on two threads (`split_min_free`; R = 21 and
+//! 68) are also run whole (`_whole`), on one thread.
 
 use std::time::Duration;
 
@@ -31,9 +33,8 @@ fn setup(rings: usize) -> (Truss, Net) {
     (truss, net)
 }
 
-fn curve(truss: &Truss, net: &Net) -> (usize, usize) {
-    let mut solver =
-        EquilibriumSolver::new(net, truss, SolverOptions::default()).expect("the pattern analyses");
+fn curve(truss: &Truss, net: &Net, options: SolverOptions) -> (usize, usize) {
+    let mut solver = EquilibriumSolver::new(net, truss, options).expect("the pattern analyses");
     let mut x: Vec<f64> = net
         .free_positions
         .iter()
@@ -58,7 +59,8 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("net_curve");
     for r in rings {
         let (truss, net) = setup(r);
-        let (angles, fact) = curve(&truss, &net);
+        let defaults = SolverOptions::default();
+        let (angles, fact) = curve(&truss, &net, defaults);
         eprintln!(
             "net_curve R = {r}: {} elements, {} free nodes, {angles} angles, {fact} factorisations ({:.2} per angle)",
             net.elements.len(),
@@ -73,8 +75,18 @@ fn bench(c: &mut Criterion) {
             group.measurement_time(Duration::from_secs(if r >= 6 { 25 } else { 5 }));
         }
         group.bench_function(format!("{}_elements", net.elements.len()), |b| {
-            b.iter(|| curve(&truss, &net))
+            b.iter(|| curve(&truss, &net, defaults))
         });
+        // Nets that the defaults split in two domains, also factorised whole.
+        if net.free_count() >= defaults.split_min_free {
+            let whole = SolverOptions {
+                split_min_free: usize::MAX,
+                ..defaults
+            };
+            group.bench_function(format!("{}_elements_whole", net.elements.len()), |b| {
+                b.iter(|| curve(&truss, &net, whole))
+            });
+        }
     }
     group.finish();
 }

@@ -205,11 +205,12 @@ pub const SLACK_FRACTION: f64 = 1e-10;
 /// residual stands for.
 const SMOOTHING: f64 = 0.1;
 
-/// Factorisations and solves run on one thread. faer parallelises only inside the dense
-/// blocks of the supernodal factor, and on this project's 2-core machine its rayon pool was
-/// slower at every size tried: 374 ms against 283 ms per numeric factorisation of the
-/// 99,361-element net (1.9e7 factor entries), 88 against 64 ms at 34,933 elements (idle
-/// machine, buffers reused). One thread also leaves the other core to a second job.
+/// faer's factorisations and solves run on one thread each. faer parallelises only inside
+/// the dense blocks of the supernodal factor, and on this project's 2-core machine its
+/// rayon pool was slower at every size tried: 374 ms against 283 ms per numeric
+/// factorisation of the 99,361-element net (1.9e7 factor entries), 88 against 64 ms at
+/// 34,933 elements (idle machine, buffers reused). The second core is used by splitting a
+/// large net's systems in two domains, one per thread ([`linear`]).
 const PAR: Par = Par::Seq;
 
 /// Beyond `|s| > SMOOTH_CUTOFF d` the exact law stands for the smoothed one.

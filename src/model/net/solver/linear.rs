@@ -843,6 +843,42 @@ mod tests {
         y
     }
 
+    /// A net in which every free node meets every other has no separator smaller than half
+    /// of it: it is factorised whole whatever `split_min_free` says, and solved right.
+    #[test]
+    fn a_net_without_a_small_separator_is_factorised_whole() {
+        let nf = 24;
+        let positions: Vec<Vector3<f64>> = (0..nf)
+            .map(|i| Vector3::new(i as f64, (i * i % 7) as f64, 0.0))
+            .collect();
+        let mut elements = Vec::new();
+        for i in 0..nf {
+            for j in i + 1..nf {
+                elements.push(Element {
+                    a: Ix::Free(i),
+                    b: Ix::Free(j),
+                    stiffness: 1.0,
+                    rest_length: 1.0,
+                });
+            }
+        }
+        assert!(partition(&positions, &elements).is_none());
+        let (mut factor, layout) = Factor::new(nf, &positions, &elements, 0).expect("analysis");
+        assert_eq!(factor.separator_dofs(), 0);
+        let shift = 1e-3;
+        let mut values = assemble(&elements, &layout, shift);
+        factor.factor(&mut values).expect("factorisation");
+        let rhs: Vec<f64> = (0..3 * nf).map(|i| (i % 5) as f64 - 2.0).collect();
+        let mut x = rhs.clone();
+        factor.solve_in_place(&mut x);
+        let r = apply(&elements, nf, &x, shift);
+        let x_max = x.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        for (a, b) in r.iter().zip(&rhs) {
+            // |K| <= 24: 23 elements of stiffness <= 1 at a node, and the shift.
+            assert!((a - b).abs() <= 1e-12 * 24.0 * x_max, "{a} against {b}");
+        }
+    }
+
     #[test]
     fn the_split_solves_what_the_whole_factorisation_solves() {
         let m = 24;
