@@ -334,7 +334,7 @@ impl EquilibriumSolver {
     pub fn factorisations(&self) -> usize {
         self.factorisations
     }
-    /// Non-zeros of the upper triangle of `H` and of the Cholesky factor.
+    /// Stored entries of `H` (one triangle) and of its Cholesky factor(s).
     pub fn sparsity(&self) -> (usize, usize) {
         self.system.sparsity()
     }
@@ -490,7 +490,7 @@ impl EquilibriumSolver {
         }
     }
 
-    /// Assembles `H_d + mu I` at `x` (upper triangle), `H_d` the Hessian of the energy with
+    /// Assembles `H_d + mu I` at `x` (one triangle), `H_d` the Hessian of the energy with
     /// the law of smoothing `delta` [m].
     fn assemble(&mut self, x: &[f64], bpos: &[Vector3<f64>], mu: f64, delta: f64) {
         self.values.fill(0.0);
@@ -960,6 +960,66 @@ fn smooth_offset(k: f64, d: f64, taut: bool) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The split and the whole factorisation solve the same Newton system of a real net:
+    /// the 3,433-element net of the paper's family with its design positions carried to
+    /// 80 deg (taut, stretched and slack elements; k = 15 N/mm beside geometric stiffnesses
+    /// `t/L` of a few N/m), exact law, a Levenberg shift of 1e-8 k. (When measured, the
+    /// two directions were 1e-14 of their largest component apart.)
+    #[test]
+    fn the_split_and_the_whole_factorisation_solve_the_same_newton_system() {
+        use crate::model::net::{GenerateSpec, RestLengths, generate_form_found};
+        use crate::model::truss::TrussParams;
+        let rings = 12;
+        let bays = 6 * (rings + 1);
+        let mut p = TrussParams::paper_18_bay();
+        p.bays = bays;
+        p.longeron_length = 4.8 * (std::f64::consts::PI / bays as f64).sin();
+        let truss = Truss::new(p).unwrap();
+        let mut spec = GenerateSpec::paper(bays);
+        spec.rings = rings;
+        let (file, _) = generate_form_found(&truss, &spec).unwrap();
+        let net = file.compile(bays, RestLengths::Required).unwrap();
+        let x: Vec<f64> = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let phi = 80f64.to_radians();
+        let mut directions = Vec::new();
+        for split_min_free in [usize::MAX, 0] {
+            let options = SolverOptions {
+                split_min_free,
+                ..SolverOptions::default()
+            };
+            let mut solver = EquilibriumSolver::new(&net, &truss, options).unwrap();
+            assert_eq!(solver.separator_dofs() > 0, split_min_free == 0);
+            let bpos = solver.boundary_positions(phi);
+            let mut g = vec![0.0; x.len()];
+            let ev = solver.evaluate(&x, &bpos, Some(&mut g), 0.0);
+            assert!(
+                ev.slack > 0 && ev.slack < solver.element_count(),
+                "{}",
+                ev.slack
+            );
+            solver.assemble(&x, &bpos, 1e-8 * solver.k_max, 0.0);
+            solver.factor().unwrap();
+            let mut p = vec![0.0; x.len()];
+            solver.newton_direction(&g, &mut p);
+            directions.push(p);
+        }
+        let scale = directions[0].iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let diff = directions[0]
+            .iter()
+            .zip(&directions[1])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(scale > 0.0);
+        assert!(
+            diff <= 1e-11 * scale,
+            "directions differ by {diff:e} of {scale:e} m"
+        );
+    }
 
     /// The residual is the largest node force, and NaN when any component is NaN, wherever
     /// it sits.

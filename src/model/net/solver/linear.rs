@@ -57,6 +57,11 @@ const SEPARATOR_SHIFT: f64 = 1e-6;
 /// A separator larger than this fraction of the free nodes is not worth splitting for.
 const MAX_SEPARATOR_FRACTION: f64 = 0.15;
 
+/// Nor one of more nodes than this, whatever the net's size: the separator is factorised
+/// dense, and five dense matrices of its size are kept (500 nodes: 1,500 dofs, 18 MB each,
+/// 1.1e9 flops per dense factorisation; the generated 99,361-element net's has 274).
+const MAX_SEPARATOR_NODES: usize = 500;
+
 /// Where the solver's values go: the slots of each element's blocks and of each diagonal
 /// entry, in one value array of `nnz` entries (the domains' values one after the other).
 pub(super) struct Layout {
@@ -220,9 +225,9 @@ impl Domain {
         let lo = self.pattern.col_ptr()[c];
         let hi = self.pattern.col_ptr()[c + 1];
         // Every pair of the domain's elements is in the pattern.
-        lo + self.pattern.row_idx()[lo..hi]
-            .binary_search(&r)
-            .unwrap_or_else(|k| k)
+        let found = self.pattern.row_idx()[lo..hi].binary_search(&r);
+        debug_assert!(found.is_ok(), "pair ({r}, {c}) outside the pattern");
+        lo + found.unwrap_or_else(|k| k)
     }
 
     /// Value slot (in the solver's value array) of the global pair `(r, c)`.
@@ -386,8 +391,10 @@ impl Split {
             let ra = a.factor(va);
             (ra, hb.join())
         });
+        // A panic in the other thread is a bug, not a failed factorisation: pass it on.
+        let rb = rb.unwrap_or_else(|payload| std::panic::resume_unwind(payload));
         ra?;
-        rb.map_err(|_| SolveError::Factorisation("domain thread panicked".into()))??;
+        rb?;
         let ns = self.sep_global.len();
         for j in 0..ns {
             for i in j..ns {
@@ -615,7 +622,10 @@ impl Factor {
     }
 
     /// Factorises the assembled `values` (laid out by [`Layout`]). The values are left
-    /// as they were.
+    /// as they were. The split needs each domain's share to be positive semi-definite:
+    /// element blocks that are (the laws' Hessians, the form-finding blocks) and
+    /// non-negative diagonal shifts; an indefinite share can make it fail on a matrix that
+    /// is positive definite as a whole.
     pub fn factor(&mut self, values: &mut [f64]) -> Result<(), SolveError> {
         match &mut self.0 {
             Kind::Whole(d) => d.factor(values),
@@ -692,8 +702,8 @@ fn layout<'d>(
 
 /// Splits the free nodes into `A`, `B` and the separator `SEP` by a median cut along the
 /// coordinate axis that gives the smallest separator, or `None` when no cut gives a
-/// separator of at most [`MAX_SEPARATOR_FRACTION`] of the nodes with at least a quarter
-/// of them on each side.
+/// separator of at most [`MAX_SEPARATOR_FRACTION`] of the nodes (and at most
+/// [`MAX_SEPARATOR_NODES`]) with at least a quarter of them on each side.
 fn partition(positions: &[Vector3<f64>], elements: &[Element]) -> Option<Vec<u8>> {
     let nf = positions.len();
     let mut best: Option<(usize, Vec<u8>)> = None;
@@ -718,7 +728,7 @@ fn partition(positions: &[Vector3<f64>], elements: &[Element]) -> Option<Vec<u8>
         let na = side.iter().filter(|&&s| s == A).count();
         let nb = nf - na - ns;
         let balanced = 4 * na >= nf && 4 * nb >= nf;
-        let small = (ns as f64) <= MAX_SEPARATOR_FRACTION * nf as f64;
+        let small = (ns as f64) <= MAX_SEPARATOR_FRACTION * nf as f64 && ns <= MAX_SEPARATOR_NODES;
         if balanced && small && best.as_ref().is_none_or(|(b, _)| ns < *b) {
             best = Some((ns, side));
         }
@@ -782,7 +792,13 @@ mod tests {
     /// `u`, `k` and `s` (the law of a taut element, `s = t/L`), the axial stiffness over
     /// six decades (slack and taut elements) and the transverse one three below.
     fn block(e: usize) -> Matrix3<f64> {
-        let r = |k: usize| (((e * 7919 + k * 104_729) % 1000) as f64 + 0.5) / 1000.0;
+        // splitmix64 of (e, k), to [0, 1).
+        let r = |k: usize| {
+            let mut z = (e as u64 * 8 + k as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
         let u = Vector3::new(r(1) - 0.5, r(2) - 0.5, r(3) - 0.5).normalize();
         let k = 10f64.powf(-6.0 * r(4));
         let s = 1e-3 * 10f64.powf(-3.0 * r(5));
@@ -879,40 +895,55 @@ mod tests {
         }
     }
 
+    /// The split and the whole factorisation of the same matrices, refactorised in turn
+    /// with two shifts, an indefinite one in between (an error, not a panic, and the next
+    /// factorisation recovers): every solve against `K x` applied element by element, and
+    /// the two solutions against each other.
     #[test]
     fn the_split_solves_what_the_whole_factorisation_solves() {
         let m = 24;
         let (positions, elements) = two_layer_grid(m);
         let nf = positions.len();
-        let shift = 1e-6;
+        let shifts = [1e-6, 1e-2];
         let rhs: Vec<f64> = (0..3 * nf).map(|i| ((i * 37) % 11) as f64 - 5.0).collect();
         let mut solutions = Vec::new();
         let mut sizes = Vec::new();
         for split_min_free in [usize::MAX, 0] {
             let (mut factor, layout) =
                 Factor::new(nf, &positions, &elements, split_min_free).expect("analysis");
-            let mut values = assemble(&elements, &layout, shift);
-            let before = values.clone();
-            factor.factor(&mut values).expect("factorisation");
-            assert_eq!(values, before, "the values are left as they were");
-            let mut x = rhs.clone();
-            factor.solve_in_place(&mut x);
-            // The residual of K x = b, with K applied element by element, against |K| |x|
-            // (|K| <= 10: at most 10 elements of stiffness <= 1 at a node): a stable
-            // factorisation leaves about 1e-16 of it.
-            let r = apply(&elements, nf, &x, shift);
-            let err = r
-                .iter()
-                .zip(&rhs)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            let x_max = x.iter().map(|v| v.abs()).fold(0.0, f64::max);
-            assert!(
-                err <= 1e-12 * 10.0 * x_max,
-                "residual {err:e} against |x| {x_max:e} (split_min_free {split_min_free})"
-            );
+            let mut per_shift = Vec::new();
+            for (i, &shift) in shifts.iter().enumerate() {
+                if i > 0 {
+                    // |K| <= 10 and K has eigenvalues near 0: a shift of -1 makes it
+                    // indefinite.
+                    let mut bad = assemble(&elements, &layout, -1.0);
+                    assert!(factor.factor(&mut bad).is_err(), "{split_min_free}");
+                }
+                let mut values = assemble(&elements, &layout, shift);
+                let before = values.clone();
+                factor.factor(&mut values).expect("factorisation");
+                assert_eq!(values, before, "the values are left as they were");
+                let mut x = rhs.clone();
+                factor.solve_in_place(&mut x);
+                // The residual of K x = b, with K applied element by element, against
+                // |K| |x| (|K| <= 10: at most 10 elements of stiffness <= 1 at a node): a
+                // stable factorisation leaves about 1e-16 of it.
+                let r = apply(&elements, nf, &x, shift);
+                let err = r
+                    .iter()
+                    .zip(&rhs)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                let x_max = x.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                assert!(
+                    err <= 1e-12 * 10.0 * x_max,
+                    "residual {err:e} against |x| {x_max:e} (split_min_free {split_min_free}, \
+                     shift {shift})"
+                );
+                per_shift.push(x);
+            }
             sizes.push((factor.separator_dofs(), factor.sparsity().1));
-            solutions.push(x);
+            solutions.push(per_shift);
         }
         // The whole factorisation has no separator; the split's is one row of nodes in
         // each layer (the cut is along an axis of the grid): 2 m nodes, 3 dofs each.
@@ -924,15 +955,17 @@ mod tests {
             (sizes[1].1 as f64) < 1.3 * sizes[0].1 as f64,
             "factor entries {sizes:?}"
         );
-        let scale = solutions[0].iter().map(|v| v.abs()).fold(0.0, f64::max);
-        let diff = solutions[0]
-            .iter()
-            .zip(&solutions[1])
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        assert!(
-            diff <= 1e-8 * scale,
-            "solutions differ by {diff:e} of {scale:e}"
-        );
+        for (whole, split) in solutions[0].iter().zip(&solutions[1]) {
+            let scale = whole.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            let diff = whole
+                .iter()
+                .zip(split)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                diff <= 1e-10 * scale,
+                "solutions differ by {diff:e} of {scale:e}"
+            );
+        }
     }
 }
