@@ -370,6 +370,35 @@ fn supernodal<'a>(
     }
 }
 
+/// Runs `fa` here and `fb` on a second thread at the same time, or after `fa` when no
+/// thread can be started. A panic in `fb` is a bug, not a result: it is passed on.
+fn both<RA, RB: Send>(fa: impl FnOnce() -> RA, fb: impl FnOnce() -> RB + Send) -> (RA, RB) {
+    // Whoever runs `fb` takes it from here: the thread, or this one when the thread does
+    // not start (a failed spawn drops its closure, so `fb` cannot live in it).
+    let slot = std::sync::Mutex::new(Some(fb));
+    let take = || {
+        slot.lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take()
+            .expect("fb runs once")
+    };
+    thread::scope(
+        |s| match thread::Builder::new().spawn_scoped(s, || take()()) {
+            Ok(handle) => {
+                let ra = fa();
+                let rb = handle
+                    .join()
+                    .unwrap_or_else(|payload| std::panic::resume_unwind(payload));
+                (ra, rb)
+            }
+            Err(_) => {
+                let ra = fa();
+                (ra, take()())
+            }
+        },
+    )
+}
+
 /// Two domains and the dense factor of their separator's Schur complement.
 struct Split {
     a: Domain,
@@ -386,13 +415,7 @@ impl Split {
     fn factor(&mut self, values: &mut [f64]) -> Result<(), SolveError> {
         let (va, vb) = values.split_at_mut(self.b.offset);
         let (a, b) = (&mut self.a, &mut self.b);
-        let (ra, rb) = thread::scope(|s| {
-            let hb = s.spawn(|| b.factor(vb));
-            let ra = a.factor(va);
-            (ra, hb.join())
-        });
-        // A panic in the other thread is a bug, not a failed factorisation: pass it on.
-        let rb = rb.unwrap_or_else(|payload| std::panic::resume_unwind(payload));
+        let (ra, rb) = both(|| a.factor(va), || b.factor(vb));
         ra?;
         rb?;
         let ns = self.sep_global.len();
@@ -426,11 +449,7 @@ impl Split {
         }
         self.b.work[self.b.sep..].fill(0.0);
         let (a, b) = (&mut self.a, &mut self.b);
-        thread::scope(|s| {
-            let hb = s.spawn(|| b.forward());
-            a.forward();
-            hb.join().expect("forward substitution thread");
-        });
+        both(|| a.forward(), || b.forward());
         // g = L^A_SS w^A_S + L^B_SS w^B_S (lower triangular products).
         let mut g = MatMut::from_column_major_slice_mut(&mut self.g, ns, 1);
         for (d, accum) in [(&self.a, Accum::Replace), (&self.b, Accum::Add)] {
@@ -468,11 +487,7 @@ impl Split {
             );
         }
         let (a, b) = (&mut self.a, &mut self.b);
-        thread::scope(|s| {
-            let hb = s.spawn(|| b.backward());
-            a.backward();
-            hb.join().expect("back substitution thread");
-        });
+        both(|| a.backward(), || b.backward());
         for d in [&self.a, &self.b] {
             for (&w, &g) in d.work[..d.sep].iter().zip(&d.global) {
                 rhs[g as usize] = w;
