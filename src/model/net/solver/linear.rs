@@ -19,8 +19,8 @@
 //!
 //! The split is exact block elimination, so its solutions agree with the whole
 //! factorisation's to rounding. It pays on large nets, where one factorisation takes tens of
-//! milliseconds and the two domains run on the machine's two cores; its factors hold about
-//! 20 % more entries than the whole one (each domain's ordering is held to its own half).
+//! milliseconds and the two domains run on the machine's two cores; its factors hold 13-25 %
+//! more entries than the whole one (each domain's ordering is held to its own half).
 //!
 //! ## Reference
 //! A. George, "Nested dissection of a regular finite element mesh", SIAM J. Numer. Anal.
