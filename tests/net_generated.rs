@@ -83,6 +83,31 @@ fn generator_reproduces_the_paper_counts_and_the_family() {
     );
 }
 
+/// On the largest benchmark net (99,361 elements, 28,154 free nodes, split in two domains)
+/// the projections of the target tensions onto the equilibrium space are repeated until
+/// they stop reducing the residual: the design is in equilibrium to rounding (1.6e-13 N
+/// when measured; four projections, as before session 10, left 2e-8 N), so the 90 deg
+/// solve has nothing to do and the front stays on the paraboloid to rounding (1.2e-16 m;
+/// it was 6.6e-10 m).
+#[test]
+fn the_largest_benchmark_net_form_finds_to_rounding() {
+    let rings = 68;
+    let bays = 6 * (rings + 1);
+    let t = paper_truss(bays);
+    let mut spec = GenerateSpec::paper(bays);
+    spec.rings = rings;
+    let (_, report) = generate_form_found(&t, &spec).unwrap();
+    let t_max = report
+        .groups
+        .iter()
+        .map(|g| g.max_tension)
+        .fold(0.0, f64::max);
+    assert!(t_max > 10.0, "{t_max}");
+    assert!(report.design_residual <= 1e-13 * t_max, "{report:?}");
+    assert_eq!(report.solve_max_displacement, 0.0, "{report:?}");
+    assert!(report.front_rms.unwrap() <= 1e-14, "{report:?}");
+}
+
 #[test]
 fn form_finding_puts_the_front_on_the_paraboloid_and_the_90_deg_solve_returns_it() {
     for bays in [12, 18] {

@@ -35,6 +35,10 @@ use super::solver::{EquilibriumSolver, SolverOptions};
 use crate::model::ModelError;
 use crate::model::truss::Truss;
 
+/// Projections of the target tensions onto the equilibrium space at most (see
+/// [`form_find`]).
+const FORM_FIND_PROJECTIONS: usize = 30;
+
 /// Tension statistics of one group.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GroupTension {
@@ -165,12 +169,27 @@ pub fn form_find(
             .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
             .fold(0.0, f64::max)
     };
+    // Projections of the targets onto `A t = 0`, repeated with the same factorisation while
+    // they reduce the residual (iterative refinement: the shift and the weights' spread
+    // leave each about 20 times the last on the largest generated net, which needed 8
+    // to reach 1.6e-13 N; 4 left 2e-8 N, above the equilibrium solver's tolerance, and the
+    // 90 deg solve then moved the design by 1.5e-9 m).
     let mut t = targets.clone();
-    for _ in 0..4 {
+    let mut prev = t.clone();
+    let mut last = f64::INFINITY;
+    for _ in 0..FORM_FIND_PROJECTIONS {
         let mut y = apply_a(&t);
-        if node_max(&y) <= 1e-14 * t_ref {
+        let r = node_max(&y);
+        if r > last || r.is_nan() {
+            // The last projection made it worse: keep the one before.
+            t.clone_from(&prev);
             break;
         }
+        if r <= 1e-14 * t_ref || r > 0.5 * last {
+            break;
+        }
+        last = r;
+        prev.clone_from(&t);
         solver.solve_in_place(&mut y);
         for (e, el) in net.elements.iter().enumerate() {
             let mut aty = 0.0;
