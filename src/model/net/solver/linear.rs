@@ -213,7 +213,8 @@ impl Domain {
             shift: 0.0,
             l_ss: Mat::zeros(n - sep, n - sep),
             schur: Mat::zeros(n - sep, n - sep),
-            work: vec![0.0; n],
+            // The solve buffer of a split domain; a whole one solves in place.
+            work: if sep < n { vec![0.0; n] } else { Vec::new() },
         };
         domain.sep_diag = (sep..n).map(|d| domain.slot(d, d)).collect();
         Ok(domain)
@@ -324,26 +325,17 @@ impl Domain {
         }
     }
 
-    /// `work <- L^{-1} work`.
-    fn forward(&mut self) {
+    /// `work <- L^{-1} work`, or `L^{-T} work` with `transpose`.
+    fn substitute(&mut self, transpose: bool) {
         let n = self.work.len();
-        supernodal(&self.symbolic, &self.l_values).l_solve_with_conj(
-            Conj::No,
-            MatMut::from_column_major_slice_mut(&mut self.work, n, 1),
-            PAR,
-            MemStack::new(&mut self.stack),
-        );
-    }
-
-    /// `work <- L^{-T} work`.
-    fn backward(&mut self) {
-        let n = self.work.len();
-        supernodal(&self.symbolic, &self.l_values).l_transpose_solve_with_conj(
-            Conj::No,
-            MatMut::from_column_major_slice_mut(&mut self.work, n, 1),
-            PAR,
-            MemStack::new(&mut self.stack),
-        );
+        let l = supernodal(&self.symbolic, &self.l_values);
+        let work = MatMut::from_column_major_slice_mut(&mut self.work, n, 1);
+        let stack = MemStack::new(&mut self.stack);
+        if transpose {
+            l.l_transpose_solve_with_conj(Conj::No, work, PAR, stack);
+        } else {
+            l.l_solve_with_conj(Conj::No, work, PAR, stack);
+        }
     }
 
     /// Solves with the whole factor in place (a domain without separator).
@@ -449,7 +441,7 @@ impl Split {
         }
         self.b.work[self.b.sep..].fill(0.0);
         let (a, b) = (&mut self.a, &mut self.b);
-        both(|| a.forward(), || b.forward());
+        both(|| a.substitute(false), || b.substitute(false));
         // g = L^A_SS w^A_S + L^B_SS w^B_S (lower triangular products).
         let mut g = MatMut::from_column_major_slice_mut(&mut self.g, ns, 1);
         for (d, accum) in [(&self.a, Accum::Replace), (&self.b, Accum::Add)] {
@@ -487,7 +479,7 @@ impl Split {
             );
         }
         let (a, b) = (&mut self.a, &mut self.b);
-        both(|| a.backward(), || b.backward());
+        both(|| a.substitute(true), || b.substitute(true));
         for d in [&self.a, &self.b] {
             for (&w, &g) in d.work[..d.sep].iter().zip(&d.global) {
                 rhs[g as usize] = w;
@@ -539,7 +531,7 @@ impl Factor {
                 SymmetricOrdering::Amd,
                 false,
             )?;
-            let layout = layout(elements, |_| &domain, |_| &domain, n);
+            let layout = layout(elements, |_| &domain, |_| &domain, n, domain.nnz());
             return Ok((Self(Kind::Whole(Box::new(domain))), layout));
         };
         let element_side: Vec<u8> = elements
@@ -612,6 +604,7 @@ impl Factor {
             |e| if element_side[e] == A { &a } else { &b },
             |d| if side[d / 3] == B { &b } else { &a },
             n,
+            offset,
         );
         let ns = sep_global.len();
         let schur_stack = MemBuffer::try_new(StackReq::any_of(&[
@@ -684,12 +677,13 @@ const B: u8 = 1;
 const SEP: u8 = 2;
 
 /// The slots of every element's blocks (in the domain `domain_of_element(e)`) and of
-/// every diagonal entry (in `domain_of_dof(d)`).
+/// every diagonal entry (in `domain_of_dof(d)`), in a value array of `nnz` entries.
 fn layout<'d>(
     elements: &[Element],
     domain_of_element: impl Fn(usize) -> &'d Domain,
     domain_of_dof: impl Fn(usize) -> &'d Domain,
     n: usize,
+    nnz: usize,
 ) -> Layout {
     let mut slots = Vec::new();
     let mut slot_start = Vec::with_capacity(elements.len() + 1);
@@ -700,13 +694,6 @@ fn layout<'d>(
         slot_start.push(slots.len() as u32);
     }
     let diag_slots = (0..n).map(|g| domain_of_dof(g).global_slot(g, g)).collect();
-    let nnz = (0..n)
-        .map(|g| {
-            let d = domain_of_dof(g);
-            d.offset + d.nnz()
-        })
-        .max()
-        .unwrap_or(0);
     Layout {
         slots,
         slot_start,
@@ -826,23 +813,22 @@ mod tests {
         for (e, el) in elements.iter().enumerate() {
             let m = block(e);
             let mut s = layout.slot_start[e] as usize;
-            let mut add = |r: usize, c: usize, v: f64| {
+            let mut add = |v: f64| {
                 values[layout.slots[s] as usize] += v;
                 s += 1;
-                let _ = (r, c);
             };
             let ends = [el.a, el.b];
             for end in ends {
                 if let Ix::Free(_) = end {
                     for (r, c) in UPPER {
-                        add(r, c, m[(r, c)]);
+                        add(m[(r, c)]);
                     }
                 }
             }
             if let (Ix::Free(_), Ix::Free(_)) = (el.a, el.b) {
                 for r in 0..3 {
                     for c in 0..3 {
-                        add(r, c, -m[(r, c)]);
+                        add(-m[(r, c)]);
                     }
                 }
             }
