@@ -81,6 +81,75 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         assert!((la - lb).abs() <= 1e-12, "{la} vs {lb}");
     }
 
+    // The same net without its rest lengths and target tensions, the targets given by
+    // group on the command line instead: the same rest lengths.
+    let target = |group: &str| {
+        let t: Vec<f64> = elements
+            .iter()
+            .filter(|e| e["group"] == group)
+            .map(|e| e["target_tension"].as_f64().unwrap())
+            .collect();
+        assert!(t.iter().all(|&v| v == t[0]), "{group}: one target");
+        t[0]
+    };
+    let (front, rear) = (target("front"), target("rear"));
+    let mut bare = net.clone();
+    for e in bare["elements"].as_array_mut().unwrap() {
+        let e = e.as_object_mut().unwrap();
+        e.remove("rest_length");
+        e.remove("target_tension");
+    }
+    let bare_path = tmp("net12-bare.json");
+    std::fs::write(&bare_path, bare.to_string()).unwrap();
+    let formfind_bare = |flags: &[String]| {
+        bin()
+            .args(["net", "formfind"])
+            .arg(&bare_path)
+            .args(flags)
+            .output()
+            .unwrap()
+    };
+    let out = formfind_bare(&[
+        "--front-tension".into(),
+        front.to_string(),
+        "--rear-tension".into(),
+        rear.to_string(),
+        "--focal-length".into(),
+        "1.5".into(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(report["front_rms"].as_f64().unwrap() <= 1e-9, "{report}");
+    let found: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp("net12-bare.formfound.json")).unwrap())
+            .unwrap();
+    for (a, b) in elements.iter().zip(found["elements"].as_array().unwrap()) {
+        let (la, lb) = (
+            a["rest_length"].as_f64().unwrap(),
+            b["rest_length"].as_f64().unwrap(),
+        );
+        assert!((la - lb).abs() <= 1e-12, "{la} vs {lb}");
+        // The targets used are written with the rest lengths.
+        assert_eq!(a["target_tension"], b["target_tension"]);
+    }
+    // Without targets, or with a bad one, the message names the flag.
+    for (flags, says) in [
+        (vec![], "--front-tension"),
+        (
+            vec!["--front-tension=-3".to_string()],
+            "--front-tension: must be",
+        ),
+    ] {
+        let out = formfind_bare(&flags);
+        assert_eq!(out.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(says), "{stderr}");
+    }
+
     // A job that takes the net by file, next to it.
     let example = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),

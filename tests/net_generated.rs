@@ -361,6 +361,12 @@ fn bad_nets_in_jobs_name_the_field() {
         parse_job(&v.to_string()).unwrap_err().path,
         "elastic.cable_net.tensions.ids[1]"
     );
+    // A group that no element is in (a misspelling) is refused, and the message lists the
+    // net's groups.
+    v["elastic"] = serde_json::json!({"cable_net": {"net": net, "tensions": {"group": "frnt"}}});
+    let e = parse_job(&v.to_string()).unwrap_err();
+    assert_eq!(e.path, "elastic.cable_net.tensions.group");
+    assert!(e.message.contains("front, rear, tie"), "{e}");
     v["elastic"] =
         serde_json::json!({"cable_net": {"generate": {"rings": 0, "focal_length": 1.5}}});
     assert_eq!(

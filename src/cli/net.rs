@@ -91,6 +91,14 @@ pub struct FormfindArgs {
     /// Focal length of the front paraboloid [m], for the surface RMS in the report.
     #[arg(long)]
     pub focal_length: Option<f64>,
+    /// Target tension [N] of the elements of group `front` that have no
+    /// `target_tension` in the file.
+    #[arg(long)]
+    pub front_tension: Option<f64>,
+    /// Target tension [N] of the elements of group `rear` that have no `target_tension`
+    /// in the file.
+    #[arg(long)]
+    pub rear_tension: Option<f64>,
 }
 
 #[derive(Debug, Args)]
@@ -174,8 +182,45 @@ fn read_net(path: &Path) -> Result<NetFile, CliError> {
         .map_err(|e| CliError::Input(format!("{}: {}: {}", path.display(), e.path(), e.inner())))
 }
 
+/// Gives the elements of `group` without a target tension the target `t` of `flag`.
+fn set_group_targets(
+    file: &mut NetFile,
+    group: &str,
+    flag: &str,
+    t: Option<f64>,
+) -> Result<(), CliError> {
+    let Some(t) = t else {
+        return Ok(());
+    };
+    if !(t.is_finite() && t > 0.0) {
+        return Err(CliError::Input(format!(
+            "--{flag}: must be a finite value > 0 N, got {t}"
+        )));
+    }
+    let mut members = 0;
+    for el in file.elements.iter_mut().filter(|el| el.group == group) {
+        members += 1;
+        el.target_tension.get_or_insert(t);
+    }
+    if members == 0 {
+        return Err(CliError::Input(format!(
+            "--{flag}: no element of the net is in group {group:?}"
+        )));
+    }
+    Ok(())
+}
+
 fn formfind(a: &FormfindArgs) -> Result<(), CliError> {
     let mut file = read_net(&a.net)?;
+    set_group_targets(&mut file, "front", "front-tension", a.front_tension)?;
+    set_group_targets(&mut file, "rear", "rear-tension", a.rear_tension)?;
+    if file.elements.iter().all(|el| el.target_tension.is_none()) {
+        return Err(CliError::Input(format!(
+            "{}: no element has a target_tension: give --front-tension and --rear-tension \
+             (targets of the groups `front` and `rear`) or target tensions in the file",
+            a.net.display()
+        )));
+    }
     let geom = match (file.truss, a.bays, a.batten_length, a.longeron_length) {
         (_, Some(bays), Some(r1), Some(r2)) => NetTruss {
             bays,

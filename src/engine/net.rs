@@ -200,14 +200,29 @@ pub fn build_net(
     let net = file
         .compile(truss.bays(), RestLengths::Required)
         .map_err(|e| jerr(&path, e))?;
-    if let TensionSelection::Ids(ids) = &spec.tensions {
-        let known: std::collections::HashSet<u64> = net.element_ids.iter().copied().collect();
-        if let Some((i, id)) = ids.iter().enumerate().find(|(_, id)| !known.contains(id)) {
+    match &spec.tensions {
+        TensionSelection::Ids(ids) => {
+            let known: std::collections::HashSet<u64> = net.element_ids.iter().copied().collect();
+            if let Some((i, id)) = ids.iter().enumerate().find(|(_, id)| !known.contains(id)) {
+                return Err(JobError {
+                    path: format!("{base}.tensions.ids[{i}]"),
+                    message: format!("no element has id {id}"),
+                });
+            }
+        }
+        // A group that no element is in would give no histories at all: a misspelling.
+        TensionSelection::Group(g) if !net.groups.contains(g) => {
+            let groups: std::collections::BTreeSet<&str> =
+                net.groups.iter().map(String::as_str).collect();
             return Err(JobError {
-                path: format!("{base}.tensions.ids[{i}]"),
-                message: format!("no element has id {id}"),
+                path: format!("{base}.tensions.group"),
+                message: format!(
+                    "no element is in group {g:?}; the net's groups are {}",
+                    groups.into_iter().collect::<Vec<_>>().join(", ")
+                ),
             });
         }
+        _ => {}
     }
     Ok((file, net, report))
 }

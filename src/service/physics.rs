@@ -76,8 +76,17 @@ impl Engine for PhysicsEngine {
         match engine::run(&spec, &ctx) {
             Ok(mut out) => {
                 out.summary.name = None;
-                let summary = serde_json::to_value(&out.summary)
-                    .map_err(|e| RunFailure::Failed(format!("encoding the summary: {e}")))?;
+                let encoding =
+                    |e: serde_json::Error| RunFailure::Failed(format!("encoding the summary: {e}"));
+                let mut summary = serde_json::to_value(&out.summary).map_err(encoding)?;
+                // The service's one JSON result is the summary: the net's tension
+                // histories (asked for by `elastic.cable_net.tensions`) go in it.
+                if let (Some(h), Value::Object(map)) = (&out.net_tensions, &mut summary) {
+                    map.insert(
+                        "net_tensions".into(),
+                        serde_json::to_value(h).map_err(encoding)?,
+                    );
+                }
                 Ok(Computed {
                     summary,
                     series: out.series,
@@ -115,6 +124,49 @@ mod tests {
         assert_eq!(b.name.as_deref(), Some("another label"));
         v["samples"] = Value::from(1002);
         assert_ne!(e.prepare(&v.to_string()).unwrap().hash, a.hash);
+    }
+
+    #[test]
+    fn a_net_jobs_tension_histories_are_in_its_summary() {
+        let job = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/paper-12-bay-net.json"
+        ))
+        .expect("example file");
+        let mut v: Value = serde_json::from_str(&job).unwrap();
+        v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"ids": [1, 61]});
+        v["samples"] = Value::from(101);
+        let e = PhysicsEngine;
+        let cancel = std::sync::atomic::AtomicBool::new(false);
+        let hooks = RunHooks {
+            progress: &|_, _| {},
+            cancel: &cancel,
+        };
+        let with = e.run(&v.to_string(), &hooks).unwrap();
+        let h = &with.summary["net_tensions"];
+        let phi = h["phi"].as_array().unwrap();
+        let solved = with.summary["cable_net"]["solved_angles"].as_u64().unwrap();
+        assert_eq!(phi.len() as u64, solved);
+        assert_eq!(h["t"].as_array().unwrap().len(), phi.len());
+        let elements = h["elements"].as_object().unwrap();
+        assert_eq!(elements.keys().collect::<Vec<_>>(), ["1", "61"]);
+        for series in elements.values() {
+            let series = series.as_array().unwrap();
+            assert_eq!(series.len(), phi.len());
+            assert!(series.iter().all(|t| t.as_f64().unwrap() >= 0.0));
+        }
+        // At 90 deg (the last angle) the tensions are the form-found ones: taut.
+        assert!(elements["1"][phi.len() - 1].as_f64().unwrap() > 0.0);
+        // The selection is part of the parameters: a job without it hashes differently
+        // and its summary has no histories.
+        let plain = v.clone();
+        v["elastic"]["cable_net"]["tensions"] = Value::from("none");
+        assert_ne!(
+            e.prepare(&plain.to_string()).unwrap().hash,
+            e.prepare(&v.to_string()).unwrap().hash
+        );
+        let without = e.run(&v.to_string(), &hooks).unwrap();
+        assert!(without.summary.get("net_tensions").is_none());
     }
 
     #[test]
