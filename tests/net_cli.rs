@@ -199,6 +199,26 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
     }
     // At 90 deg the tensions are the form-found ones: none slack.
     assert_eq!(states[0]["slack_elements"], 0);
+    // `phi` is the angle in radians, and the slope is that of the energies printed: a
+    // central difference of states at 85 +- 1e-3 deg.
+    let out = bin()
+        .arg("equilibrium")
+        .arg(&job_path)
+        .args(["--phi-deg", "85.001,85,84.999", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let eq: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let near = eq["states"].as_array().unwrap();
+    let field = |i: usize, f: &str| near[i][f].as_f64().unwrap();
+    for i in 0..3 {
+        assert_eq!(field(i, "phi"), field(i, "phi_deg").to_radians());
+    }
+    let fd = (field(0, "elastic_energy") - field(2, "elastic_energy"))
+        / (field(0, "phi") - field(2, "phi"));
+    let slope = field(1, "elastic_energy_derivative");
+    assert!(slope.abs() > 1.0, "{slope} J/rad");
+    assert!((fd - slope).abs() <= 1e-5 * slope.abs(), "{fd} vs {slope}");
 
     // Without --quiet and with stderr not a terminal: plain progress lines.
     let out = bin()
@@ -270,6 +290,35 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
             .abs()
             <= 1e-6
     );
+}
+
+/// The README's commands on the two example files, through the binary: each runs end to
+/// end with its net, in energy balance and in equilibrium at every solved angle.
+#[test]
+fn the_example_net_jobs_run_through_the_binary() {
+    for (name, elements) in [
+        ("paper-12-bay-net.json", 67),
+        ("paper-18-bay-net.json", 163),
+    ] {
+        let out = bin()
+            .arg("run")
+            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/").to_string() + name)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let s = &run["summary"];
+        assert_eq!(s["cable_net"]["elements"], elements, "{name}");
+        assert!(s["energy_balance_relative"].as_f64().unwrap().abs() <= 1e-6);
+        assert!(s["cable_net"]["max_residual"].as_f64().unwrap() <= 1e-8);
+        let t = run["series"]["t"].as_array().unwrap();
+        assert_eq!(t.len(), 1001, "{name}: the example's samples");
+    }
 }
 
 #[test]

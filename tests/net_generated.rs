@@ -4,6 +4,8 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use meshdeploy::engine::net::TensionSelection;
+use meshdeploy::engine::spec::ElasticSpec;
 use meshdeploy::engine::{self, EngineError, RunContext, parse_job};
 use meshdeploy::model::net::{
     CurveOptions, DeploymentCurve, EquilibriumSolver, GenerateSpec, NetFile, NetTruss, RestLengths,
@@ -177,6 +179,40 @@ fn envelope_slope_matches_central_differences_of_the_energy() {
             checked += 1;
         }
         assert!(checked >= 4);
+        // And in the partly slack states, where elements cross their kink: the angles of
+        // the curve with some elements slack and some taut (solved again here, in turn
+        // from the design state).
+        let (_, mut solver, mut x) = paper_solver(bays);
+        let m = solver.element_count();
+        let curve = full_curve(&mut solver, &mut x.clone());
+        let mut partly: Vec<f64> = curve
+            .points
+            .iter()
+            .filter(|p| p.state.slack > 0 && p.state.slack < m && p.state.energy > 0.0)
+            .map(|p| p.state.phi)
+            .collect();
+        partly.sort_by(|a, b| b.total_cmp(a));
+        assert!(
+            partly.len() >= 4,
+            "{bays} bays: {} partly slack angles",
+            partly.len()
+        );
+        for phi in partly {
+            let eq = solver.solve(phi, &mut x).unwrap();
+            let mut xp = x.clone();
+            let ep = solver.solve(phi + h, &mut xp).unwrap().energy;
+            let mut xm = x.clone();
+            let em = solver.solve(phi - h, &mut xm).unwrap().energy;
+            let fd = (ep - em) / (2.0 * h);
+            let scale = eq.derivative.abs().max(eq.energy);
+            assert!(
+                (fd - eq.derivative).abs() <= 1e-5 * scale,
+                "{bays} bays, {} deg, {} of {m} slack: envelope {} vs central difference {fd}",
+                phi.to_degrees(),
+                eq.slack,
+                eq.derivative
+            );
+        }
     }
 }
 
@@ -255,7 +291,88 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
             let t = t.unwrap();
             assert!((motion.eval(t).phi - p).abs() <= 1e-9, "{name}: {p} at {t}");
         }
-        assert!(!hist.elements.is_empty());
+        // `"all"`: every element of the (generated) net, by id, one value per solved
+        // angle; a group: exactly its elements, with the same histories.
+        let bays = if name.contains("12") { 12 } else { 18 };
+        let (file, _) =
+            generate_form_found(&paper_truss(bays), &GenerateSpec::paper(bays)).unwrap();
+        let selected = |sel: TensionSelection| {
+            let mut j = job.clone();
+            if let ElasticSpec::CableNet(net) = &mut j.elastic {
+                net.tensions = sel;
+            }
+            engine::run(&j, &RunContext::silent())
+                .unwrap()
+                .net_tensions
+                .unwrap()
+        };
+        let all = selected(TensionSelection::All);
+        let mut ids: Vec<u64> = file.elements.iter().map(|e| e.id).collect();
+        ids.sort_unstable();
+        assert_eq!(all.elements.keys().copied().collect::<Vec<_>>(), ids);
+        assert!(all.elements.values().all(|h| h.len() == all.phi.len()));
+        let ties = selected(TensionSelection::Group("tie".into()));
+        let tie_ids: Vec<u64> = file
+            .elements
+            .iter()
+            .filter(|e| e.group == "tie")
+            .map(|e| e.id)
+            .collect();
+        assert_eq!(tie_ids.len(), if bays == 12 { 7 } else { 19 });
+        assert_eq!(ties.elements.keys().copied().collect::<Vec<_>>(), tie_ids);
+        for id in &tie_ids {
+            assert_eq!(ties.elements[id], all.elements[id]);
+        }
+        // The energy balance at every 50th sample, not only at the end.
+        let col = |s: &meshdeploy::engine::Series, n: &str| s.f64(n).unwrap().to_vec();
+        let [w, kin, el, grav, dis] = [
+            "drive_work",
+            "kinetic_energy",
+            "elastic_energy",
+            "gravity_energy",
+            "dissipated_energy",
+        ]
+        .map(|n| col(&out.series, n));
+        let last = w.len() - 1;
+        let scale = w[last].abs().max(el[last].abs());
+        for i in (0..=last).step_by(50) {
+            let rhs = kin[i] - kin[0] + el[i] - el[0] + grav[i] - grav[0] + dis[i];
+            assert!((w[i] - rhs).abs() <= 1e-6 * scale, "{name} @ {i}");
+        }
+        // The net's share of the generalized moment is dE_c/dphi: the same job without the
+        // net differs from it by that at every sample (the motion is the same). Checked
+        // against the series' E_c alone: the central difference over two sample intervals
+        // is the mean of dE_c/dphi there, so it lies between the shares at the ends of the
+        // interval wherever dE_c/dphi is monotone across it (all but the samples around
+        // its peak; 1e-3 of the largest share is allowed for those).
+        let mut bare = job.clone();
+        bare.elastic = ElasticSpec::None {};
+        let out0 = engine::run(&bare, &RunContext::silent()).unwrap();
+        let (q, q0) = (
+            col(&out.series, "generalized_moment"),
+            col(&out0.series, "generalized_moment"),
+        );
+        assert_eq!(col(&out0.series, "phi"), phi.to_vec());
+        let share: Vec<f64> = q.iter().zip(&q0).map(|(a, b)| a - b).collect();
+        let peak = share.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        assert!(peak > 0.0, "{name}: the net changes the moment");
+        let mut checked = 0;
+        for i in 1..last {
+            let dphi = phi[i + 1] - phi[i - 1];
+            if dphi <= 0.0 {
+                continue;
+            }
+            let fd = (e[i + 1] - e[i - 1]) / dphi;
+            let lo = share[i - 1].min(share[i]).min(share[i + 1]);
+            let hi = share[i - 1].max(share[i]).max(share[i + 1]);
+            assert!(
+                fd >= lo - 1e-3 * peak && fd <= hi + 1e-3 * peak,
+                "{name} @ {i} (phi {}): dE_c/dphi {fd} by differences, shares {lo}..{hi}",
+                phi[i]
+            );
+            checked += 1;
+        }
+        assert!(checked > last / 2, "{name}: {checked} samples checked");
     }
 }
 
