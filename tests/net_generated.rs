@@ -8,8 +8,9 @@ use meshdeploy::engine::net::TensionSelection;
 use meshdeploy::engine::spec::ElasticSpec;
 use meshdeploy::engine::{self, EngineError, RunContext, parse_job};
 use meshdeploy::model::net::{
-    CurveOptions, DeploymentCurve, EquilibriumSolver, GenerateSpec, NetFile, NetTruss, RestLengths,
-    SolverOptions, deployment_curve, generate, generate_form_found,
+    CurveError, CurveOptions, DeploymentCurve, EquilibriumSolver, GenerateSpec, NetFile, NetTruss,
+    RestLengths, SolverOptions, deployment_curve, deployment_curve_until, generate,
+    generate_form_found,
 };
 mod net_common;
 
@@ -374,6 +375,43 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
         }
         assert!(checked > last / 2, "{name}: {checked} samples checked");
     }
+}
+
+/// A stop check that says stop ends the curve at once, in the middle of an angle's solve:
+/// it is not called again, and the curve returns `Cancelled` with the angles accepted so
+/// far reported and no more.
+#[test]
+fn the_curve_stops_within_one_solver_iteration() {
+    let full = {
+        let (_, mut solver, mut x) = paper_solver(18);
+        full_curve(&mut solver, &mut x)
+    };
+    let (_, mut solver, x) = paper_solver(18);
+    let calls = std::cell::Cell::new(0usize);
+    let stop = || {
+        calls.set(calls.get() + 1);
+        calls.get() > 60
+    };
+    let mut accepted = 0;
+    let result = deployment_curve_until(
+        &mut solver,
+        &mut x.clone(),
+        &CurveOptions::default(),
+        &[],
+        &mut |_, _| {
+            accepted += 1;
+            true
+        },
+        &stop,
+    );
+    assert!(matches!(result, Err(CurveError::Cancelled)), "{result:?}");
+    assert_eq!(calls.get(), 61, "no check after the one that said stop");
+    assert!(
+        accepted > 1 && accepted < full.points.len(),
+        "stopped mid-curve: {accepted} of {} angles",
+        full.points.len()
+    );
+    assert!(solver.factorisations() < full.factorisations);
 }
 
 #[test]

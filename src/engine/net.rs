@@ -20,7 +20,7 @@ use crate::model::elastic::HermiteCurve;
 use crate::model::motion::Motion;
 use crate::model::net::{
     CurveError, CurveOptions, EquilibriumSolver, FormFindReport, GenerateSpec, Net, NetFile,
-    RestLengths, SolverOptions, deployment_curve, generate_form_found,
+    RestLengths, SolverOptions, deployment_curve_until, generate_form_found,
 };
 use crate::model::truss::Truss;
 
@@ -363,12 +363,13 @@ pub fn net_curve(
         ctx.report(Phase::NetCurve, span * fraction);
         ctx.check().is_ok()
     };
-    let curve = deployment_curve(&mut solver, &mut x, &options, &record, &mut on_point).map_err(
-        |e| match e {
-            CurveError::Cancelled => EngineError::Cancelled,
-            other => EngineError::Numerical(format!("cable net: {other}")),
-        },
-    )?;
+    let stop = || ctx.check().is_err();
+    let curve =
+        deployment_curve_until(&mut solver, &mut x, &options, &record, &mut on_point, &stop)
+            .map_err(|e| match e {
+                CurveError::Cancelled => EngineError::Cancelled,
+                other => EngineError::Numerical(format!("cable net: {other}")),
+            })?;
     let phi: Vec<f64> = curve.points.iter().map(|p| p.state.phi).collect();
     let energy: Vec<f64> = curve.points.iter().map(|p| p.state.energy).collect();
     let slope: Vec<f64> = curve.points.iter().map(|p| p.state.derivative).collect();

@@ -106,9 +106,19 @@ pub enum CurveError {
     #[error("cancelled")]
     Cancelled,
     #[error("{0}")]
-    Solve(#[from] SolveError),
+    Solve(SolveError),
     #[error("step below {min_step} rad at phi = {phi} rad")]
     StepTooSmall { phi: f64, min_step: f64 },
+}
+
+impl From<SolveError> for CurveError {
+    /// An interrupted solve is a cancelled curve.
+    fn from(e: SolveError) -> Self {
+        match e {
+            SolveError::Interrupted { .. } => Self::Cancelled,
+            e => Self::Solve(e),
+        }
+    }
 }
 
 /// The deployment curve of a net.
@@ -252,6 +262,20 @@ pub fn deployment_curve(
     record: &[usize],
     on_point: &mut dyn FnMut(&CurvePoint, f64) -> bool,
 ) -> Result<DeploymentCurve, CurveError> {
+    deployment_curve_until(solver, x, options, record, on_point, &|| false)
+}
+
+/// [`deployment_curve`], also cancelled within one solver iteration when `stop` returns
+/// true (see [`EquilibriumSolver::solve_until`]), not only between angles: the solves of
+/// one angle of a 1e5-element net, its rejected steps included, can take tens of seconds.
+pub fn deployment_curve_until(
+    solver: &mut EquilibriumSolver,
+    x: &mut [f64],
+    options: &CurveOptions,
+    record: &[usize],
+    on_point: &mut dyn FnMut(&CurvePoint, f64) -> bool,
+    stop: &dyn Fn() -> bool,
+) -> Result<DeploymentCurve, CurveError> {
     let m = solver.element_count();
     let mut curve = DeploymentCurve::new(m, record.len());
     let f0 = solver.factorisations();
@@ -267,7 +291,7 @@ pub fn deployment_curve(
     };
 
     let mut phi = options.phi_end;
-    let first = solver.solve(phi, x)?;
+    let first = solver.solve_until(phi, x, stop)?;
     solver.set_tension_scale(match options.tension_scale {
         Some(scale) if scale.is_finite() && scale > 0.0 => scale,
         _ => first.max_tension,
@@ -412,7 +436,7 @@ pub fn deployment_curve(
             inexact = p.inexact;
             Ok(p.state)
         } else {
-            solver.solve(phi_new, &mut x_trial)
+            solver.solve_until(phi_new, &mut x_trial, stop)
         };
         let state = match solved {
             Ok(s) => zero_if_slack(s, m),
@@ -426,6 +450,7 @@ pub fn deployment_curve(
                 inexact = true;
                 zero_if_slack(solver.state(&x_trial, phi_new, iterations), m)
             }
+            Err(SolveError::Interrupted { .. }) => return Err(CurveError::Cancelled),
             Err(e) => {
                 tracing::debug!(
                     from_deg = phi.to_degrees(),
@@ -557,7 +582,11 @@ pub fn deployment_curve(
             {
                 x_alt.copy_from_slice(&x_trial);
             }
-            if let Ok(end) = solver.solve(options.phi_start, &mut x_alt) {
+            let end = solver.solve_until(options.phi_start, &mut x_alt, stop);
+            if let Err(SolveError::Interrupted { .. }) = end {
+                return Err(CurveError::Cancelled);
+            }
+            if let Ok(end) = end {
                 curve.newton_iterations += end.iterations;
                 curve.interior_iterations += end.interior_iterations;
                 if end.slack == m || end.energy <= 1e-12 * e_ref {

@@ -20,7 +20,9 @@ pub mod formfind;
 pub mod generate;
 pub mod solver;
 
-pub use deploy::{CurveError, CurveOptions, CurvePoint, DeploymentCurve, deployment_curve};
+pub use deploy::{
+    CurveError, CurveOptions, CurvePoint, DeploymentCurve, deployment_curve, deployment_curve_until,
+};
 pub use file::{Attach, Net, NetElement, NetFile, NetNode, NetTruss, RestLengths};
 pub use formfind::{FormFindReport, FormFound, GroupTension, form_find};
 pub use generate::{GenerateSpec, Paraboloid, generate};

@@ -140,6 +140,9 @@ pub enum SolveError {
     NonFinite { phi: f64 },
     #[error("sparse factorisation failed: {0}")]
     Factorisation(String),
+    /// The caller's stop check (see [`EquilibriumSolver::solve_until`]) said stop.
+    #[error("interrupted at phi = {phi} rad")]
+    Interrupted { phi: f64 },
 }
 
 /// The result of one solve.
@@ -745,6 +748,20 @@ impl EquilibriumSolver {
     /// when it divides the exact residual by at least 4; otherwise `H_d + mu I` is assembled
     /// and factorised afresh at the current point.
     pub fn solve(&mut self, phi: f64, x: &mut [f64]) -> Result<Equilibrium, SolveError> {
+        self.solve_until(phi, x, &|| false)
+    }
+
+    /// [`EquilibriumSolver::solve`], calling `stop` before every iteration (Newton and
+    /// interior-point, each at most one factorisation but for the Levenberg retries): when
+    /// it returns true the solve ends with [`SolveError::Interrupted`], `x` at the last
+    /// iterate. A cancelled job thus stops within one iteration (about 0.3 s at 1e5
+    /// elements) instead of at the end of the angle's solve.
+    pub fn solve_until(
+        &mut self,
+        phi: f64,
+        x: &mut [f64],
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Equilibrium, SolveError> {
         let n = 3 * self.nf;
         let bpos = self.boundary_positions(phi);
         // Exact gradient (the residual), smoothed gradient (the step), trial buffers.
@@ -773,6 +790,9 @@ impl EquilibriumSolver {
         };
         self.last_interior = false;
         let out = loop {
+            if stop() {
+                break Err(SolveError::Interrupted { phi });
+            }
             if !(ev.energy.is_finite() && res.is_finite()) {
                 break Err(SolveError::NonFinite { phi });
             }
@@ -792,7 +812,7 @@ impl EquilibriumSolver {
                 // Set before the run, so that a run that fails still counts.
                 self.last_interior = true;
                 let newton = iterations;
-                interior_iterations = self.interior(phi, x, &bpos, INTERIOR_MAX)?;
+                interior_iterations = self.interior(phi, x, &bpos, INTERIOR_MAX, stop)?;
                 iterations += interior_iterations;
                 ev = self.evaluate(x, &bpos, Some(&mut g), 0.0);
                 res = Self::residual(&g);

@@ -192,6 +192,7 @@ impl EquilibriumSolver {
         x: &mut [f64],
         bpos: &[Vector3<f64>],
         max_iter: usize,
+        stop: &dyn Fn() -> bool,
     ) -> Result<usize, SolveError> {
         let m = self.elements.len();
         let n = x.len();
@@ -224,6 +225,9 @@ impl EquilibriumSolver {
         // The complementarity at the start of the run (or of its last restart).
         let mut mu_start = f64::NAN;
         while iterations < max_iter {
+            if stop() {
+                return Err(SolveError::Interrupted { phi });
+            }
             let ev = self.evaluate(x, bpos, Some(&mut g), 0.0);
             let res_exact = Self::residual(&g);
             if !res_exact.is_finite() {
