@@ -281,6 +281,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
     let net = &run["summary"]["cable_net"];
     assert_eq!(net["elements"], 67);
     assert!(net["onset_angle"].as_f64().unwrap() < net["fully_taut_angle"].as_f64().unwrap());
+    assert!(net["onset_slack_below"].as_f64().unwrap() < net["onset_angle"].as_f64().unwrap());
     let hist = run["net_tensions"]["elements"].as_object().unwrap();
     assert_eq!(hist.keys().collect::<Vec<_>>(), ["1", "61"]);
     assert!(

@@ -249,6 +249,21 @@ fn every_solved_angle_is_in_equilibrium() {
         let onset = curve.onset_angle().unwrap();
         let taut = curve.fully_taut_angle().unwrap();
         assert!(onset < taut && taut < std::f64::consts::FRAC_PI_2);
+        // The onset's bracket: slack at its lower end, taut at onset_angle, and solved
+        // again from the design state both ways round (independently of the curve).
+        let below = curve.onset_slack_below().unwrap();
+        assert!(below < onset);
+        let m = solver.element_count();
+        let (_, mut fresh, mut y) = paper_solver(bays);
+        // The curve's tension scale (what counts as slack): the design's largest tension.
+        let design = fresh.solve(std::f64::consts::FRAC_PI_2, &mut y).unwrap();
+        fresh.set_tension_scale(design.max_tension);
+        let mut solved = |phi: f64| fresh.solve(phi, &mut y.clone()).unwrap();
+        assert!(
+            solved(onset).slack < m,
+            "{bays} bays: taut at the onset angle"
+        );
+        assert_eq!(solved(below).slack, m, "{bays} bays: slack below it");
     }
 }
 

@@ -87,6 +87,10 @@ pub struct NetSummary {
     /// Angle where the first element becomes taut as the truss deploys [rad] (the lowest
     /// solved angle with a taut element); absent if the net is slack throughout.
     pub onset_angle: Option<f64>,
+    /// The highest solved angle below `onset_angle`, where every element is slack [rad]:
+    /// the onset lies between the two. Absent when the net is taut at the start angle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onset_slack_below: Option<f64>,
     /// Lowest angle from which every element is taut up to 90 deg [rad].
     pub fully_taut_angle: Option<f64>,
     /// Largest element tension over the solved angles.
@@ -385,6 +389,7 @@ pub fn net_curve(
         elements: net.elements.len(),
         free_nodes: net.free_count(),
         onset_angle: curve.onset_angle(),
+        onset_slack_below: curve.onset_slack_below(),
         fully_taut_angle: curve.fully_taut_angle(),
         peak_tension,
         solved_angles: curve.points.len(),

@@ -156,6 +156,15 @@ impl DeploymentCurve {
             .map(|p| p.state.phi)
     }
 
+    /// The highest solved angle below [`DeploymentCurve::onset_angle`], where every
+    /// element is slack [rad]: the first element becomes taut between the two (the onset
+    /// is bracketed, not bisected). `None` when the net is taut at the lowest angle.
+    pub fn onset_slack_below(&self) -> Option<f64> {
+        let m = self.element_count();
+        let first_taut = self.points.iter().position(|p| p.state.slack < m)?;
+        first_taut.checked_sub(1).map(|i| self.points[i].state.phi)
+    }
+
     /// Lowest angle above which every solved angle has every element taut [rad].
     pub fn fully_taut_angle(&self) -> Option<f64> {
         let mut out = None;
