@@ -86,6 +86,84 @@ fn generator_reproduces_the_paper_counts_and_the_family() {
     );
 }
 
+/// Finer nets than the paper's family on a given truss (more rings than `bays / 6 - 1`):
+/// the rim lattice nodes fan into the nearest batten ends. Each net keeps the hexagonal
+/// lattice of its free nodes (`3R(3R+1)` edges among `3R(R+1)+1` nodes, one tie each),
+/// every batten end is reached, at most the `6(2R+1)` lattice edges from ring R to the rim
+/// join it (duplicates merged), and the net form-finds and solves over the deployment as
+/// the family's do. (12 bays with 3 rings and 18 with 5 have twice as many rim nodes as
+/// batten ends; they form-found to a compressed front element while the halfway rim nodes
+/// were always rounded up.)
+#[test]
+fn finer_nets_than_the_family_form_find_and_deploy() {
+    for (bays, rings) in [(12, 2), (12, 3), (18, 5)] {
+        let t = paper_truss(bays);
+        let mut spec = GenerateSpec::paper(bays);
+        spec.rings = rings;
+        let (file, report) = generate_form_found(&t, &spec).unwrap();
+        let free = 3 * rings * (rings + 1) + 1;
+        let attached: std::collections::HashMap<u64, usize> = file
+            .nodes
+            .iter()
+            .filter_map(|n| n.attach.as_ref().map(|a| (n.id, a.batten)))
+            .collect();
+        for group in ["front", "rear"] {
+            let els: Vec<_> = file.elements.iter().filter(|e| e.group == group).collect();
+            let to_rim: Vec<_> = els
+                .iter()
+                .filter(|e| e.nodes.iter().any(|id| attached.contains_key(id)))
+                .collect();
+            assert_eq!(
+                els.len() - to_rim.len(),
+                3 * rings * (3 * rings + 1),
+                "{bays}/{rings}"
+            );
+            assert!(
+                to_rim.len() <= 6 * (2 * rings + 1),
+                "{bays}/{rings} {group}"
+            );
+            let battens: std::collections::HashSet<usize> = to_rim
+                .iter()
+                .flat_map(|e| e.nodes.iter().filter_map(|id| attached.get(id).copied()))
+                .collect();
+            assert_eq!(
+                battens.len(),
+                bays,
+                "{bays}/{rings} {group}: every batten end"
+            );
+        }
+        let ties = file.elements.iter().filter(|e| e.group == "tie").count();
+        assert_eq!(ties, free);
+        assert!(report.front_rms.unwrap() <= 1e-9, "{report:?}");
+        assert!(
+            report.groups.iter().all(|g| g.min_tension > 0.0),
+            "{report:?}"
+        );
+        assert!(report.solve_max_displacement <= 1e-9);
+        let net = file.compile(bays, RestLengths::Required).unwrap();
+        let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
+        let mut x: Vec<f64> = net
+            .free_positions
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let curve = full_curve(&mut solver, &mut x);
+        let (peak, _, _) = curve.peak_tension().unwrap();
+        assert!(
+            curve
+                .points
+                .iter()
+                .all(|p| p.state.max_residual <= 1e-10 * peak),
+            "{bays}/{rings}"
+        );
+        assert_eq!(
+            curve.points[0].state.energy, 0.0,
+            "{bays}/{rings}: slack at 1 deg"
+        );
+        assert!(curve.onset_angle().unwrap() < curve.fully_taut_angle().unwrap());
+    }
+}
+
 /// On the largest benchmark net (99,361 elements, 28,154 free nodes, split in two domains)
 /// the projections of the target tensions onto the equilibrium space are repeated until
 /// they stop reducing the residual: the design is in equilibrium to rounding (1.6e-13 N

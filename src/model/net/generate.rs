@@ -7,8 +7,11 @@
 //! give 72 + 72 + 19 = 163 elements, 12 bays with 1 ring 30 + 30 + 7 = 67 (Tables 2 and 4).
 //! For finer nets (`bays < 6 (R+1)`) each rim lattice node is replaced by the nearest
 //! batten end in angle, so several edges of ring `R` fan into one batten end (duplicates
-//! merged); a ring count with `6 (R+1) < bays` cannot serve every batten end and is
-//! rejected.
+//! merged); a rim node halfway between two batten ends goes to the odd-numbered one, so
+//! that every fan is mirror-symmetric about its batten (always rounding up gave one-sided
+//! fans, and every net with twice as many rim nodes as bays, 12 bays with 3 rings say,
+//! form-found to a compressed front element). A ring count with `6 (R+1) < bays` cannot
+//! serve every batten end and is rejected.
 //!
 //! Geometry (the truss frame at `phi = 90 deg`: tops at `y = R1`, bottoms at `y = 0`, on a
 //! circle of radius `rho_rim = R2 / (2 sin(pi/n))` about the ring centre `c`, the mean of the
@@ -263,8 +266,17 @@ pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelEr
         .map(|(i, &ri)| (ri, i))
         .collect();
     let rim = 6 * (r + 1);
-    // Batten of rim lattice node i (nearest in angle; exact in the paper's family).
-    let batten_of = |i: usize| -> usize { (i * n + rim / 2) / rim % n + 1 };
+    // Batten of rim lattice node i (nearest in angle, halfway to the odd-numbered one;
+    // exact in the paper's family).
+    let batten_of = |i: usize| -> usize {
+        let (q, r) = (i * n / rim, i * n % rim);
+        let nearest = match (2 * r).cmp(&rim) {
+            std::cmp::Ordering::Less => q,
+            std::cmp::Ordering::Greater => q + 1,
+            std::cmp::Ordering::Equal => q + q % 2,
+        };
+        nearest % n + 1
+    };
 
     // Plan position of lattice node (ring, index): the regular triangular lattice (edge
     // rho_rim/(R+1)) blended into the circular rings, weight (ring/(R+1))^p, so the inside
