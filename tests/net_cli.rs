@@ -293,6 +293,73 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
     );
 }
 
+/// `net generate`'s optional flags reach the net: every element's stiffness, the targets
+/// of the front and rear groups, and the rear paraboloid's depth (its vertex, the centre
+/// rear node, is at `y = D_r` above the batten bottoms).
+#[test]
+fn generate_flags_set_stiffness_targets_and_rear_depth() {
+    let out = bin()
+        .args([
+            "net",
+            "generate",
+            "--bays",
+            "18",
+            "--batten-length",
+            "1.6",
+            "--longeron-length",
+            "0.8335",
+            "--rings",
+            "2",
+            "--focal-length",
+            "1.5",
+            "--stiffness",
+            "20000",
+            "--front-tension",
+            "25",
+            "--rear-tension",
+            "40",
+            "--rear-depth",
+            "0.2",
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let net: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let elements = net["elements"].as_array().unwrap();
+    assert_eq!(elements.len(), 163);
+    for e in elements {
+        assert_eq!(e["stiffness"], 20000.0);
+        let target = e["target_tension"].as_f64();
+        match e["group"].as_str().unwrap() {
+            "front" => assert_eq!(target, Some(25.0)),
+            "rear" => assert_eq!(target, Some(40.0)),
+            _ => assert_eq!(target, None, "ties take what equilibrium needs"),
+        }
+    }
+    // The rear free node tied to the front centre is the rear net's vertex.
+    let position = |id: &serde_json::Value| {
+        net["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|n| &n["id"] == id)
+            .and_then(|n| n["position"].as_array().cloned())
+    };
+    let rear_y: Vec<f64> = elements
+        .iter()
+        .filter(|e| e["group"] == "tie")
+        .filter_map(|e| position(&e["nodes"][1]).map(|p| p[1].as_f64().unwrap()))
+        .collect();
+    assert_eq!(rear_y.len(), 19);
+    let vertex = rear_y.iter().fold(f64::MIN, |m, &y| m.max(y));
+    assert!((vertex - 0.2).abs() <= 1e-12, "rear vertex at y = {vertex}");
+}
+
 /// The README's commands on the two example files, through the binary: each runs end to
 /// end with its net, in energy balance and in equilibrium at every solved angle.
 #[test]
