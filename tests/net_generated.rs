@@ -470,6 +470,50 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
     }
 }
 
+/// The Hermite curve the dynamics use, between its solved angles: at the middle of every
+/// interval the net is solved afresh (from the design state, not from the curve's states)
+/// and compared with the curve. The step control holds its estimate of the interpolation
+/// error to `energy_tolerance` (1e-5) of the largest energy. The estimate assumes a smooth
+/// fourth derivative; where elements change state inside an interval `E''` jumps, and the
+/// measured error there was 1.9e-5 (12 bays) and 3.7e-5 (18 bays, 87.1-87.4 deg, partly
+/// slack) of the largest energy. Asserted: 5e-5, and slopes (measured 1.1e-3 and 1.5e-3 of
+/// the largest) within 1e-2.
+#[test]
+fn the_energy_curve_holds_between_its_solved_angles() {
+    use meshdeploy::model::elastic::HermiteCurve;
+    for bays in [12, 18] {
+        let (_, mut solver, x) = paper_solver(bays);
+        let curve = full_curve(&mut solver, &mut x.clone());
+        let phi: Vec<f64> = curve.points.iter().map(|p| p.state.phi).collect();
+        let e: Vec<f64> = curve.points.iter().map(|p| p.state.energy).collect();
+        let d: Vec<f64> = curve.points.iter().map(|p| p.state.derivative).collect();
+        let e_max = e.iter().fold(0.0, |m: f64, v| m.max(*v));
+        let d_max = d.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        let hermite = HermiteCurve::new(phi.clone(), e, Some(d)).unwrap();
+        let (_, mut fresh, y) = paper_solver(bays);
+        let design = fresh
+            .solve(std::f64::consts::FRAC_PI_2, &mut y.clone())
+            .unwrap();
+        fresh.set_tension_scale(design.max_tension);
+        let (mut worst_e, mut worst_d) = (0.0f64, 0.0f64);
+        for w in phi.windows(2) {
+            let mid = 0.5 * (w[0] + w[1]);
+            let solved = fresh.solve(mid, &mut y.clone()).unwrap();
+            let (he, hd) = hermite.eval(mid);
+            worst_e = worst_e.max((he - solved.energy).abs() / e_max);
+            worst_d = worst_d.max((hd - solved.derivative).abs() / d_max);
+        }
+        assert!(
+            worst_e <= 5e-5,
+            "{bays} bays: energy {worst_e:.2e} of the largest"
+        );
+        assert!(
+            worst_d <= 1e-2,
+            "{bays} bays: slope {worst_d:.2e} of the largest"
+        );
+    }
+}
+
 /// A stop check that says stop ends the curve at once, in the middle of an angle's solve:
 /// it is not called again, and the curve returns `Cancelled` with the angles accepted so
 /// far reported and no more.
