@@ -259,8 +259,8 @@ fn envelope_slope_matches_central_differences_of_the_energy() {
         }
         assert!(checked >= 4);
         // And in the partly slack states, where elements cross their kink: the angles of
-        // the curve with some elements slack and some taut (solved again here, in turn
-        // from the design state).
+        // the curve with some elements slack and some taut, solved again here in turn
+        // (the first from the design state, each next from the one before).
         let (_, mut solver, mut x) = paper_solver(bays);
         let m = solver.element_count();
         let curve = full_curve(&mut solver, &mut x.clone());
@@ -477,7 +477,7 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
 /// fourth derivative; where elements change state inside an interval `E''` jumps, and the
 /// measured error there was 1.9e-5 (12 bays) and 3.7e-5 (18 bays, 87.1-87.4 deg, partly
 /// slack) of the largest energy. Asserted: 5e-5, and slopes (measured 1.1e-3 and 1.5e-3 of
-/// the largest) within 1e-2.
+/// the largest) within 3e-3.
 #[test]
 fn the_energy_curve_holds_between_its_solved_angles() {
     use meshdeploy::model::elastic::HermiteCurve;
@@ -508,7 +508,7 @@ fn the_energy_curve_holds_between_its_solved_angles() {
             "{bays} bays: energy {worst_e:.2e} of the largest"
         );
         assert!(
-            worst_d <= 1e-2,
+            worst_d <= 3e-3,
             "{bays} bays: slope {worst_d:.2e} of the largest"
         );
     }
@@ -558,7 +558,7 @@ fn the_net_curve_reports_progress_and_stops_when_cancelled() {
     let seen = std::sync::Mutex::new(Vec::new());
     let progress = |p: engine::Progress| {
         seen.lock().unwrap().push(p);
-        if p.phase == engine::Phase::NetCurve && p.fraction > 0.1 {
+        if p.phase == engine::Phase::NetCurve && p.fraction > 0.0 {
             cancel.store(true, Ordering::Relaxed);
         }
     };
@@ -570,6 +570,13 @@ fn the_net_curve_reports_progress_and_stops_when_cancelled() {
     let seen = seen.lock().unwrap();
     assert!(seen.iter().all(|p| p.phase == engine::Phase::NetCurve));
     assert!(seen.windows(2).all(|w| w[1].fraction >= w[0].fraction));
+    // The flag, raised at the report of the second accepted angle (89.5 deg), stops the
+    // next solve: no angle is accepted after it.
+    assert_eq!(
+        seen.iter().filter(|p| p.fraction > 0.0).count(),
+        1,
+        "{seen:?}"
+    );
 }
 
 #[test]

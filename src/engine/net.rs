@@ -88,8 +88,9 @@ pub struct NetSummary {
     /// solved angle with a taut element); absent if the net is slack throughout.
     pub onset_angle: Option<f64>,
     /// The highest solved angle below `onset_angle`, where every element is slack [rad]:
-    /// the onset lies between the two. Absent when the net is taut at the start angle.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// the onset lies between the two. `None` when the net is taut at the start angle or
+    /// slack throughout.
+    #[serde(default)]
     pub onset_slack_below: Option<f64>,
     /// Lowest angle from which every element is taut up to 90 deg [rad].
     pub fully_taut_angle: Option<f64>,
@@ -204,31 +205,77 @@ pub fn build_net(
     let net = file
         .compile(truss.bays(), RestLengths::Required)
         .map_err(|e| jerr(&path, e))?;
-    match &spec.tensions {
-        TensionSelection::Ids(ids) => {
-            let known: std::collections::HashSet<u64> = net.element_ids.iter().copied().collect();
-            if let Some((i, id)) = ids.iter().enumerate().find(|(_, id)| !known.contains(id)) {
+    check_selection(&spec.tensions, &net.element_ids, &net.groups)?;
+    Ok((file, net, report))
+}
+
+/// The tension selection against the net's element ids and groups: an id that no element
+/// has, or a group that no element is in (a misspelling: it would give no histories), is
+/// refused by its path. Returns the number of elements selected.
+fn check_selection(
+    selection: &TensionSelection,
+    ids: &[u64],
+    groups: &[String],
+) -> Result<usize, JobError> {
+    let base = "elastic.cable_net.tensions";
+    Ok(match selection {
+        TensionSelection::None => 0,
+        TensionSelection::All => ids.len(),
+        TensionSelection::Ids(selected) => {
+            let known: std::collections::HashSet<u64> = ids.iter().copied().collect();
+            if let Some((i, id)) = selected
+                .iter()
+                .enumerate()
+                .find(|(_, id)| !known.contains(id))
+            {
                 return Err(JobError {
-                    path: format!("{base}.tensions.ids[{i}]"),
+                    path: format!("{base}.ids[{i}]"),
                     message: format!("no element has id {id}"),
                 });
             }
+            selected.len()
         }
-        // A group that no element is in would give no histories at all: a misspelling.
-        TensionSelection::Group(g) if !net.groups.contains(g) => {
-            let groups: std::collections::BTreeSet<&str> =
-                net.groups.iter().map(String::as_str).collect();
-            return Err(JobError {
-                path: format!("{base}.tensions.group"),
-                message: format!(
-                    "no element is in group {g:?}; the net's groups are {}",
-                    groups.into_iter().collect::<Vec<_>>().join(", ")
-                ),
-            });
+        TensionSelection::Group(g) => match groups.iter().filter(|x| *x == g).count() {
+            0 => {
+                let names: std::collections::BTreeSet<&str> =
+                    groups.iter().map(String::as_str).collect();
+                return Err(JobError {
+                    path: format!("{base}.group"),
+                    message: format!(
+                        "no element is in group {g:?}; the net's groups are {}",
+                        names.into_iter().collect::<Vec<_>>().join(", ")
+                    ),
+                });
+            }
+            n => n,
+        },
+    })
+}
+
+/// The number of elements whose tension histories a `cable_net` spec asks for, with its
+/// selection checked against the net (generated, without form finding, or inline); `None`
+/// for a `file` reference, which only the command line resolves.
+pub fn selected_elements(spec: &CableNetSpec, job: &JobSpec) -> Result<Option<usize>, JobError> {
+    check_sources(spec)?;
+    let generated;
+    let file = match (&spec.generate, &spec.net) {
+        (Some(g), _) => {
+            let truss = geometry_truss(job)?;
+            let geom = crate::model::net::NetTruss {
+                bays: truss.bays(),
+                batten_length: truss.r1(),
+                longeron_length: truss.r2(),
+            };
+            generated = crate::model::net::generate(&geom, g)
+                .map_err(|e| jerr("elastic.cable_net.generate", e))?;
+            &generated
         }
-        _ => {}
-    }
-    Ok((file, net, report))
+        (None, Some(net)) => net,
+        (None, None) => return Ok(None),
+    };
+    let ids: Vec<u64> = file.elements.iter().map(|e| e.id).collect();
+    let groups: Vec<String> = file.elements.iter().map(|e| e.group.clone()).collect();
+    check_selection(&spec.tensions, &ids, &groups).map(Some)
 }
 
 /// Cheap checks of a `cable_net` spec inside [`JobSpec::validate`]: everything but the
@@ -249,18 +296,12 @@ pub fn validate(spec: &CableNetSpec, job: &JobSpec, motion: &Motion) -> Result<(
     if spec.file.is_some() {
         return Ok(());
     }
-    let truss = geometry_truss(job)?;
-    if let Some(g) = &spec.generate {
-        // Generation is cheap; form finding runs with the job.
-        let geom = crate::model::net::NetTruss {
-            bays: truss.bays(),
-            batten_length: truss.r1(),
-            longeron_length: truss.r2(),
-        };
-        crate::model::net::generate(&geom, g).map_err(|e| jerr("elastic.cable_net.generate", e))?;
-        return Ok(());
+    if spec.generate.is_some() {
+        // Generation (and the selection's check on the generated ids and groups) is cheap;
+        // form finding runs with the job.
+        return selected_elements(spec, job).map(|_| ());
     }
-    build_net(spec, &truss).map(|_| ())
+    build_net(spec, &geometry_truss(job)?).map(|_| ())
 }
 
 /// Inlines a `file` net reference, the path taken relative to `base_dir`. Errors name
@@ -333,6 +374,8 @@ pub fn net_curve(
     span: f64,
 ) -> Result<NetCurve, EngineError> {
     let truss = geometry_truss(job)?;
+    // Not even the form finding of a generated net for a job cancelled already.
+    ctx.check()?;
     let (_, net, report) = build_net(spec, &truss)?;
     let (lo, _) = motion.angle_range();
     let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())
@@ -363,9 +406,11 @@ pub fn net_curve(
         .iter()
         .flat_map(|p| [p.x, p.y, p.z])
         .collect();
+    // Progress at every accepted angle; the cancel flag before every solver iteration
+    // (the one place it is read, so the engine's cancellation tests go through it).
     let mut on_point = |_: &crate::model::net::CurvePoint, fraction: f64| {
         ctx.report(Phase::NetCurve, span * fraction);
-        ctx.check().is_ok()
+        true
     };
     let stop = || ctx.check().is_err();
     let curve =

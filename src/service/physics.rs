@@ -52,10 +52,34 @@ pub fn phase_name(phase: Phase) -> &'static str {
     }
 }
 
+/// Most element tension histories a job's summary carries in the service: with about 30-40
+/// solved angles, some 10 MB of JSON. (`"all"` on a 1e5-element net would be about 300 MB
+/// in one stored summary, over the gRPC message limit.) `meshdeploy run` has no limit.
+pub const MAX_HISTORIES: usize = 20_000;
+
+/// Refuses a tension selection of more than [`MAX_HISTORIES`] elements.
+fn limit_histories(spec: &crate::engine::JobSpec) -> Result<(), InvalidJob> {
+    let crate::engine::spec::ElasticSpec::CableNet(net) = &spec.elastic else {
+        return Ok(());
+    };
+    match crate::engine::net::selected_elements(net, spec).map_err(invalid)? {
+        Some(n) if n > MAX_HISTORIES => Err(InvalidJob {
+            path: "elastic.cable_net.tensions".into(),
+            message: format!(
+                "selects the tension histories of {n} elements; the service returns at most \
+                 {MAX_HISTORIES} in a job's summary: select a group or ids, or run the job \
+                 with `meshdeploy run`"
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
 impl Engine for PhysicsEngine {
     fn prepare(&self, job_json: &str) -> Result<Prepared, InvalidJob> {
         reject_net_file(job_json)?;
         let spec = parse_job(job_json).map_err(invalid)?;
+        limit_histories(&spec)?;
         let normalized = serde_json::to_value(spec.normalized()).map_err(|e| InvalidJob {
             path: String::new(),
             message: format!("the job cannot be normalised: {e}"),
@@ -167,6 +191,30 @@ mod tests {
         );
         let without = e.run(&v.to_string(), &hooks).unwrap();
         assert!(without.summary.get("net_tensions").is_none());
+    }
+
+    /// A selection of more histories than a summary may carry is refused at submission,
+    /// by field; a group of the same net within the limit is accepted. The 34,933-element
+    /// net of 40 rings (246 bays) is generated, not form-found, to count.
+    #[test]
+    fn too_many_tension_histories_are_refused() {
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        let bays = 246;
+        v["truss"]["bays"] = Value::from(bays);
+        v["truss"]["longeron_length"] =
+            Value::from(4.8 * (std::f64::consts::PI / bays as f64).sin());
+        v["elastic"] = serde_json::json!({"cable_net": {
+            "generate": {"rings": 40, "focal_length": 1.5}, "tensions": "all"}});
+        let e = PhysicsEngine.prepare(&v.to_string()).unwrap_err();
+        assert_eq!(e.path, "elastic.cable_net.tensions");
+        assert!(e.message.contains("34933 elements"), "{e}");
+        v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"group": "tie"});
+        PhysicsEngine.prepare(&v.to_string()).unwrap();
+        // A misspelt group of a generated net is refused at submission too, before any
+        // form finding.
+        v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"group": "ties"});
+        let e = PhysicsEngine.prepare(&v.to_string()).unwrap_err();
+        assert_eq!(e.path, "elastic.cable_net.tensions.group");
     }
 
     #[test]

@@ -158,7 +158,8 @@ impl DeploymentCurve {
 
     /// The highest solved angle below [`DeploymentCurve::onset_angle`], where every
     /// element is slack [rad]: the first element becomes taut between the two (the onset
-    /// is bracketed, not bisected). `None` when the net is taut at the lowest angle.
+    /// is bracketed, not bisected). `None` when the net is taut at the lowest angle or
+    /// slack at every angle.
     pub fn onset_slack_below(&self) -> Option<f64> {
         let m = self.element_count();
         let first_taut = self.points.iter().position(|p| p.state.slack < m)?;

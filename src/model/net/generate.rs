@@ -8,9 +8,9 @@
 //! For finer nets (`bays < 6 (R+1)`) each rim lattice node is replaced by the nearest
 //! batten end in angle, so several edges of ring `R` fan into one batten end (duplicates
 //! merged); a rim node halfway between two batten ends goes to the odd-numbered one, so
-//! that every fan is mirror-symmetric about its batten (always rounding up gave one-sided
-//! fans, and every net with twice as many rim nodes as bays, 12 bays with 3 rings say,
-//! form-found to a compressed front element). A ring count with `6 (R+1) < bays` cannot
+//! that the rim nodes of each fan are symmetric about its batten (always rounding up gave
+//! one-sided fans, and every net with twice as many rim nodes as bays, 12 bays with 3 rings
+//! say, form-found to a compressed front element). A ring count with `6 (R+1) < bays` cannot
 //! serve every batten end and is rejected.
 //!
 //! Geometry (the truss frame at `phi = 90 deg`: tops at `y = R1`, bottoms at `y = 0`, on a
@@ -269,8 +269,8 @@ pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelEr
     // Batten of rim lattice node i (nearest in angle, halfway to the odd-numbered one;
     // exact in the paper's family).
     let batten_of = |i: usize| -> usize {
-        let (q, r) = (i * n / rim, i * n % rim);
-        let nearest = match (2 * r).cmp(&rim) {
+        let (q, rem) = (i * n / rim, i * n % rim);
+        let nearest = match (2 * rem).cmp(&rim) {
             std::cmp::Ordering::Less => q,
             std::cmp::Ordering::Greater => q + 1,
             std::cmp::Ordering::Equal => q + q % 2,
