@@ -8,6 +8,25 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_meshdeploy"))
 }
 
+/// Fails with the command's stderr unless it exited successfully.
+fn assert_succeeded(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `net generate`'s flags of the paper's 18-bay truss.
+const TRUSS_18: [&str; 6] = [
+    "--bays",
+    "18",
+    "--batten-length",
+    "1.6",
+    "--longeron-length",
+    "0.8335",
+];
+
 fn tmp(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("meshdeploy-net-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -38,11 +57,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         .arg(&net_path)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     assert!(out.stderr.is_empty(), "--quiet prints nothing");
     let net: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&net_path).unwrap()).unwrap();
@@ -63,11 +78,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         .arg(&ff_path)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(report["front_rms"].as_f64().unwrap() <= 1e-9);
     assert!(report["solve_max_displacement"].as_f64().unwrap() <= 1e-9);
@@ -117,11 +128,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         "--focal-length".into(),
         "1.5".into(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(report["front_rms"].as_f64().unwrap() <= 1e-9, "{report}");
     let found: serde_json::Value =
@@ -169,11 +176,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         .args(["--phi-deg", "90,85,82", "--quiet"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let out_quiet_stdout = out.stdout.clone();
     let eq: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let states = eq["states"].as_array().unwrap();
@@ -272,11 +275,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         .arg("--quiet")
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let net = &run["summary"]["cable_net"];
     assert_eq!(net["elements"], 67);
@@ -299,15 +298,9 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
 #[test]
 fn generate_flags_set_stiffness_targets_and_rear_depth() {
     let out = bin()
+        .args(["net", "generate"])
+        .args(TRUSS_18)
         .args([
-            "net",
-            "generate",
-            "--bays",
-            "18",
-            "--batten-length",
-            "1.6",
-            "--longeron-length",
-            "0.8335",
             "--rings",
             "2",
             "--focal-length",
@@ -324,11 +317,7 @@ fn generate_flags_set_stiffness_targets_and_rear_depth() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let net: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let elements = net["elements"].as_array().unwrap();
     assert_eq!(elements.len(), 163);
@@ -392,20 +381,9 @@ fn the_example_net_jobs_run_through_the_binary() {
 #[test]
 fn bad_input_exits_2_naming_the_field() {
     let out = bin()
-        .args([
-            "net",
-            "generate",
-            "--bays",
-            "18",
-            "--batten-length",
-            "1.6",
-            "--longeron-length",
-            "0.8335",
-            "--rings",
-            "1",
-            "--focal-length",
-            "1.5",
-        ])
+        .args(["net", "generate"])
+        .args(TRUSS_18)
+        .args(["--rings", "1", "--focal-length", "1.5"])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));

@@ -8,9 +8,9 @@ use meshdeploy::engine::net::TensionSelection;
 use meshdeploy::engine::spec::ElasticSpec;
 use meshdeploy::engine::{self, EngineError, RunContext, parse_job};
 use meshdeploy::model::net::{
-    CurveError, CurveOptions, DeploymentCurve, EquilibriumSolver, GenerateSpec, NetFile, NetTruss,
-    RestLengths, SolverOptions, deployment_curve, deployment_curve_until, generate,
-    generate_form_found,
+    CurveError, CurveOptions, DeploymentCurve, Equilibrium, EquilibriumSolver, GenerateSpec,
+    NetFile, NetTruss, RestLengths, SolverOptions, deployment_curve, deployment_curve_until,
+    generate, generate_form_found,
 };
 mod net_common;
 
@@ -232,6 +232,20 @@ fn form_finding_puts_the_front_on_the_paraboloid_and_the_90_deg_solve_returns_it
     }
 }
 
+/// The equilibrium at `phi` (from `x`, which is left there) and the central difference
+/// `(E(phi + h) - E(phi - h)) / 2h` of the energies solved from it.
+fn slope_and_difference(
+    solver: &mut EquilibriumSolver,
+    x: &mut [f64],
+    phi: f64,
+    h: f64,
+) -> (Equilibrium, f64) {
+    let eq = solver.solve(phi, x).unwrap();
+    let mut energy = |p: f64| solver.solve(p, &mut x.to_vec()).unwrap().energy;
+    let fd = (energy(phi + h) - energy(phi - h)) / (2.0 * h);
+    (eq, fd)
+}
+
 #[test]
 fn envelope_slope_matches_central_differences_of_the_energy() {
     for bays in [12, 18] {
@@ -239,16 +253,10 @@ fn envelope_slope_matches_central_differences_of_the_energy() {
         let h = 1e-5;
         let mut checked = 0;
         for deg in [89.9, 89.0, 87.0, 85.0, 83.0, 81.0] {
-            let phi = f64::to_radians(deg);
-            let eq = solver.solve(phi, &mut x).unwrap();
+            let (eq, fd) = slope_and_difference(&mut solver, &mut x, f64::to_radians(deg), h);
             if eq.energy <= 0.0 {
                 continue;
             }
-            let mut xp = x.clone();
-            let ep = solver.solve(phi + h, &mut xp).unwrap().energy;
-            let mut xm = x.clone();
-            let em = solver.solve(phi - h, &mut xm).unwrap().energy;
-            let fd = (ep - em) / (2.0 * h);
             let scale = eq.derivative.abs().max(eq.energy);
             assert!(
                 (fd - eq.derivative).abs() <= 1e-5 * scale,
@@ -277,12 +285,7 @@ fn envelope_slope_matches_central_differences_of_the_energy() {
             partly.len()
         );
         for phi in partly {
-            let eq = solver.solve(phi, &mut x).unwrap();
-            let mut xp = x.clone();
-            let ep = solver.solve(phi + h, &mut xp).unwrap().energy;
-            let mut xm = x.clone();
-            let em = solver.solve(phi - h, &mut xm).unwrap().energy;
-            let fd = (ep - em) / (2.0 * h);
+            let (eq, fd) = slope_and_difference(&mut solver, &mut x, phi, h);
             let scale = eq.derivative.abs().max(eq.energy);
             assert!(
                 (fd - eq.derivative).abs() <= 1e-5 * scale,

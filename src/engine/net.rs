@@ -260,12 +260,7 @@ pub fn selected_elements(spec: &CableNetSpec, job: &JobSpec) -> Result<Option<us
     let generated;
     let file = match (&spec.generate, &spec.net) {
         (Some(g), _) => {
-            let truss = geometry_truss(job)?;
-            let geom = crate::model::net::NetTruss {
-                bays: truss.bays(),
-                batten_length: truss.r1(),
-                longeron_length: truss.r2(),
-            };
+            let geom = crate::model::net::NetTruss::of(&geometry_truss(job)?);
             generated = crate::model::net::generate(&geom, g)
                 .map_err(|e| jerr("elastic.cable_net.generate", e))?;
             &generated

@@ -12,6 +12,7 @@
 use serde_json::Value;
 
 use super::engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, parameter_hash};
+use crate::engine::net::TensionSelection;
 use crate::engine::{
     self, EngineError, JobError, MODEL_VERSION, Phase, Progress, RunContext, parse_job,
 };
@@ -62,7 +63,16 @@ fn limit_histories(spec: &crate::engine::JobSpec) -> Result<(), InvalidJob> {
     let crate::engine::spec::ElasticSpec::CableNet(net) = &spec.elastic else {
         return Ok(());
     };
-    match crate::engine::net::selected_elements(net, spec).map_err(invalid)? {
+    // `parse_job` has checked the selection; only `all` and a group need the net counted
+    // (a generated one generated again).
+    let count = match &net.tensions {
+        TensionSelection::None => Some(0),
+        TensionSelection::Ids(ids) => Some(ids.len()),
+        TensionSelection::All | TensionSelection::Group(_) => {
+            crate::engine::net::selected_elements(net, spec).map_err(invalid)?
+        }
+    };
+    match count {
         Some(n) if n > MAX_HISTORIES => Err(InvalidJob {
             path: "elastic.cable_net.tensions".into(),
             message: format!(

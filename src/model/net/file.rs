@@ -47,6 +47,15 @@ pub struct NetTruss {
 }
 
 impl NetTruss {
+    /// The geometry of `truss`.
+    pub fn of(truss: &Truss) -> Self {
+        Self {
+            bays: truss.bays(),
+            batten_length: truss.r1(),
+            longeron_length: truss.r2(),
+        }
+    }
+
     /// The truss of this geometry, without masses (the net needs only the geometry).
     pub fn truss(&self) -> Result<Truss, ModelError> {
         Truss::new(TrussParams {

@@ -37,12 +37,7 @@ pub fn generate_form_found(
     truss: &Truss,
     spec: &GenerateSpec,
 ) -> Result<(NetFile, FormFindReport), ModelError> {
-    let geom = NetTruss {
-        bays: truss.bays(),
-        batten_length: truss.r1(),
-        longeron_length: truss.r2(),
-    };
-    let mut file = generate(&geom, spec)?;
+    let mut file = generate(&NetTruss::of(truss), spec)?;
     let net = file.compile(truss.bays(), RestLengths::Optional)?;
     let surface = Paraboloid::front(truss, spec.focal_length);
     let found = form_find(&net, truss, std::f64::consts::FRAC_PI_2, Some(&surface))?;
