@@ -3,7 +3,8 @@
 //! measurements (`/usr/bin/time -v cargo run --release --example net_curve -- 68`).
 //! `NET_TRACE=1` also prints the continuation's debug events (each solved angle with its
 //! energy, slope, slack elements, iterations and the factorisations so far; each rejected
-//! step and why; each interior-point run); the service and the CLI log the same events
+//! step and why; each interior-point run; `NET_TRACE=2` each interior-point iteration too);
+//! the service and the CLI log the same events
 //! under `RUST_LOG=meshdeploy::model::net=debug`. `NET_SPLIT_MIN_FREE=N` sets
 //! `SolverOptions::split_min_free` (0 splits any net in two domains, a large number none).
 
@@ -44,12 +45,17 @@ fn main() {
     let t_ff = t0.elapsed();
     // NET_TRACE=1 prints the continuation's debug events on stderr: every solved angle
     // (with the factorisations so far), every rejected step and every interior-point run.
-    if std::env::var_os("NET_TRACE").is_some() {
+    // NET_TRACE=2 adds every interior-point iteration (its complementarity, affine step,
+    // centring, step and slack count).
+    if let Some(level) = std::env::var_os("NET_TRACE") {
+        let filter = if level == "2" {
+            "meshdeploy::model::net=trace"
+        } else {
+            "meshdeploy::model::net=debug"
+        };
         tracing_subscriber::fmt()
             .with_writer(std::io::stderr)
-            .with_env_filter(tracing_subscriber::EnvFilter::new(
-                "meshdeploy::model::net=debug",
-            ))
+            .with_env_filter(tracing_subscriber::EnvFilter::new(filter))
             .init();
     }
     let run = || -> Result<(), String> {

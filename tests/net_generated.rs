@@ -831,14 +831,14 @@ fn hermite_energy(curve: &DeploymentCurve, phi: f64) -> f64 {
     h00 * a.energy + h10 * h * a.derivative + h01 * b.energy + h11 * h * b.derivative
 }
 
-/// Entering the interior-point iteration after 3 Newton iterations instead of 10 when the
+/// Entering the interior-point iteration after 1 Newton iteration instead of 10 when the
 /// solve before went there (`interior_after_repeat`) changes the path to each equilibrium,
 /// not the equilibria: on the 3,433-element net, whose collapse goes there, the curve with
 /// the option and the one without give the same energy curve (every solved angle of one on
 /// the other's Hermite interpolant within the step control's tolerance, and equal energies
 /// where both solved the same angle; when measured, both solved the same 28 angles, their
 /// energies 1e-17 J apart), every angle in equilibrium, with fewer factorisations with the
-/// option (73 against 79 when measured in session 7).
+/// option (73 against 79 with 3 Newton iterations in session 7).
 #[test]
 fn the_interior_point_repeat_rule_changes_the_cost_not_the_curve() {
     let (t, net, x0) = family_net(12);

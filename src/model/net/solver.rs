@@ -242,9 +242,15 @@ const INTERIOR_AFTER: usize = 10;
 /// went there, 3 Newton iterations took the curves of the 3,433 / 9,967 / 34,933 / 99,361
 /// element nets from 79 / 86 / 188 / 221 factorisations to 73 / 80 / 173 / 199; 5 gave
 /// 75 / 82 / 181 (the paper's net and the 967-element one never get there: 44 and 57).
-/// Going there at once is worse (209 at 34,933 elements): from the predictor the
-/// interior-point iteration needs 10-27 iterations, from a few Newton steps 6-20.
-const INTERIOR_AFTER_REPEAT: usize = 3;
+/// Going there at once was worse then (209 at 34,933 elements): from the predictor the
+/// interior-point iteration needed 10-27 iterations, from a few Newton steps 6-20.
+/// Session 12 measured again, with the rising step cap, the correctors and the carried
+/// predictors in: 3 / 2 / 1 / 0 Newton iterations took the nets of 163 / 967 / 3,433 /
+/// 9,967 / 34,933 / 99,361 elements to 36 / 47 / 61 / 62 / 150 / 159, 36 / 47 / 61 / 60 /
+/// 148 / 155, 36 / 51 / 61 / 60 / 139 / 151 and 36 / 50 / 59 / 61 / 138 / 151
+/// factorisations. One is in: the large nets are where the cost is (the 967-element net's
+/// last nearly slack states, which Newton solves in 3-5 iterations, then take 1 + 6).
+const INTERIOR_AFTER_REPEAT: usize = 1;
 
 /// The default of [`SolverOptions::split_min_free`].
 const SPLIT_MIN_FREE: usize = 2000;

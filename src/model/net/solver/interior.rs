@@ -357,6 +357,22 @@ impl EquilibriumSolver {
                 std::mem::swap(&mut dw, &mut dw_c);
                 std::mem::swap(&mut target_e, &mut trial_e);
             }
+            // Fields are evaluated only when the event is enabled (`NET_TRACE=2` in the
+            // `net_curve` example).
+            tracing::trace!(
+                phi_deg = phi.to_degrees(),
+                iteration = iterations,
+                residual = res_exact,
+                mu,
+                affine_step = a_aff,
+                centring = target / mu,
+                step = alpha,
+                to_boundary = tau,
+                slack = (0..m)
+                    .filter(|&e| t[e] < self.elements[e].stiffness * w[e])
+                    .count(),
+                "equilibrium: interior-point iteration"
+            );
             for (xi, di) in x.iter_mut().zip(&dx) {
                 *xi += alpha * di;
             }
