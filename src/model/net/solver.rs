@@ -104,7 +104,7 @@ pub struct SolverOptions {
     /// The same, in place of `interior_after` when it is smaller, for a solve that follows
     /// one that went to the interior-point iteration (the solver's previous `solve` call,
     /// whatever its angle and outcome): the states of the collapse come in a run, and
-    /// Newton's iterations there are mostly spent. Default 3.
+    /// Newton's iterations there are mostly spent. Default 1.
     pub interior_after_repeat: usize,
     /// Nets with at least this many free nodes have their linear systems split in two
     /// domains, factorised and solved on two threads (see [`linear`]); others are
