@@ -248,8 +248,10 @@ const INTERIOR_AFTER: usize = 10;
 /// predictors in: 3 / 2 / 1 / 0 Newton iterations took the nets of 163 / 967 / 3,433 /
 /// 9,967 / 34,933 / 99,361 elements to 36 / 47 / 61 / 62 / 150 / 159, 36 / 47 / 61 / 60 /
 /// 148 / 155, 36 / 51 / 61 / 60 / 139 / 151 and 36 / 50 / 59 / 61 / 138 / 151
-/// factorisations. One is in: the large nets are where the cost is (the 967-element net's
-/// last nearly slack states, which Newton solves in 3-5 iterations, then take 1 + 6).
+/// factorisations; on the nets of 5,917 / 19,903 / 54,163 elements 3 gave 74 / 196 / 155
+/// and 1 gave 70 / 168 / 141. One is in: as good or better on eight of the nine nets, and
+/// the large nets are where the cost is (the 967-element net's last nearly slack states,
+/// which Newton solves in 3-5 iterations, then take 1 + 6).
 const INTERIOR_AFTER_REPEAT: usize = 1;
 
 /// The default of [`SolverOptions::split_min_free`].
