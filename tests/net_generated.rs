@@ -838,7 +838,8 @@ fn hermite_energy(curve: &DeploymentCurve, phi: f64) -> f64 {
 /// the other's Hermite interpolant within the step control's tolerance, and equal energies
 /// where both solved the same angle; when measured, both solved the same 28 angles, their
 /// energies 1e-17 J apart), every angle in equilibrium, with fewer factorisations with the
-/// option (73 against 79 with 3 Newton iterations in session 7).
+/// option (61 against 67 in session 12; 73 against 79 with 3 Newton iterations in
+/// session 7).
 #[test]
 fn the_interior_point_repeat_rule_changes_the_cost_not_the_curve() {
     let (t, net, x0) = family_net(12);
