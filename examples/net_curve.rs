@@ -6,13 +6,14 @@
 //! step and why; each interior-point run; `NET_TRACE=2` each interior-point iteration too);
 //! the service and the CLI log the same events
 //! under `RUST_LOG=meshdeploy::model::net=debug`. `NET_SPLIT_MIN_FREE=N` sets
-//! `SolverOptions::split_min_free` (0 splits any net in two domains, a large number none).
+//! `SolverOptions::split_min_free` (0 splits any net in two domains, a large number none);
+//! `NET_ESTIMATE=quintic` runs the step control with `ErrorEstimate::Quintic`.
 
 use std::time::Instant;
 
 use meshdeploy::model::net::{
-    CurveOptions, EquilibriumSolver, GenerateSpec, RestLengths, SolverOptions, deployment_curve,
-    generate_form_found,
+    CurveOptions, EquilibriumSolver, ErrorEstimate, GenerateSpec, RestLengths, SolverOptions,
+    deployment_curve, generate_form_found,
 };
 use meshdeploy::model::truss::{Truss, TrussParams};
 
@@ -80,7 +81,13 @@ fn main() {
         let curve = deployment_curve(
             &mut solver,
             &mut x,
-            &CurveOptions::default(),
+            &{
+                let mut c = CurveOptions::default();
+                if std::env::var("NET_ESTIMATE").as_deref() == Ok("quintic") {
+                    c.error_estimate = ErrorEstimate::Quintic;
+                }
+                c
+            },
             &[],
             &mut |_, _| true,
         )

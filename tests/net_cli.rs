@@ -411,6 +411,33 @@ fn bad_input_exits_2_naming_the_field() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("elastic.cable_net.file"), "{err}");
 
+    // The step control's error estimate: a known one runs, another is named.
+    let example: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/paper-12-bay-net.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    for (estimate, code) in [("quintic", 0), ("cubic", 2)] {
+        let mut job = example.clone();
+        job["elastic"]["cable_net"]["error_estimate"] = serde_json::json!(estimate);
+        let job_path = tmp(&format!("job-estimate-{estimate}.json"));
+        std::fs::write(&job_path, job.to_string()).unwrap();
+        let out = bin()
+            .arg("run")
+            .arg(&job_path)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(code), "{estimate}: {err}");
+        if code == 2 {
+            assert!(err.contains("error_estimate"), "{err}");
+        }
+    }
+
     let out = bin()
         .args(["equilibrium"])
         .arg(concat!(

@@ -8,9 +8,9 @@ use meshdeploy::engine::net::TensionSelection;
 use meshdeploy::engine::spec::ElasticSpec;
 use meshdeploy::engine::{self, EngineError, RunContext, parse_job};
 use meshdeploy::model::net::{
-    CurveError, CurveOptions, DeploymentCurve, Equilibrium, EquilibriumSolver, GenerateSpec,
-    NetFile, NetTruss, RestLengths, SolverOptions, deployment_curve, deployment_curve_until,
-    generate, generate_form_found,
+    CurveError, CurveOptions, DeploymentCurve, Equilibrium, EquilibriumSolver, ErrorEstimate,
+    GenerateSpec, NetFile, NetTruss, RestLengths, SolverOptions, deployment_curve,
+    deployment_curve_until, generate, generate_form_found,
 };
 mod net_common;
 
@@ -246,6 +246,70 @@ fn slope_and_difference(
     (eq, fd)
 }
 
+/// `E''` at `phi` from the refined path tangent and the envelope slope's derivative
+/// (`envelope_second_derivative`), and the central difference of the envelope slope over
+/// `phi +- h` (fresh solves from the state at `phi`).
+fn second_derivative_and_difference(
+    solver: &mut EquilibriumSolver,
+    x: &mut [f64],
+    phi: f64,
+    h: f64,
+) -> (Equilibrium, f64, f64) {
+    let eq = solver.solve(phi, x).unwrap();
+    let dx = solver.tangent_refined(x, phi, 10).unwrap();
+    let d2 = solver.envelope_second_derivative(x, phi, &dx);
+    let mut slope = |p: f64| solver.solve(p, &mut x.to_vec()).unwrap().derivative;
+    let fd = (slope(phi + h) - slope(phi - h)) / (2.0 * h);
+    (eq, d2, fd)
+}
+
+/// The energy's second derivative along the path (the quintic error estimate's input)
+/// against central differences of the exact slope, on the paper's nets and the
+/// 3,433-element family net, taut and partly slack (measured worst: 3.4e-6, 7.6e-6 and
+/// 8.6e-6 of the larger of |E''| and |E'|; asserted: 1e-4).
+#[test]
+fn the_energy_s_second_derivative_matches_central_differences_of_the_slope() {
+    let h = 1e-5;
+    let mut cases: Vec<(String, EquilibriumSolver, Vec<f64>, Vec<f64>)> = Vec::new();
+    for bays in [12, 18] {
+        let (_, solver, x) = paper_solver(bays);
+        cases.push((
+            format!("{bays} bays"),
+            solver,
+            x,
+            vec![89.9, 89.0, 87.0, 85.0, 83.0, 81.0],
+        ));
+    }
+    let (t, net, x) = family_net(12);
+    let solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
+    cases.push((
+        "3,433 elements".into(),
+        solver,
+        x,
+        vec![89.9, 88.0, 85.0, 82.0, 80.0, 79.0, 78.5],
+    ));
+    for (name, mut solver, mut x, angles) in cases {
+        let m = solver.element_count();
+        let mut partly = 0;
+        for deg in angles {
+            let (eq, d2, fd) =
+                second_derivative_and_difference(&mut solver, &mut x, f64::to_radians(deg), h);
+            if eq.energy <= 0.0 {
+                continue;
+            }
+            partly += usize::from(eq.slack > 0 && eq.slack < m);
+            let scale = d2.abs().max(eq.derivative.abs());
+            let rel = (fd - d2).abs() / scale;
+            assert!(
+                rel <= 1e-4,
+                "{name}, {deg} deg, {} of {m} slack: E'' {d2} vs central difference {fd}",
+                eq.slack
+            );
+        }
+        assert!(partly >= 3, "{name}: {partly} partly slack angles");
+    }
+}
+
 #[test]
 fn envelope_slope_matches_central_differences_of_the_energy() {
     for bays in [12, 18] {
@@ -475,45 +539,61 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
 
 /// The Hermite curve the dynamics use, between its solved angles: at the middle of every
 /// interval the net is solved afresh (from the design state, not from the curve's states)
-/// and compared with the curve. The step control holds its estimate of the interpolation
-/// error to `energy_tolerance` (1e-5) of the largest energy. The estimate assumes a smooth
-/// fourth derivative; where elements change state inside an interval `E''` jumps, and the
-/// measured error there was 1.9e-5 (12 bays) and 3.7e-5 (18 bays, 87.1-87.4 deg, partly
-/// slack) of the largest energy. Asserted: 5e-5, and slopes (measured 1.1e-3 and 1.5e-3 of
-/// the largest) within 3e-3.
+/// and compared with the curve, for both error estimates of the step control (tolerance
+/// `energy_tolerance` = 1e-5 of the largest energy).
+/// - `Neighbour` (the default) assumes a smooth fourth derivative; where elements change
+///   state inside an interval `E''` jumps, and the measured error there was 1.9e-5 (12
+///   bays) and 3.7e-5 (18 bays, 87.1-87.4 deg, partly slack) of the largest energy.
+///   Asserted: 5e-5, and slopes (measured 1.1e-3 and 1.5e-3 of the largest) within 3e-3.
+/// - `Quintic` bounds the interval's error by the quintic through both ends' `E, E', E''`
+///   and comes closer: measured 6.7e-6 (12 bays, 36 angles) and 1.8e-5 (18 bays, 40
+///   angles, where `E''` still jumps inside an interval). Asserted: 2.5e-5, slopes 3e-3
+///   (measured 2.8e-3 and 1.1e-3).
 #[test]
 fn the_energy_curve_holds_between_its_solved_angles() {
     use meshdeploy::model::elastic::HermiteCurve;
     for bays in [12, 18] {
-        let (_, mut solver, x) = paper_solver(bays);
-        let curve = full_curve(&mut solver, &mut x.clone());
-        let phi: Vec<f64> = curve.points.iter().map(|p| p.state.phi).collect();
-        let e: Vec<f64> = curve.points.iter().map(|p| p.state.energy).collect();
-        let d: Vec<f64> = curve.points.iter().map(|p| p.state.derivative).collect();
-        let e_max = e.iter().fold(0.0, |m: f64, v| m.max(*v));
-        let d_max = d.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
-        let hermite = HermiteCurve::new(phi.clone(), e, Some(d)).unwrap();
-        let (_, mut fresh, y) = paper_solver(bays);
-        let design = fresh
-            .solve(std::f64::consts::FRAC_PI_2, &mut y.clone())
-            .unwrap();
-        fresh.set_tension_scale(design.max_tension);
-        let (mut worst_e, mut worst_d) = (0.0f64, 0.0f64);
-        for w in phi.windows(2) {
-            let mid = 0.5 * (w[0] + w[1]);
-            let solved = fresh.solve(mid, &mut y.clone()).unwrap();
-            let (he, hd) = hermite.eval(mid);
-            worst_e = worst_e.max((he - solved.energy).abs() / e_max);
-            worst_d = worst_d.max((hd - solved.derivative).abs() / d_max);
+        for estimate in [ErrorEstimate::Neighbour, ErrorEstimate::Quintic] {
+            let (_, mut solver, x) = paper_solver(bays);
+            let options = CurveOptions {
+                error_estimate: estimate,
+                ..CurveOptions::default()
+            };
+            let curve =
+                deployment_curve(&mut solver, &mut x.clone(), &options, &[], &mut |_, _| true)
+                    .unwrap();
+            let phi: Vec<f64> = curve.points.iter().map(|p| p.state.phi).collect();
+            let e: Vec<f64> = curve.points.iter().map(|p| p.state.energy).collect();
+            let d: Vec<f64> = curve.points.iter().map(|p| p.state.derivative).collect();
+            let e_max = e.iter().fold(0.0, |m: f64, v| m.max(*v));
+            let d_max = d.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+            let hermite = HermiteCurve::new(phi.clone(), e, Some(d)).unwrap();
+            let (_, mut fresh, y) = paper_solver(bays);
+            let design = fresh
+                .solve(std::f64::consts::FRAC_PI_2, &mut y.clone())
+                .unwrap();
+            fresh.set_tension_scale(design.max_tension);
+            let (mut worst_e, mut worst_d) = (0.0f64, 0.0f64);
+            for w in phi.windows(2) {
+                let mid = 0.5 * (w[0] + w[1]);
+                let solved = fresh.solve(mid, &mut y.clone()).unwrap();
+                let (he, hd) = hermite.eval(mid);
+                worst_e = worst_e.max((he - solved.energy).abs() / e_max);
+                worst_d = worst_d.max((hd - solved.derivative).abs() / d_max);
+            }
+            let (bound_e, bound_d) = match estimate {
+                ErrorEstimate::Neighbour => (5e-5, 3e-3),
+                ErrorEstimate::Quintic => (2.5e-5, 3e-3),
+            };
+            assert!(
+                worst_e <= bound_e,
+                "{bays} bays, {estimate:?}: energy {worst_e:.2e} of the largest"
+            );
+            assert!(
+                worst_d <= bound_d,
+                "{bays} bays, {estimate:?}: slope {worst_d:.2e} of the largest"
+            );
         }
-        assert!(
-            worst_e <= 5e-5,
-            "{bays} bays: energy {worst_e:.2e} of the largest"
-        );
-        assert!(
-            worst_d <= 3e-3,
-            "{bays} bays: slope {worst_d:.2e} of the largest"
-        );
     }
 }
 

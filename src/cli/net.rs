@@ -328,6 +328,7 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
                 phi_start: target,
                 phi_end: from,
                 energy_tolerance: spec.energy_tolerance,
+                error_estimate: spec.error_estimate,
                 tension_scale: Some(design.max_tension),
                 ..CurveOptions::default()
             };

@@ -19,8 +19,8 @@ use crate::model::ModelError;
 use crate::model::elastic::HermiteCurve;
 use crate::model::motion::Motion;
 use crate::model::net::{
-    CurveError, CurveOptions, EquilibriumSolver, FormFindReport, GenerateSpec, Net, NetFile,
-    RestLengths, SolverOptions, deployment_curve_until, generate_form_found,
+    CurveError, CurveOptions, EquilibriumSolver, ErrorEstimate, FormFindReport, GenerateSpec, Net,
+    NetFile, RestLengths, SolverOptions, deployment_curve_until, generate_form_found,
 };
 use crate::model::truss::Truss;
 
@@ -45,6 +45,13 @@ pub struct CableNetSpec {
     /// Default 1e-5.
     #[serde(default = "default_energy_tolerance")]
     pub energy_tolerance: f64,
+    /// How the stepping estimates the curve's interpolation error: `"neighbour"` (default;
+    /// cheap, its curves measured at 1.1-5 times the tolerance where elements change
+    /// state) or `"quintic"` (from each piece's own `E''`; measured at 0.7-1.8 times it,
+    /// at a mixed cost in angles). Left out of the job's canonical form when default, so the parameter hash of
+    /// a job that does not set it is what it was before the field existed.
+    #[serde(default, skip_serializing_if = "ErrorEstimate::is_default")]
+    pub error_estimate: ErrorEstimate,
 }
 
 fn default_energy_tolerance() -> f64 {
@@ -101,7 +108,7 @@ pub struct NetSummary {
     pub factorisations: usize,
     pub factorisations_per_angle: f64,
     pub rejected_steps: usize,
-    /// Angles whose solve stalled short of the solver tolerance (residual within 1e-7 of
+    /// Angles whose solve stalled short of the solver tolerance (residual within 1e-8 of
     /// the tension scale) and were kept; 0 for the paper's nets.
     pub inexact_angles: usize,
     /// Largest free-node force residual over the solved angles [N].
@@ -394,6 +401,7 @@ pub fn net_curve(
     let options = CurveOptions {
         phi_start: lo.min(std::f64::consts::FRAC_PI_2 - 1e-6),
         energy_tolerance: spec.energy_tolerance,
+        error_estimate: spec.error_estimate,
         ..CurveOptions::default()
     };
     let mut x: Vec<f64> = net

@@ -41,7 +41,34 @@
 //! ## Reference
 //! `shared/reference/model-notes.md`, "Potential energy"; the reference paper, Sect. 3.2.
 
+use serde::{Deserialize, Serialize};
+
 use super::solver::{Equilibrium, EquilibriumSolver, SolveError};
+
+/// How the step control estimates the interpolation error of a cubic Hermite piece.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorEstimate {
+    /// From the change of the piece's third derivative since the previous piece (the
+    /// default): no work beyond the solves, but it assumes a smooth fourth derivative, and
+    /// where elements change state inside the intervals the curve's error was measured at
+    /// 1.1-5 times the tolerance.
+    #[default]
+    Neighbour,
+    /// From the piece's own ends: the difference between the quintic Hermite interpolant of
+    /// `(E, E', E'')` and the cubic of `(E, E')`, with the exact `E''` of every solved angle
+    /// (the path's tangent, one triangular solve or a few). Its curves come closer to the
+    /// tolerance (measured 0.7-1.8 times it; the excess where `E''` itself jumps inside an
+    /// interval) and it takes more angles on some nets, fewer on others; see the README.
+    Quintic,
+}
+
+impl ErrorEstimate {
+    /// Whether this is the default (the job spec leaves it out then).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
 
 /// Options of the continuation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,8 +84,11 @@ pub struct CurveOptions {
     pub max_step: f64,
     /// Smallest step before the continuation gives up [rad]. Default 1e-7.
     pub min_step: f64,
-    /// Relative energy tolerance of the step control [-]. Default 1e-5.
+    /// Relative energy tolerance of the step control [-]: the largest interpolation error
+    /// of the energy curve it aims at, over the largest energy. Default 1e-5.
     pub energy_tolerance: f64,
+    /// How the interpolation error is estimated. Default [`ErrorEstimate::Neighbour`].
+    pub error_estimate: ErrorEstimate,
     /// Resolution of the fully-taut angle [rad]. Default 0.05 deg.
     pub event_resolution: f64,
     /// A solve that stops short of the solver's tolerance (stalled at kinks of nearly
@@ -86,6 +116,7 @@ impl Default for CurveOptions {
             max_step: 5.0 * deg,
             min_step: 1e-7,
             energy_tolerance: 1e-5,
+            error_estimate: ErrorEstimate::Neighbour,
             event_resolution: 0.05 * deg,
             inexact_tolerance: 1e-8,
             tension_scale: None,
@@ -225,11 +256,87 @@ struct Pending {
     phi: f64,
     x: Vec<f64>,
     state: Equilibrium,
+    /// Tangent `dx/dphi` and `d^2E/dphi^2` at the state ([`PathSlope`]).
+    slope: PathSlope,
     /// Kept under [`CurveOptions::inexact_tolerance`].
     inexact: bool,
     /// The angle from which a step onto this state was last rejected (NaN: none).
     rejected_from: f64,
 }
+
+/// For [`ErrorEstimate::Quintic`], the path's tangent `dx/dphi` at a solved state and the
+/// energy's second derivative there [J/rad^2], computed right after its solve. `None` and
+/// NaN with [`ErrorEstimate::Neighbour`] (the predictor then takes the tangent from the last
+/// factorisation, as it always did) or when the solve left no factorisation; `None` and 0
+/// for a fully slack state.
+#[derive(Clone)]
+struct PathSlope {
+    tangent: Option<Vec<f64>>,
+    second_derivative: f64,
+}
+
+/// Iterative refinement steps of the tangent for [`ErrorEstimate::Quintic`] at most.
+const TANGENT_REFINEMENTS: usize = 10;
+
+impl PathSlope {
+    /// Right after the solve of `state` at `(x, phi)`, while its factorisation is the last.
+    fn of(
+        solver: &mut EquilibriumSolver,
+        x: &[f64],
+        phi: f64,
+        state: &Equilibrium,
+        estimate: ErrorEstimate,
+    ) -> Self {
+        if estimate == ErrorEstimate::Neighbour {
+            return Self {
+                tangent: None,
+                second_derivative: f64::NAN,
+            };
+        }
+        if state.slack == solver.element_count() {
+            return Self {
+                tangent: None,
+                second_derivative: 0.0,
+            };
+        }
+        let tangent = solver.tangent_refined(x, phi, TANGENT_REFINEMENTS);
+        let second_derivative = tangent
+            .as_ref()
+            .map_or(f64::NAN, |dx| solver.envelope_second_derivative(x, phi, dx));
+        Self {
+            tangent,
+            second_derivative,
+        }
+    }
+}
+
+/// The largest difference on `[0, h]` between the quintic Hermite interpolant of `(E, E',
+/// E'')` at both ends and the cubic one of `(E, E')`: the cubic's error where the quintic
+/// is exact, so an estimate from this interval's own data. The difference vanishes with its
+/// slope at both ends, `h^2 s^2 (1 - s)^2 ((1 - s) a + s b)` with `s` in `[0, 1]`, where `2a`
+/// and `2b` are the gaps between the true `E''` and the cubic's at the two ends.
+/// `None` when an `E''` is not finite (no tangent).
+fn quintic_defect(h: f64, e: [f64; 2], d1: [f64; 2], d2: [f64; 2]) -> Option<f64> {
+    if !(d2[0].is_finite() && d2[1].is_finite()) {
+        return None;
+    }
+    let slope = (e[1] - e[0]) / h;
+    let cubic0 = (6.0 * slope - 4.0 * d1[0] - 2.0 * d1[1]) / h;
+    let cubic1 = (-6.0 * slope + 2.0 * d1[0] + 4.0 * d1[1]) / h;
+    let a = 0.5 * (d2[0] - cubic0);
+    let b = 0.5 * (d2[1] - cubic1);
+    let largest = (1..DEFECT_SAMPLES)
+        .map(|i| {
+            let t = i as f64 / DEFECT_SAMPLES as f64;
+            (t * t * (1.0 - t) * (1.0 - t) * ((1.0 - t) * a + t * b)).abs()
+        })
+        .fold(0.0, f64::max);
+    Some(largest * h * h)
+}
+
+/// Samples of [`quintic_defect`] over the interval: its largest value lies within
+/// `1/DEFECT_SAMPLES` of one of them, and at most a relative 1 % above it.
+const DEFECT_SAMPLES: usize = 40;
 
 /// A step reaching at least this fraction of the way to a pending solved state goes there.
 const SNAP: f64 = 0.7;
@@ -309,6 +416,7 @@ pub fn deployment_curve_until(
     curve.newton_iterations += first.iterations;
     curve.interior_iterations += first.interior_iterations;
     let mut e_ref = first.energy.max(1e-9);
+    let mut slope = PathSlope::of(solver, x, phi, &first, options.error_estimate);
     trace_angle(&first, false, solver.factorisations() - f0);
     let point = CurvePoint { state: first };
     descending.push(point);
@@ -355,12 +463,19 @@ pub fn deployment_curve_until(
         // Predictor: tangent step or previous state, whichever has the lower energy.
         x_trial.copy_from_slice(x);
         let mut tangent = None;
+        let fresh;
         if prev.slack < m
             && !stored
-            && let Some(dx) = solver.tangent(x, phi)
+            && let Some(dx) = match slope.tangent.as_ref() {
+                Some(dx) => Some(dx),
+                None => {
+                    fresh = solver.tangent(x, phi);
+                    fresh.as_ref()
+                }
+            }
         {
             x_alt.copy_from_slice(x);
-            for (xi, di) in x_alt.iter_mut().zip(&dx) {
+            for (xi, di) in x_alt.iter_mut().zip(dx) {
                 *xi -= h * di;
             }
             if solver.energy(&x_alt, phi_new) < solver.energy(&x_trial, phi_new) {
@@ -371,7 +486,7 @@ pub fn deployment_curve_until(
         // Quadratic predictor through the tangent and the state before, when its residual
         // is lower: the stiff cables turn the tangent's O(h^2) position error into
         // residuals of the order of the tensions on the steps of the partly slack states.
-        if let (Some(dx), Some((phi_older, x_older))) = (tangent.as_ref(), older.as_ref()) {
+        if let (Some(dx), Some((phi_older, x_older))) = (tangent, older.as_ref()) {
             let h1 = phi_older - phi;
             for (((a, &xi), &xo), &di) in x_alt.iter_mut().zip(x.iter()).zip(x_older).zip(dx) {
                 let c = (xo - xi - h1 * di) / (h1 * h1);
@@ -440,10 +555,12 @@ pub fn deployment_curve_until(
             }
         }
         let mut inexact = false;
+        let mut new_slope = None;
         let solved = if stored {
             let p = &pending[pending.len() - 1];
             x_trial.copy_from_slice(&p.x);
             inexact = p.inexact;
+            new_slope = Some(p.slope.clone());
             Ok(p.state)
         } else {
             solver.solve_until(phi_new, &mut x_trial, stop)
@@ -481,14 +598,26 @@ pub fn deployment_curve_until(
             curve.newton_iterations += state.iterations;
             curve.interior_iterations += state.interior_iterations;
         }
+        let new_slope = match new_slope {
+            Some(s) => s,
+            None => PathSlope::of(solver, &x_trial, phi_new, &state, options.error_estimate),
+        };
         e_ref = e_ref.max(state.energy);
         // The piece runs from phi_new (energy state) to phi (energy prev).
         let c3 = 6.0 * (prev.derivative + state.derivative) / (h * h)
             + 12.0 * (state.energy - prev.energy) / (h * h * h);
-        let err = match last_piece {
+        let neighbour = match last_piece {
             Some((c3_prev, h_prev)) => h.powi(4) * (c3 - c3_prev).abs() / (192.0 * (h + h_prev)),
             None => h.powi(3) * c3.abs() / 12.0,
         };
+        // (The quintic estimate falls back on the neighbour one where an end has no E''.)
+        let err = quintic_defect(
+            h,
+            [state.energy, prev.energy],
+            [state.derivative, prev.derivative],
+            [new_slope.second_derivative, slope.second_derivative],
+        )
+        .unwrap_or(neighbour);
         let tol = options.energy_tolerance * e_ref;
         // Only the fully taut angle is bisected: the states just above the onset of tension
         // are the solver's hardest (nearly slack, many elements at their kink), and the
@@ -530,6 +659,7 @@ pub fn deployment_curve_until(
                     phi: phi_new,
                     x: x_trial.clone(),
                     state,
+                    slope: new_slope,
                     inexact,
                     // The step from here onto it was just rejected.
                     rejected_from: phi,
@@ -563,6 +693,7 @@ pub fn deployment_curve_until(
         }
         x.copy_from_slice(&x_trial);
         phi = phi_new;
+        slope = new_slope;
         last_piece = Some((c3, h));
         trace_angle(&state, stored, solver.factorisations() - f0);
         let point = CurvePoint { state };
@@ -771,5 +902,52 @@ mod tests {
             .map(|p| nalgebra::Vector3::new(p.x, p.y, 0.0))
             .collect();
         assert!(affine_fit(&flat, &to).is_none());
+    }
+
+    /// The quintic defect is the cubic Hermite piece's true error when the energy is a
+    /// quintic (the quintic interpolant is then exact): on three quintics over intervals of
+    /// different lengths and origins, against the largest error of the cubic on 2,001
+    /// points (asserted within 1 %, the 40 samples' resolution, and never above it).
+    #[test]
+    fn the_quintic_defect_is_the_cubic_s_error_on_a_quintic() {
+        let cases: [([f64; 6], f64, f64); 3] = [
+            ([1.0, -2.0, 0.5, 3.0, -1.5, 0.7], 0.3, 0.4),
+            ([0.0, 0.0, 0.0, 0.0, 0.0, 1.0], -1.0, 2.0),
+            ([5.0, 1.0, -4.0, 2.0, 8.0, -6.0], 1.2, 0.05),
+        ];
+        for (c, a, h) in cases {
+            let p = |x: f64| c.iter().rev().fold(0.0, |acc, ck| acc * x + ck);
+            let dp = |x: f64| (1..6).rev().fold(0.0, |acc, k| acc * x + k as f64 * c[k]);
+            let d2p = |x: f64| {
+                (2..6)
+                    .rev()
+                    .fold(0.0, |acc, k| acc * x + (k * (k - 1)) as f64 * c[k])
+            };
+            let b = a + h;
+            let cubic = |x: f64| {
+                let s = (x - a) / h;
+                let (h00, h10) = (
+                    2.0 * s.powi(3) - 3.0 * s * s + 1.0,
+                    s.powi(3) - 2.0 * s * s + s,
+                );
+                let (h01, h11) = (-2.0 * s.powi(3) + 3.0 * s * s, s.powi(3) - s * s);
+                h00 * p(a) + h * h10 * dp(a) + h01 * p(b) + h * h11 * dp(b)
+            };
+            let truth = (0..=2000)
+                .map(|i| {
+                    let x = a + h * i as f64 / 2000.0;
+                    (p(x) - cubic(x)).abs()
+                })
+                .fold(0.0, f64::max);
+            let defect = quintic_defect(h, [p(a), p(b)], [dp(a), dp(b)], [d2p(a), d2p(b)]).unwrap();
+            assert!(
+                defect <= truth * (1.0 + 1e-12) && defect >= 0.99 * truth,
+                "interval [{a}, {b}]: defect {defect:e} against the error {truth:e}"
+            );
+        }
+        assert_eq!(
+            quintic_defect(1.0, [0.0; 2], [0.0; 2], [f64::NAN, 0.0]),
+            None
+        );
     }
 }

@@ -21,7 +21,8 @@ pub mod generate;
 pub mod solver;
 
 pub use deploy::{
-    CurveError, CurveOptions, CurvePoint, DeploymentCurve, deployment_curve, deployment_curve_until,
+    CurveError, CurveOptions, CurvePoint, DeploymentCurve, ErrorEstimate, deployment_curve,
+    deployment_curve_until,
 };
 pub use file::{Attach, Net, NetElement, NetFile, NetNode, NetTruss, RestLengths};
 pub use formfind::{FormFindReport, FormFound, GroupTension, form_find};

@@ -266,6 +266,9 @@ const INTERIOR_MAX: usize = 60;
 /// for a step the continuation then retried shorter anyway.)
 const POLISH_WITHIN: f64 = 1e3;
 
+/// The relative residual at which [`EquilibriumSolver::tangent_refined`] stops refining.
+const TANGENT_TOLERANCE: f64 = 1e-6;
+
 /// Upper-triangle index pairs `(r, c)`, `r <= c`, of a 3x3 diagonal block.
 const UPPER: [(usize, usize); 6] = [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)];
 
@@ -584,6 +587,17 @@ impl EquilibriumSolver {
     /// Tangent `dx/dphi` at `(x, phi)` from the last factorisation: the solution of
     /// `H dx = sum_e K_e dr_b/dphi` over elements with a free and a boundary end.
     pub fn tangent(&mut self, x: &[f64], phi: f64) -> Option<Vec<f64>> {
+        self.tangent_refined(x, phi, 0)
+    }
+
+    /// [`Self::tangent`] with `H` the exact stiffness at `(x, phi)`: the last factorisation
+    /// may be of an earlier iterate or angle (Newton reuses factorisations), smoothed, or of
+    /// the interior point, so up to `refinements` steps of iterative refinement follow, while
+    /// each at least halves the relative residual and it is above [`TANGENT_TOLERANCE`].
+    /// (On the paper's 12-bay net, whose curve reuses factorisations over many angles, the
+    /// unrefined tangent's `E''` was off enough to make the quintic error estimate take 182
+    /// angles instead of 34.)
+    pub fn tangent_refined(&mut self, x: &[f64], phi: f64, refinements: usize) -> Option<Vec<f64>> {
         if !self.have_factor {
             return None;
         }
@@ -604,8 +618,68 @@ impl EquilibriumSolver {
             rhs[3 * free + 1] += v.y;
             rhs[3 * free + 2] += v.z;
         }
+        let b = if refinements > 0 {
+            rhs.clone()
+        } else {
+            Vec::new()
+        };
         self.solve_in_place(&mut rhs);
-        rhs.iter().all(|v| v.is_finite()).then_some(rhs)
+        if !rhs.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        if refinements == 0 {
+            return Some(rhs);
+        }
+        let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let b_norm = norm(&b);
+        let mut r = vec![0.0; b.len()];
+        let mut best = f64::INFINITY;
+        for _ in 0..refinements {
+            self.stiffness_product(x, &bpos, &rhs, &mut r);
+            for (ri, bi) in r.iter_mut().zip(&b) {
+                *ri = bi - *ri;
+            }
+            let rel = norm(&r) / b_norm.max(f64::MIN_POSITIVE);
+            if rel <= TANGENT_TOLERANCE || rel >= 0.5 * best {
+                break;
+            }
+            best = rel;
+            self.solve_in_place(&mut r);
+            if !r.iter().all(|v| v.is_finite()) {
+                break;
+            }
+            for (xi, ri) in rhs.iter_mut().zip(&r) {
+                *xi += ri;
+            }
+        }
+        Some(rhs)
+    }
+
+    /// `out = H v` with `H` the exact stiffness of the free coordinates at `(x, bpos)`
+    /// (taut elements' tangent blocks; slack ones add nothing).
+    fn stiffness_product(&self, x: &[f64], bpos: &[Vector3<f64>], v: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        let at = |ix: Ix| match ix {
+            Ix::Free(i) => Vector3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]),
+            Ix::Boundary(_) => Vector3::zeros(),
+        };
+        for e in &self.elements {
+            let (d, len, t) = self.chord(x, bpos, e);
+            if t <= 0.0 {
+                continue;
+            }
+            let f = Self::block(&d, len, t, e.stiffness) * (at(e.b) - at(e.a));
+            if let Ix::Free(b) = e.b {
+                out[3 * b] += f.x;
+                out[3 * b + 1] += f.y;
+                out[3 * b + 2] += f.z;
+            }
+            if let Ix::Free(a) = e.a {
+                out[3 * a] -= f.x;
+                out[3 * a + 1] -= f.y;
+                out[3 * a + 2] -= f.z;
+            }
+        }
     }
 
     /// The state at `(x, phi)` as it is (no solve): energy, envelope slope, residual,
@@ -667,6 +741,41 @@ impl EquilibriumSolver {
             if let Ix::Boundary(a) = e.a {
                 s -= f.dot(&bvel[a]);
             }
+        }
+        s
+    }
+
+    /// `d^2E_c/dphi^2` along the equilibrium path through `(x, phi)`, given its tangent
+    /// `dx = dx/dphi` ([`Self::tangent`]) [J/rad^2]. The envelope slope is `sum_e f_e . w_e`
+    /// with `f_e = t C/|C|` and `w_e` the boundary ends' velocities (`dr_b/dphi` at end b,
+    /// minus that at end a); its derivative is `sum_e (K_e C') . w_e + f_e . w'_e`, where `C'`
+    /// is the chord's rate (`dx` at free ends, the velocity at boundary ends), `K_e` the
+    /// element's tangent stiffness and `w'_e` the boundary ends' accelerations. Elements at
+    /// or below their rest length add nothing (the one-sided derivative of the slackening
+    /// side). Exact to the tangent's accuracy.
+    pub fn envelope_second_derivative(&self, x: &[f64], phi: f64, dx: &[f64]) -> f64 {
+        let bpos = self.boundary_positions(phi);
+        let bvel = self.boundary_velocities(phi);
+        let bacc: Vec<Vector3<f64>> = self.boundary.iter().map(|f| f.acceleration(phi)).collect();
+        let rate = |ix: Ix| match ix {
+            Ix::Free(i) => Vector3::new(dx[3 * i], dx[3 * i + 1], dx[3 * i + 2]),
+            Ix::Boundary(b) => bvel[b],
+        };
+        let mut s = 0.0;
+        for e in &self.elements {
+            let (w, wd) = match (e.a, e.b) {
+                (Ix::Free(_), Ix::Free(_)) => continue,
+                (Ix::Free(_), Ix::Boundary(b)) => (bvel[b], bacc[b]),
+                (Ix::Boundary(a), Ix::Free(_)) => (-bvel[a], -bacc[a]),
+                (Ix::Boundary(a), Ix::Boundary(b)) => (bvel[b] - bvel[a], bacc[b] - bacc[a]),
+            };
+            let (d, len, t) = self.chord(x, &bpos, e);
+            if t <= 0.0 {
+                continue;
+            }
+            let dd = rate(e.b) - rate(e.a);
+            let f = d * (t / len);
+            s += (Self::block(&d, len, t, e.stiffness) * dd).dot(&w) + f.dot(&wd);
         }
         s
     }
