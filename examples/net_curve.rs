@@ -94,7 +94,7 @@ fn main() {
         .map_err(|e| e.to_string())?;
         let (nnz, lnnz) = solver.sparsity();
         println!(
-            "rings {rings} bays {bays} elements {} free nodes {} | form finding {:.3} s, front RMS {:.2e} m | curve {:.3} s, {} angles, {} factorisations ({:.2}/angle), {} Newton iterations, {} rejected, {} inexact, max residual {:.2e} N | nnz(H) {nnz}, nnz(L) {lnnz}, separator {} dofs",
+            "rings {rings} bays {bays} elements {} free nodes {} | form finding {:.3} s, front RMS {:.2e} m | curve {:.3} s, {} angles, {} factorisations ({:.2}/angle), {} Newton iterations, {} rejected, {} inexact, max residual {:.2e} N | nnz(H) {nnz}, nnz(L) {lnnz}, {:.3e} flops per factorisation, separator {} dofs",
             net.elements.len(),
             net.free_count(),
             t_ff.as_secs_f64(),
@@ -111,6 +111,7 @@ fn main() {
                 .iter()
                 .map(|p| p.state.max_residual)
                 .fold(0.0, f64::max),
+            solver.factor_flops(),
             solver.separator_dofs(),
         );
         Ok(())

@@ -352,6 +352,11 @@ impl EquilibriumSolver {
     pub fn sparsity(&self) -> (usize, usize) {
         self.system.sparsity()
     }
+    /// Floating-point operations of one numeric factorisation (the sum of squared column
+    /// counts; NaN for a simplicial factor).
+    pub fn factor_flops(&self) -> f64 {
+        self.system.flops()
+    }
     /// Dofs of the separator between the two domains of a split solver (0 when whole).
     pub fn separator_dofs(&self) -> usize {
         self.system.separator_dofs()

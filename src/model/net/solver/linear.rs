@@ -9,7 +9,7 @@
 //! touches `A` or lies in `S`, else `B`), so the matrix is the sum `K = K^A + K^B` of two
 //! element sums, each positive semi-definite on its own dofs `A + S` and `B + S`. Each
 //! domain's matrix is factorised with its separator dofs ordered last (its interior by
-//! AMD); the separator block of its factor then holds `L_SS L_SS^T = K^X_SS + c I - K_SX
+//! nested dissection); the separator block of its factor then holds `L_SS L_SS^T = K^X_SS + c I - K_SX
 //! K_XX^{-1} K_XS`, the domain's Schur complement on `S` plus the shift `c` that keeps
 //! it definite when `S` is held by the other domain alone. The two shares, less the
 //! shifts, add up to the Schur complement of the whole matrix, which is dense (a few
@@ -19,8 +19,9 @@
 //!
 //! The split is exact block elimination, so its solutions agree with the whole
 //! factorisation's to rounding. It pays on large nets, where one factorisation takes tens of
-//! milliseconds and the two domains run on the machine's two cores; its factors hold 13-25 %
-//! more entries than the whole one (each domain's ordering is held to its own half).
+//! milliseconds and the two domains run on the machine's two cores; its factors hold 7-17 %
+//! more entries than the whole one (each domain's ordering is held to its own half; the
+//! interiors are ordered by nested dissection, [`nested_dissection`]).
 //!
 //! ## Reference
 //! A. George, "Nested dissection of a regular finite element mesh", SIAM J. Numer. Anal.
@@ -563,33 +564,11 @@ impl Factor {
                 .filter(|(_, s)| **s == which)
                 .map(|(e, _)| e)
                 .collect();
-            // AMD on the interior alone gives the order of its dofs.
-            let interior_dofs: Vec<u32> = interior
+            // Nested dissection of the interior gives the order of its dofs.
+            let mut global: Vec<u32> = nested_dissection(positions, elements, &interior)
                 .iter()
                 .flat_map(|&i| (0..3).map(move |r| (3 * i + r) as u32))
                 .collect();
-            let inner_els: Vec<&Element> = els
-                .iter()
-                .copied()
-                .filter(|el| {
-                    [el.a, el.b]
-                        .iter()
-                        .all(|e| !matches!(e, Ix::Free(i) if side[*i] == SEP))
-                })
-                .collect();
-            let inner = Domain::new(
-                n,
-                interior_dofs.clone(),
-                interior_dofs.len(),
-                &inner_els,
-                SymmetricOrdering::Amd,
-                false,
-            )?;
-            let mut global: Vec<u32> = match inner.symbolic.perm() {
-                Some(p) => p.arrays().0.iter().map(|&k| interior_dofs[k]).collect(),
-                None => interior_dofs,
-            };
-            drop(inner);
             let sep = global.len();
             global.extend_from_slice(&sep_global);
             let mut domain = Domain::new(n, global, sep, &els, SymmetricOrdering::Identity, true)?;
@@ -659,6 +638,36 @@ impl Factor {
                     s.a.nnz() + s.b.nnz(),
                     s.a.l_values.len() + s.b.l_values.len() + ns * (ns + 1) / 2,
                 )
+            }
+        }
+    }
+
+    /// Floating-point operations of one numeric factorisation, as the sum of the squared
+    /// column counts of the factor(s) and a third of the cube of the dense separator (the
+    /// usual count; NaN for a simplicial factor, which small nets get).
+    pub fn flops(&self) -> f64 {
+        let dom = |d: &Domain| -> f64 {
+            match d.symbolic.raw() {
+                SymbolicCholeskyRaw::Supernodal(sym) => {
+                    let mut f = 0.0;
+                    for s in 0..sym.n_supernodes() {
+                        let c = sym.supernode_end()[s] - sym.supernode_begin()[s];
+                        let r = sym.supernode(s).pattern().len();
+                        for j in 0..c {
+                            let m = (c - j + r) as f64;
+                            f += m * m;
+                        }
+                    }
+                    f
+                }
+                SymbolicCholeskyRaw::Simplicial(_) => f64::NAN,
+            }
+        };
+        match &self.0 {
+            Kind::Whole(d) => dom(d),
+            Kind::Split(s) => {
+                let ns = s.sep_global.len() as f64;
+                dom(&s.a) + dom(&s.b) + ns.powi(3) / 3.0
             }
         }
     }
@@ -736,6 +745,120 @@ fn partition(positions: &[Vector3<f64>], elements: &[Element]) -> Option<Vec<u8>
         }
     }
     best.map(|(_, side)| side)
+}
+
+/// Nested dissection stops at subsets of this many free nodes (24 dofs), which keep the
+/// order they came in. (Leaves of 4 / 8 / 16 / 32 nodes gave 7.61 / 7.62 / 7.63 / 7.73e9
+/// flops per factorisation of the 99,361-element net's domains.)
+const DISSECTION_LEAF: usize = 8;
+
+/// Nested-dissection order of the free nodes `nodes` on the graph of the free-free
+/// elements: a median cut of the subset along the coordinate axis with the smallest
+/// separator (the nodes on the upper side with a neighbour below; each side at least a fifth
+/// of the subset), both sides ordered the same way, then the separator. Geometric, as the
+/// split's cut ([`partition`]), and applied to each domain's interior, where it does what
+/// AMD cannot see: that the separator comes last. Flops per factorisation of the two
+/// domains (sum of squared column counts; AMD on each interior before):
+/// - 9,967 elements: 1.98e8 against 2.47e8;
+/// - 34,933 elements: 1.48e9 against 1.82e9 (the whole matrix by AMD: 1.45e9);
+/// - 99,361 elements: 7.62e9 against 9.65e9;
+///
+/// with 1-6 % fewer factor entries. On whole nets the two are close (dissection 1.41e9
+/// against AMD's 1.45e9 at 34,933 elements, 10 % more at 5,917), so whole matrices keep
+/// AMD.
+/// Cuts along the lattice's other directions in the net's plane (30-150 deg) never gave a
+/// smaller separator than the axes.
+fn nested_dissection(
+    positions: &[Vector3<f64>],
+    elements: &[Element],
+    nodes: &[usize],
+) -> Vec<usize> {
+    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); positions.len()];
+    for el in elements {
+        if let (Ix::Free(i), Ix::Free(j)) = (el.a, el.b) {
+            adj[i].push(j);
+            adj[j].push(i);
+        }
+    }
+    let mut dissection = Dissection {
+        positions,
+        adj,
+        member: vec![0; positions.len()],
+        tag: 0,
+        order: Vec::with_capacity(nodes.len()),
+    };
+    dissection.order(nodes.to_vec());
+    dissection.order
+}
+
+/// The state of [`nested_dissection`].
+struct Dissection<'a> {
+    positions: &'a [Vector3<f64>],
+    adj: Vec<Vec<usize>>,
+    /// The tag of the subset being cut, at its nodes.
+    member: Vec<u32>,
+    tag: u32,
+    order: Vec<usize>,
+}
+
+impl Dissection<'_> {
+    /// Appends the order of `nodes` to `self.order` (recursion depth: `log2` of the nodes
+    /// over the leaf size, 12 for 28,154 nodes).
+    fn order(&mut self, nodes: Vec<usize>) {
+        let n = nodes.len();
+        if n <= DISSECTION_LEAF {
+            self.order.extend(nodes);
+            return;
+        }
+        self.tag += 1;
+        for &i in &nodes {
+            self.member[i] = self.tag;
+        }
+        let mut best: Option<(usize, Vec<u8>)> = None;
+        for axis in 0..3 {
+            let mut coords: Vec<f64> = nodes.iter().map(|&i| self.positions[i][axis]).collect();
+            coords.sort_unstable_by(f64::total_cmp);
+            let cut = coords[n / 2];
+            let below = |i: usize| self.positions[i][axis] < cut;
+            let side: Vec<u8> = nodes
+                .iter()
+                .map(|&i| {
+                    if below(i) {
+                        A
+                    } else if self.adj[i]
+                        .iter()
+                        .any(|&j| self.member[j] == self.tag && below(j))
+                    {
+                        SEP
+                    } else {
+                        B
+                    }
+                })
+                .collect();
+            let ns = side.iter().filter(|&&s| s == SEP).count();
+            let na = side.iter().filter(|&&s| s == A).count();
+            let nb = n - na - ns;
+            if 5 * na >= n && 5 * nb >= n && best.as_ref().is_none_or(|(b, _)| ns < *b) {
+                best = Some((ns, side));
+            }
+        }
+        let Some((_, side)) = best else {
+            self.order.extend(nodes);
+            return;
+        };
+        let pick = |w: u8| -> Vec<usize> {
+            nodes
+                .iter()
+                .zip(&side)
+                .filter(|(_, s)| **s == w)
+                .map(|(&i, _)| i)
+                .collect()
+        };
+        let (a, b, sep) = (pick(A), pick(B), pick(SEP));
+        self.order(a);
+        self.order(b);
+        self.order.extend(sep);
+    }
 }
 
 #[cfg(test)]
@@ -950,8 +1073,8 @@ mod tests {
         // each layer (the cut is along an axis of the grid): 2 m nodes, 3 dofs each.
         assert_eq!(sizes[0].0, 0);
         assert_eq!(sizes[1].0, 3 * 2 * m);
-        // Its AMD-ordered domains fill in no more than the whole (the permutation is
-        // taken the right way round: the inverse gives several times the fill).
+        // Its dissected domains fill in no more than the whole (the order is taken the
+        // right way round: the inverse gives several times the fill).
         assert!(
             (sizes[1].1 as f64) < 1.3 * sizes[0].1 as f64,
             "factor entries {sizes:?}"
@@ -968,5 +1091,30 @@ mod tests {
                 "solutions differ by {diff:e} of {scale:e}"
             );
         }
+    }
+
+    /// The dissection orders every node once, and the split's two dissected domains cost
+    /// about what the whole AMD-ordered matrix costs: on a 2 x 60 x 60 grid 7.49e8 flops
+    /// against 6.76e8 (with AMD on each domain's interior, as before: 8.28e8). Asserted:
+    /// within 15 %.
+    #[test]
+    fn the_dissected_domains_cost_what_the_whole_matrix_costs() {
+        let (positions, elements) = two_layer_grid(60);
+        let nf = positions.len();
+        let all: Vec<usize> = (0..nf).collect();
+        let mut order = nested_dissection(&positions, &elements, &all);
+        order.sort_unstable();
+        assert_eq!(order, all);
+        let flops: Vec<f64> = [usize::MAX, 0]
+            .map(|split_min_free| {
+                let (factor, _) =
+                    Factor::new(nf, &positions, &elements, split_min_free).expect("analysis");
+                factor.flops()
+            })
+            .to_vec();
+        assert!(
+            flops[1] <= 1.15 * flops[0],
+            "split against whole: {flops:?}"
+        );
     }
 }
