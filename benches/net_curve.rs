@@ -4,14 +4,15 @@
 //! the solver figures of one run (angles, factorisations per angle).
 //!
 //! `cargo bench --bench net_curve` runs R = 2, 6, 12 and 21 (163, 967, 3433 and 9967
-//! elements); `NET_BENCH_LARGE=1` adds R = 68 (99,361 elements) with the smallest sample
-//! size criterion allows (one curve takes about a minute on the 2-core machine). Nets that
+//! elements); `NET_BENCH_LARGE=1` adds R = 68 (99,361 elements): ten curves, one per
+//! sample (flat sampling; one curve takes about a minute on the 2-core machine; `cargo
+//! bench --bench net_curve -- '99361_elements$'` runs it without its whole twin). Nets that
 //! the default options split in two domains on two threads (`split_min_free`; R = 21 and
 //! 68) are also run whole (`_whole`), on one thread.
 
 use std::time::Duration;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, SamplingMode, criterion_group, criterion_main};
 use meshdeploy::model::net::{
     CurveOptions, EquilibriumSolver, GenerateSpec, Net, RestLengths, SolverOptions,
     deployment_curve, generate_form_found,
@@ -67,9 +68,14 @@ fn bench(c: &mut Criterion) {
             net.free_count(),
             fact as f64 / angles as f64
         );
-        if r >= 12 {
+        if r >= 68 {
+            // Ten curves of one iteration each (linear sampling would run 55).
             group.sample_size(10);
-            group.measurement_time(Duration::from_secs(if r >= 68 { 3000 } else { 75 }));
+            group.sampling_mode(SamplingMode::Flat);
+            group.measurement_time(Duration::from_secs(300));
+        } else if r >= 12 {
+            group.sample_size(10);
+            group.measurement_time(Duration::from_secs(75));
         } else {
             group.sample_size(20);
             group.measurement_time(Duration::from_secs(if r >= 6 { 25 } else { 5 }));
