@@ -55,10 +55,11 @@
 //!
 //! The sparsity pattern of `H` (3x3 blocks for
 //! each pair of free nodes joined by an element) is analysed once with faer's symbolic
-//! Cholesky (AMD ordering); each Newton step refactors numerically into the same buffers.
+//! Cholesky; each Newton step refactors numerically into the same buffers.
 //! On nets of [`SolverOptions::split_min_free`] free nodes and more the matrix is split in
-//! two domains joined by a separator, factorised and solved on two threads
-//! ([`linear`]); smaller ones are factorised whole on one (see [`PAR`]). The last
+//! two domains joined by a separator, each domain's interior ordered by nested dissection,
+//! factorised and solved on two threads ([`linear`]); smaller ones are ordered by AMD and
+//! factorised whole on one (see [`PAR`]). The last
 //! factorisation also gives the tangent
 //! `dx/dphi = H^{-1} sum_e K_e dr_b/dphi` used as a predictor by the continuation in
 //! [`super::deploy`].
