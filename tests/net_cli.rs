@@ -435,6 +435,13 @@ fn bad_input_exits_2_naming_the_field() {
         assert_eq!(out.status.code(), Some(code), "{estimate}: {err}");
         if code == 2 {
             assert!(err.contains("error_estimate"), "{err}");
+        } else {
+            // The paper's 12-bay curve: 36 solved angles with the quintic estimate.
+            let out: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            let angles = out["summary"]["cable_net"]["solved_angles"]
+                .as_u64()
+                .unwrap();
+            assert!((30..=45).contains(&angles), "{angles} solved angles");
         }
     }
 

@@ -547,8 +547,8 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
 ///   Asserted: 5e-5, and slopes (measured 1.1e-3 and 1.5e-3 of the largest) within 3e-3.
 /// - `Quintic` bounds the interval's error by the quintic through both ends' `E, E', E''`
 ///   and comes closer: measured 6.7e-6 (12 bays, 36 angles) and 1.8e-5 (18 bays, 40
-///   angles, where `E''` still jumps inside an interval). Asserted: 2.5e-5, slopes 3e-3
-///   (measured 2.8e-3 and 1.1e-3).
+///   angles, where `E''` still jumps inside an interval). Asserted: 1.2e-5 and 2.5e-5,
+///   below the neighbour estimate's on each net; slopes 3e-3 (measured 2.8e-3 and 1.1e-3).
 #[test]
 fn the_energy_curve_holds_between_its_solved_angles() {
     use meshdeploy::model::elastic::HermiteCurve;
@@ -581,9 +581,12 @@ fn the_energy_curve_holds_between_its_solved_angles() {
                 worst_e = worst_e.max((he - solved.energy).abs() / e_max);
                 worst_d = worst_d.max((hd - solved.derivative).abs() / d_max);
             }
-            let (bound_e, bound_d) = match estimate {
-                ErrorEstimate::Neighbour => (5e-5, 3e-3),
-                ErrorEstimate::Quintic => (2.5e-5, 3e-3),
+            // The quintic bounds are below what the neighbour estimate gives on each net
+            // (1.9e-5 and 3.7e-5), so a silent fallback to it would fail them.
+            let (bound_e, bound_d) = match (estimate, bays) {
+                (ErrorEstimate::Neighbour, _) => (5e-5, 3e-3),
+                (ErrorEstimate::Quintic, 12) => (1.2e-5, 3e-3),
+                (ErrorEstimate::Quintic, _) => (2.5e-5, 3e-3),
             };
             assert!(
                 worst_e <= bound_e,

@@ -354,7 +354,8 @@ impl EquilibriumSolver {
         self.system.sparsity()
     }
     /// Floating-point operations of one numeric factorisation (the sum of squared column
-    /// counts; NaN for a simplicial factor).
+    /// counts, and a third of the cube of a split's dense separator; NaN for a simplicial
+    /// factor).
     pub fn factor_flops(&self) -> f64 {
         self.system.flops()
     }
@@ -599,10 +600,10 @@ impl EquilibriumSolver {
     /// [`Self::tangent`] with `H` the exact stiffness at `(x, phi)`: the last factorisation
     /// may be of an earlier iterate or angle (Newton reuses factorisations), smoothed, or of
     /// the interior point, so up to `refinements` steps of iterative refinement follow, while
-    /// each at least halves the relative residual and it is above [`TANGENT_TOLERANCE`].
-    /// (On the paper's 12-bay net, whose curve reuses factorisations over many angles, the
-    /// unrefined tangent's `E''` was off enough to make the quintic error estimate take 182
-    /// angles instead of 34.)
+    /// each at least halves the relative residual and it is above [`TANGENT_TOLERANCE`]; a
+    /// step that raises the residual is undone. (On the paper's 12-bay net, whose curve
+    /// reuses factorisations over many angles, the unrefined tangent's `E''` was off enough
+    /// to make the quintic error estimate take 182 angles instead of 36.)
     pub fn tangent_refined(&mut self, x: &[f64], phi: f64, refinements: usize) -> Option<Vec<f64>> {
         if !self.have_factor {
             return None;
@@ -639,14 +640,21 @@ impl EquilibriumSolver {
         let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
         let b_norm = norm(&b);
         let mut r = vec![0.0; b.len()];
+        let mut previous = rhs.clone();
         let mut best = f64::INFINITY;
-        for _ in 0..refinements {
+        for k in 0..=refinements {
             self.stiffness_product(x, &bpos, &rhs, &mut r);
             for (ri, bi) in r.iter_mut().zip(&b) {
                 *ri = bi - *ri;
             }
             let rel = norm(&r) / b_norm.max(f64::MIN_POSITIVE);
-            if rel <= TANGENT_TOLERANCE || rel >= 0.5 * best {
+            if rel > best {
+                // The last correction made it worse (a factorisation far from this
+                // stiffness): the iterate before it is the best.
+                rhs.copy_from_slice(&previous);
+                break;
+            }
+            if rel <= TANGENT_TOLERANCE || rel >= 0.5 * best || k == refinements {
                 break;
             }
             best = rel;
@@ -654,6 +662,7 @@ impl EquilibriumSolver {
             if !r.iter().all(|v| v.is_finite()) {
                 break;
             }
+            previous.copy_from_slice(&rhs);
             for (xi, ri) in rhs.iter_mut().zip(&r) {
                 *xi += ri;
             }
@@ -752,7 +761,7 @@ impl EquilibriumSolver {
     }
 
     /// `d^2E_c/dphi^2` along the equilibrium path through `(x, phi)`, given its tangent
-    /// `dx = dx/dphi` ([`Self::tangent`]) [J/rad^2]. The envelope slope is `sum_e f_e . w_e`
+    /// `dx = dx/dphi` ([`Self::tangent_refined`]) [J/rad^2]. The envelope slope is `sum_e f_e . w_e`
     /// with `f_e = t C/|C|` and `w_e` the boundary ends' velocities (`dr_b/dphi` at end b,
     /// minus that at end a); its derivative is `sum_e (K_e C') . w_e + f_e . w'_e`, where `C'`
     /// is the chord's rate (`dx` at free ends, the velocity at boundary ends), `K_e` the

@@ -802,8 +802,9 @@ struct Dissection<'a> {
 }
 
 impl Dissection<'_> {
-    /// Appends the order of `nodes` to `self.order` (recursion depth: `log2` of the nodes
-    /// over the leaf size, 12 for 28,154 nodes).
+    /// Appends the order of `nodes` to `self.order` (recursion depth: about `log2` of the
+    /// nodes over the leaf size, 12 for 28,154 nodes; at most `log_{5/4}` of it, since each
+    /// side keeps at least a fifth).
     fn order(&mut self, nodes: Vec<usize>) {
         let n = nodes.len();
         if n <= DISSECTION_LEAF {
@@ -1109,6 +1110,7 @@ mod tests {
             .map(|split_min_free| {
                 let (factor, _) =
                     Factor::new(nf, &positions, &elements, split_min_free).expect("analysis");
+                assert_eq!(factor.separator_dofs() > 0, split_min_free == 0);
                 factor.flops()
             })
             .to_vec();
