@@ -390,28 +390,6 @@ fn bad_input_exits_2_naming_the_field() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--rings"), "{err}");
 
-    let mut job: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/examples/paper-12-bay-net.json"
-        ))
-        .unwrap(),
-    )
-    .unwrap();
-    job["elastic"] = serde_json::json!({"cable_net": {"file": "missing-net.json"}});
-    let job_path = tmp("job-missing.json");
-    std::fs::write(&job_path, job.to_string()).unwrap();
-    let out = bin()
-        .arg("run")
-        .arg(&job_path)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("elastic.cable_net.file"), "{err}");
-
-    // The step control's error estimate: a known one runs, another is named.
     let example: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -420,17 +398,29 @@ fn bad_input_exits_2_naming_the_field() {
         .unwrap(),
     )
     .unwrap();
-    for (estimate, code) in [("quintic", 0), ("cubic", 2)] {
-        let mut job = example.clone();
-        job["elastic"]["cable_net"]["error_estimate"] = serde_json::json!(estimate);
-        let job_path = tmp(&format!("job-estimate-{estimate}.json"));
+    // `meshdeploy run --quiet` on `job`, written to a file of this name.
+    let run = |name: &str, job: &serde_json::Value| {
+        let job_path = tmp(name);
         std::fs::write(&job_path, job.to_string()).unwrap();
-        let out = bin()
+        bin()
             .arg("run")
             .arg(&job_path)
             .arg("--quiet")
             .output()
-            .unwrap();
+            .unwrap()
+    };
+    let mut job = example.clone();
+    job["elastic"] = serde_json::json!({"cable_net": {"file": "missing-net.json"}});
+    let out = run("job-missing.json", &job);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("elastic.cable_net.file"), "{err}");
+
+    // The step control's error estimate: a known one runs, another is named.
+    for (estimate, code) in [("quintic", 0), ("cubic", 2)] {
+        let mut job = example.clone();
+        job["elastic"]["cable_net"]["error_estimate"] = serde_json::json!(estimate);
+        let out = run(&format!("job-estimate-{estimate}.json"), &job);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(code), "{estimate}: {err}");
         if code == 2 {

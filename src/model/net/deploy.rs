@@ -823,6 +823,7 @@ fn affine_fit(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::elastic::HermiteCurve;
     use crate::model::net::{GenerateSpec, RestLengths, generate_form_found};
     use crate::model::truss::{Truss, TrussParams};
 
@@ -906,8 +907,8 @@ mod tests {
 
     /// The quintic defect is the cubic Hermite piece's true error when the energy is a
     /// quintic (the quintic interpolant is then exact): on three quintics over intervals of
-    /// different lengths and origins, against the largest error of the cubic on 2,001
-    /// points (asserted within 1 %, the 40 samples' resolution, and never above it).
+    /// different lengths and origins, against the largest error of the dynamics' cubic
+    /// ([`HermiteCurve`]) on 2,001 points (asserted within 1 %, the 40 samples' resolution, and never above it).
     #[test]
     fn the_quintic_defect_is_the_cubic_s_error_on_a_quintic() {
         let cases: [([f64; 6], f64, f64); 3] = [
@@ -924,19 +925,13 @@ mod tests {
                     .fold(0.0, |acc, k| acc * x + (k * (k - 1)) as f64 * c[k])
             };
             let b = a + h;
-            let cubic = |x: f64| {
-                let s = (x - a) / h;
-                let (h00, h10) = (
-                    2.0 * s.powi(3) - 3.0 * s * s + 1.0,
-                    s.powi(3) - 2.0 * s * s + s,
-                );
-                let (h01, h11) = (-2.0 * s.powi(3) + 3.0 * s * s, s.powi(3) - s * s);
-                h00 * p(a) + h * h10 * dp(a) + h01 * p(b) + h * h11 * dp(b)
-            };
+            // The cubic Hermite curve that the dynamics use, through both ends.
+            let curve =
+                HermiteCurve::new(vec![a, b], vec![p(a), p(b)], Some(vec![dp(a), dp(b)])).unwrap();
             let truth = (0..=2000)
                 .map(|i| {
                     let x = a + h * i as f64 / 2000.0;
-                    (p(x) - cubic(x)).abs()
+                    (p(x) - curve.eval(x).0).abs()
                 })
                 .fold(0.0, f64::max);
             let defect = quintic_defect(h, [p(a), p(b)], [dp(a), dp(b)], [d2p(a), d2p(b)]).unwrap();

@@ -519,8 +519,9 @@ impl Factor {
         split_min_free: usize,
     ) -> Result<(Self, Layout), SolveError> {
         let n = 3 * nf;
+        let mut graph = Graph::new(positions, elements);
         let split = (nf >= split_min_free && nf >= 8)
-            .then(|| partition(positions, elements))
+            .then(|| partition(&mut graph))
             .flatten();
         let Some(side) = split else {
             let refs: Vec<&Element> = elements.iter().collect();
@@ -565,7 +566,7 @@ impl Factor {
                 .map(|(e, _)| e)
                 .collect();
             // Nested dissection of the interior gives the order of its dofs.
-            let mut global: Vec<u32> = nested_dissection(positions, elements, &interior)
+            let mut global: Vec<u32> = nested_dissection(&mut graph, &interior)
                 .iter()
                 .flat_map(|&i| (0..3).map(move |r| (3 * i + r) as u32))
                 .collect();
@@ -715,36 +716,14 @@ fn layout<'d>(
 /// coordinate axis that gives the smallest separator, or `None` when no cut gives a
 /// separator of at most [`MAX_SEPARATOR_FRACTION`] of the nodes (and at most
 /// [`MAX_SEPARATOR_NODES`]) with at least a quarter of them on each side.
-fn partition(positions: &[Vector3<f64>], elements: &[Element]) -> Option<Vec<u8>> {
-    let nf = positions.len();
-    let mut best: Option<(usize, Vec<u8>)> = None;
-    for axis in 0..3 {
-        let mut coords: Vec<f64> = positions.iter().map(|p| p[axis]).collect();
-        coords.sort_unstable_by(f64::total_cmp);
-        let cut = coords[nf / 2];
-        let mut side: Vec<u8> = positions
-            .iter()
-            .map(|p| if p[axis] < cut { A } else { B })
-            .collect();
-        for el in elements {
-            if let (Ix::Free(i), Ix::Free(j)) = (el.a, el.b) {
-                let (lo, hi) = (positions[i][axis] < cut, positions[j][axis] < cut);
-                if lo != hi {
-                    let upper = if lo { j } else { i };
-                    side[upper] = SEP;
-                }
-            }
-        }
-        let ns = side.iter().filter(|&&s| s == SEP).count();
-        let na = side.iter().filter(|&&s| s == A).count();
-        let nb = nf - na - ns;
+fn partition(graph: &mut Graph) -> Option<Vec<u8>> {
+    let nf = graph.positions.len();
+    let all: Vec<usize> = (0..nf).collect();
+    graph.best_cut(&all, |[na, nb, ns]| {
         let balanced = 4 * na >= nf && 4 * nb >= nf;
         let small = (ns as f64) <= MAX_SEPARATOR_FRACTION * nf as f64 && ns <= MAX_SEPARATOR_NODES;
-        if balanced && small && best.as_ref().is_none_or(|(b, _)| ns < *b) {
-            best = Some((ns, side));
-        }
-    }
-    best.map(|(_, side)| side)
+        balanced && small
+    })
 }
 
 /// Nested dissection stops at subsets of this many free nodes (24 dofs), which keep the
@@ -768,53 +747,52 @@ const DISSECTION_LEAF: usize = 8;
 /// AMD.
 /// Cuts along the lattice's other directions in the net's plane (30-150 deg) never gave a
 /// smaller separator than the axes.
-fn nested_dissection(
-    positions: &[Vector3<f64>],
-    elements: &[Element],
-    nodes: &[usize],
-) -> Vec<usize> {
-    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); positions.len()];
-    for el in elements {
-        if let (Ix::Free(i), Ix::Free(j)) = (el.a, el.b) {
-            adj[i].push(j);
-            adj[j].push(i);
-        }
-    }
-    let mut dissection = Dissection {
-        positions,
-        adj,
-        member: vec![0; positions.len()],
-        tag: 0,
-        order: Vec::with_capacity(nodes.len()),
-    };
-    dissection.order(nodes.to_vec());
-    dissection.order
+fn nested_dissection(graph: &mut Graph, nodes: &[usize]) -> Vec<usize> {
+    let mut order = Vec::with_capacity(nodes.len());
+    graph.dissect(nodes.to_vec(), &mut order);
+    order
 }
 
-/// The state of [`nested_dissection`].
-struct Dissection<'a> {
+/// The graph of the free-free elements and the free nodes' positions, for the median cuts
+/// of [`partition`] and [`nested_dissection`].
+struct Graph<'a> {
     positions: &'a [Vector3<f64>],
     adj: Vec<Vec<usize>>,
     /// The tag of the subset being cut, at its nodes.
     member: Vec<u32>,
     tag: u32,
-    order: Vec<usize>,
 }
 
-impl Dissection<'_> {
-    /// Appends the order of `nodes` to `self.order` (recursion depth: about `log2` of the
-    /// nodes over the leaf size, 12 for 28,154 nodes; at most `log_{5/4}` of it, since each
-    /// side keeps at least a fifth).
-    fn order(&mut self, nodes: Vec<usize>) {
-        let n = nodes.len();
-        if n <= DISSECTION_LEAF {
-            self.order.extend(nodes);
-            return;
+impl<'a> Graph<'a> {
+    fn new(positions: &'a [Vector3<f64>], elements: &[Element]) -> Self {
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); positions.len()];
+        for el in elements {
+            if let (Ix::Free(i), Ix::Free(j)) = (el.a, el.b) {
+                adj[i].push(j);
+                adj[j].push(i);
+            }
         }
+        Self {
+            positions,
+            adj,
+            member: vec![0; positions.len()],
+            tag: 0,
+        }
+    }
+
+    /// The median cut of `nodes` along the axis with the smallest separator among those
+    /// that `accept` (given the counts `[A, B, SEP]`): each node's side, `A` below the
+    /// median coordinate, `B` above, `SEP` above with a neighbour in `nodes` below.
+    fn best_cut(
+        &mut self,
+        nodes: &[usize],
+        accept: impl Fn([usize; 3]) -> bool,
+    ) -> Option<Vec<u8>> {
         self.tag += 1;
-        for &i in &nodes {
+        for &i in nodes {
             self.member[i] = self.tag;
         }
+        let n = nodes.len();
         let mut best: Option<(usize, Vec<u8>)> = None;
         for axis in 0..3 {
             let mut coords: Vec<f64> = nodes.iter().map(|&i| self.positions[i][axis]).collect();
@@ -839,12 +817,25 @@ impl Dissection<'_> {
             let ns = side.iter().filter(|&&s| s == SEP).count();
             let na = side.iter().filter(|&&s| s == A).count();
             let nb = n - na - ns;
-            if 5 * na >= n && 5 * nb >= n && best.as_ref().is_none_or(|(b, _)| ns < *b) {
+            if accept([na, nb, ns]) && best.as_ref().is_none_or(|(b, _)| ns < *b) {
                 best = Some((ns, side));
             }
         }
-        let Some((_, side)) = best else {
-            self.order.extend(nodes);
+        best.map(|(_, side)| side)
+    }
+
+    /// Appends the nested-dissection order of `nodes` to `order` (recursion depth: about
+    /// `log2` of the nodes over the leaf size, 12 for 28,154 nodes; at most `log_{5/4}` of
+    /// it, since each side keeps at least a fifth).
+    fn dissect(&mut self, nodes: Vec<usize>, order: &mut Vec<usize>) {
+        let n = nodes.len();
+        let side = if n <= DISSECTION_LEAF {
+            None
+        } else {
+            self.best_cut(&nodes, |[na, nb, _]| 5 * na >= n && 5 * nb >= n)
+        };
+        let Some(side) = side else {
+            order.extend(nodes);
             return;
         };
         let pick = |w: u8| -> Vec<usize> {
@@ -856,9 +847,9 @@ impl Dissection<'_> {
                 .collect()
         };
         let (a, b, sep) = (pick(A), pick(B), pick(SEP));
-        self.order(a);
-        self.order(b);
-        self.order.extend(sep);
+        self.dissect(a, order);
+        self.dissect(b, order);
+        order.extend(sep);
     }
 }
 
@@ -1003,7 +994,7 @@ mod tests {
                 });
             }
         }
-        assert!(partition(&positions, &elements).is_none());
+        assert!(partition(&mut Graph::new(&positions, &elements)).is_none());
         let (mut factor, layout) = Factor::new(nf, &positions, &elements, 0).expect("analysis");
         assert_eq!(factor.separator_dofs(), 0);
         let shift = 1e-3;
@@ -1103,7 +1094,7 @@ mod tests {
         let (positions, elements) = two_layer_grid(60);
         let nf = positions.len();
         let all: Vec<usize> = (0..nf).collect();
-        let mut order = nested_dissection(&positions, &elements, &all);
+        let mut order = nested_dissection(&mut Graph::new(&positions, &elements), &all);
         order.sort_unstable();
         assert_eq!(order, all);
         let flops: Vec<f64> = [usize::MAX, 0]
