@@ -908,7 +908,8 @@ mod tests {
     /// The quintic defect is the cubic Hermite piece's true error when the energy is a
     /// quintic (the quintic interpolant is then exact): on three quintics over intervals of
     /// different lengths and origins, against the largest error of the dynamics' cubic
-    /// ([`HermiteCurve`]) on 2,001 points (asserted within 1 %, the 40 samples' resolution, and never above it).
+    /// ([`HermiteCurve`]) on 2,001 points (asserted within 1 %, the 40 samples' resolution,
+    /// and never above it).
     #[test]
     fn the_quintic_defect_is_the_cubic_s_error_on_a_quintic() {
         let cases: [([f64; 6], f64, f64); 3] = [

@@ -761,13 +761,14 @@ impl EquilibriumSolver {
     }
 
     /// `d^2E_c/dphi^2` along the equilibrium path through `(x, phi)`, given its tangent
-    /// `dx = dx/dphi` ([`Self::tangent_refined`]) [J/rad^2]. The envelope slope is `sum_e f_e . w_e`
-    /// with `f_e = t C/|C|` and `w_e` the boundary ends' velocities (`dr_b/dphi` at end b,
-    /// minus that at end a); its derivative is `sum_e (K_e C') . w_e + f_e . w'_e`, where `C'`
-    /// is the chord's rate (`dx` at free ends, the velocity at boundary ends), `K_e` the
-    /// element's tangent stiffness and `w'_e` the boundary ends' accelerations. Elements at
-    /// or below their rest length add nothing (the one-sided derivative of the slackening
-    /// side). Exact to the tangent's accuracy.
+    /// `dx = dx/dphi` ([`Self::tangent_refined`]) [J/rad^2]. The envelope slope is
+    /// `sum_e f_e . w_e` with `f_e = t C/|C|` and `w_e` the boundary ends' velocities
+    /// (`dr_b/dphi` at end b, minus that at end a); its derivative is
+    /// `sum_e (K_e C') . w_e + f_e . w'_e`, where `C'` is the chord's rate (`dx` at free
+    /// ends, the velocity at boundary ends), `K_e` the element's tangent stiffness and
+    /// `w'_e` the boundary ends' accelerations. Elements at or below their rest length add
+    /// nothing (the one-sided derivative of the slackening side). Exact to the tangent's
+    /// accuracy.
     pub fn envelope_second_derivative(&self, x: &[f64], phi: f64, dx: &[f64]) -> f64 {
         let bpos = self.boundary_positions(phi);
         let bvel = self.boundary_velocities(phi);

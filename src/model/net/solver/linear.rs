@@ -9,13 +9,14 @@
 //! touches `A` or lies in `S`, else `B`), so the matrix is the sum `K = K^A + K^B` of two
 //! element sums, each positive semi-definite on its own dofs `A + S` and `B + S`. Each
 //! domain's matrix is factorised with its separator dofs ordered last (its interior by
-//! nested dissection); the separator block of its factor then holds `L_SS L_SS^T = K^X_SS + c I - K_SX
-//! K_XX^{-1} K_XS`, the domain's Schur complement on `S` plus the shift `c` that keeps
-//! it definite when `S` is held by the other domain alone. The two shares, less the
-//! shifts, add up to the Schur complement of the whole matrix, which is dense (a few
-//! hundred dofs across a net) and factorised by a dense Cholesky. A solve is a forward
-//! substitution in both domains at once, the dense solve on `S`, and a back substitution
-//! in both at once (block Gaussian elimination; the shifts cancel, see [`Split::solve`]).
+//! nested dissection); the separator block of its factor then holds
+//! `L_SS L_SS^T = K^X_SS + c I - K_SX K_XX^{-1} K_XS`, the domain's Schur complement on
+//! `S` plus the shift `c` that keeps it definite when `S` is held by the other domain
+//! alone. The two shares, less the shifts, add up to the Schur complement of the whole
+//! matrix, which is dense (a few hundred dofs across a net) and factorised by a dense
+//! Cholesky. A solve is a forward substitution in both domains at once, the dense solve
+//! on `S`, and a back substitution in both at once (block Gaussian elimination; the
+//! shifts cancel, see [`Split::solve`]).
 //!
 //! The split is exact block elimination, so its solutions agree with the whole
 //! factorisation's to rounding. It pays on large nets, where one factorisation takes tens of
