@@ -6,8 +6,10 @@
 
 FROM rust:1-slim-bookworm AS build
 WORKDIR /src
-# Protobuf is compiled in build.rs without a system protoc; nothing else to install.
-COPY Cargo.toml Cargo.lock build.rs ./
+# Protobuf is compiled in crates/service/build.rs without a system protoc; nothing else
+# to install.
+COPY Cargo.toml Cargo.lock ./
+COPY crates crates
 COPY proto proto
 COPY migrations migrations
 COPY queries queries

@@ -1,15 +1,16 @@
 //! meshdeploy: deployment dynamics of mesh reflector antennas (AstroMesh-type ring truss
 //! with front net, rear net and tension ties).
 //!
-//! Layers point inward: [`model`] is the physics (pure, synchronous, no I/O); [`engine`]
-//! turns a job into a result with progress and cancellation; the command line in [`cli`]
-//! is a thin adapter over both. The service puts the engine behind a persisted job queue:
-//! [`store`] (SQLite or PostgreSQL), [`service`] (workers, cache, progress, cancellation)
-//! and [`api`] (REST and gRPC), started by `meshdeploy serve`.
+//! The workspace's crates are its layers, and each points inward only:
+//! `meshdeploy-model` is the physics (pure, synchronous, no I/O or service crates),
+//! `meshdeploy-engine` turns a job into a result with progress and cancellation, and
+//! `meshdeploy-service` puts the engine behind a persisted job queue (store, workers,
+//! REST and gRPC). This crate is the `meshdeploy` command line over all three; it
+//! re-exports them under their layer names ([`model`], [`engine`], [`store`], [`service`],
+//! [`api`]) so that one path names each layer.
 
-pub mod api;
 pub mod cli;
-pub mod engine;
-pub mod model;
-pub mod service;
-pub mod store;
+
+pub use meshdeploy_engine as engine;
+pub use meshdeploy_model as model;
+pub use meshdeploy_service::{api, service, store};

@@ -1,4 +1,4 @@
-//! The `meshdeploy` command line: thin adapters over [`crate::engine`].
+//! The `meshdeploy` command line: thin adapters over [`meshdeploy_engine`].
 //!
 //! Exit status: 0 success, 1 a failure while computing or writing, 2 bad input (the
 //! message names the file and the field).

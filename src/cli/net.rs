@@ -18,14 +18,14 @@ use serde::Serialize;
 use super::progress::Reporter;
 use super::run::load_job;
 use super::{CliError, write_atomically};
-use crate::engine::net::{build_net, geometry_truss};
-use crate::engine::spec::ElasticSpec;
-use crate::engine::{Phase, Progress};
-use crate::model::net::{
+use meshdeploy_engine::net::{build_net, geometry_truss};
+use meshdeploy_engine::spec::ElasticSpec;
+use meshdeploy_engine::{Phase, Progress};
+use meshdeploy_model::net::{
     CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, Paraboloid, RestLengths,
     SolverOptions, deployment_curve, form_find, generate_form_found,
 };
-use crate::model::truss::Truss;
+use meshdeploy_model::truss::Truss;
 
 #[derive(Debug, Subcommand)]
 pub enum NetCommand {
@@ -237,7 +237,8 @@ fn formfind(a: &FormfindArgs) -> Result<(), CliError> {
         }
     };
     let truss = truss_of(&geom)?;
-    let bad = |e: crate::model::ModelError| CliError::Input(format!("{}: {e}", a.net.display()));
+    let bad =
+        |e: meshdeploy_model::ModelError| CliError::Input(format!("{}: {e}", a.net.display()));
     let net: Net = file
         .compile(geom.bays, RestLengths::Optional)
         .map_err(bad)?;
@@ -284,7 +285,8 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
             a.job.display()
         )));
     };
-    let input = |e: crate::engine::JobError| CliError::Input(format!("{}: {e}", a.job.display()));
+    let input =
+        |e: meshdeploy_engine::JobError| CliError::Input(format!("{}: {e}", a.job.display()));
     let truss = geometry_truss(&job).map_err(input)?;
     let mut angles = Vec::with_capacity(a.phi_deg.len());
     for (i, &d) in a.phi_deg.iter().enumerate() {
@@ -332,7 +334,7 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
                 tension_scale: Some(design.max_tension),
                 ..CurveOptions::default()
             };
-            let mut progress = |p: &crate::model::net::CurvePoint, _: f64| {
+            let mut progress = |p: &meshdeploy_model::net::CurvePoint, _: f64| {
                 reporter.report(Progress {
                     phase: Phase::NetCurve,
                     fraction: (std::f64::consts::FRAC_PI_2 - p.state.phi) / span,

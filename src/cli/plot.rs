@@ -3,7 +3,7 @@
 
 use plotters::prelude::*;
 
-use crate::engine::RunOutput;
+use meshdeploy_engine::RunOutput;
 
 fn range(values: &[&[f64]]) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);

@@ -6,7 +6,7 @@ use std::sync::Mutex;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::engine::{Phase, Progress};
+use meshdeploy_engine::{Phase, Progress};
 
 /// Reports [`Progress`] of one job on stderr.
 pub struct Reporter {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 
 use super::{CliError, progress::Reporter, write_atomically};
-use crate::engine::{self, RunContext, RunOutput};
+use meshdeploy_engine::{self as engine, RunContext, RunOutput};
 
 /// Output format of `run`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -16,8 +16,8 @@ use std::time::Duration;
 
 use clap::Args;
 
-use crate::api::server::{ServerConfig, start};
-use crate::service::ServiceConfig;
+use meshdeploy_service::api::server::{ServerConfig, start};
+use meshdeploy_service::service::ServiceConfig;
 
 /// Options of `meshdeploy serve`.
 #[derive(Debug, Clone, Args)]
@@ -52,7 +52,7 @@ pub struct ServeArgs {
     #[arg(long, env = "MESHDEPLOY_LEASE", default_value_t = 30.0)]
     pub lease: f64,
     /// Request body / gRPC message size limit [bytes].
-    #[arg(long, env = "MESHDEPLOY_BODY_LIMIT", default_value_t = crate::api::rest::DEFAULT_BODY_LIMIT)]
+    #[arg(long, env = "MESHDEPLOY_BODY_LIMIT", default_value_t = meshdeploy_service::api::rest::DEFAULT_BODY_LIMIT)]
     pub body_limit: usize,
     /// Test hook: claimed jobs wait, marked running, until this file exists.
     #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
@@ -124,7 +124,7 @@ pub fn run(args: &ServeArgs) -> ExitCode {
         }
     };
     rt.block_on(async move {
-        let engine = Arc::new(crate::service::physics::PhysicsEngine);
+        let engine = Arc::new(meshdeploy_service::service::physics::PhysicsEngine);
         let server = match start(config, engine).await {
             Ok(s) => s,
             Err(e) => {

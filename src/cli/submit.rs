@@ -17,8 +17,8 @@ use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::{Value, json};
 
-use crate::api::grpc::pb;
-use crate::engine::output::{Column, Series};
+use meshdeploy_engine::output::{Column, Series};
+use meshdeploy_service::api::grpc::pb;
 
 /// Output format of `submit`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -1,0 +1,257 @@
+//! What a run produces: columnar time series and a summary.
+
+use serde::ser::SerializeMap;
+use serde::{Deserialize, Serialize, Serializer};
+
+/// One column of a series.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Column {
+    F64(Vec<f64>),
+    Bool(Vec<bool>),
+}
+
+impl Column {
+    pub fn len(&self) -> usize {
+        match self {
+            Self::F64(v) => v.len(),
+            Self::Bool(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The values as f64 (bools as 0/1).
+    pub fn as_f64(&self) -> Option<&[f64]> {
+        match self {
+            Self::F64(v) => Some(v),
+            Self::Bool(_) => None,
+        }
+    }
+    fn slice(&self, range: std::ops::Range<usize>) -> Column {
+        match self {
+            Self::F64(v) => Self::F64(v[range].to_vec()),
+            Self::Bool(v) => Self::Bool(v[range].to_vec()),
+        }
+    }
+    /// Cell `i` as CSV text.
+    pub fn cell(&self, i: usize) -> String {
+        match self {
+            Self::F64(v) => format!("{}", v[i]),
+            Self::Bool(v) => format!("{}", v[i]),
+        }
+    }
+}
+
+/// Named columns of equal length, in a fixed order. Serialises as a JSON object whose keys
+/// keep that order: `{"t": [...], "phi": [...], ...}`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Series {
+    columns: Vec<(String, Column)>,
+}
+
+impl Series {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Appends a column. Columns must all have the same length.
+    pub fn push(&mut self, name: impl Into<String>, column: Column) {
+        debug_assert!(self.columns.is_empty() || self.columns[0].1.len() == column.len());
+        self.columns.push((name.into(), column));
+    }
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.columns.iter().map(|(n, _)| n.as_str())
+    }
+    pub fn columns(&self) -> &[(String, Column)] {
+        &self.columns
+    }
+    pub fn column(&self, name: &str) -> Option<&Column> {
+        self.columns.iter().find(|(n, _)| n == name).map(|(_, c)| c)
+    }
+    /// f64 column by name.
+    pub fn f64(&self, name: &str) -> Option<&[f64]> {
+        self.column(name).and_then(Column::as_f64)
+    }
+    /// Number of samples (rows).
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, |(_, c)| c.len())
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Rows `range` of every column, for streaming in chunks.
+    pub fn slice(&self, range: std::ops::Range<usize>) -> Series {
+        Series {
+            columns: self
+                .columns
+                .iter()
+                .map(|(n, c)| (n.clone(), c.slice(range.clone())))
+                .collect(),
+        }
+    }
+    /// Writes the series as CSV with a header of the column names.
+    pub fn write_csv<W: std::io::Write>(&self, w: W) -> csv::Result<()> {
+        let mut out = csv::Writer::from_writer(w);
+        out.write_record(self.names())?;
+        for i in 0..self.len() {
+            out.write_record(self.columns.iter().map(|(_, c)| c.cell(i)))?;
+        }
+        out.flush()?;
+        Ok(())
+    }
+}
+
+impl Serialize for Series {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(self.columns.len()))?;
+        for (n, c) in &self.columns {
+            map.serialize_entry(n, c)?;
+        }
+        map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Series {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Series;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("an object of equal-length columns")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> Result<Series, A::Error> {
+                let mut s = Series::new();
+                while let Some((k, v)) = m.next_entry::<String, Column>()? {
+                    if !s.is_empty() && v.len() != s.len() {
+                        return Err(serde::de::Error::custom(format!(
+                            "column {k} has {} rows, expected {}",
+                            v.len(),
+                            s.len()
+                        )));
+                    }
+                    s.columns.push((k, v));
+                }
+                Ok(s)
+            }
+        }
+        d.deserialize_map(V)
+    }
+}
+
+/// A value of a series at one time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Extremum {
+    /// The value (unit of the quantity).
+    pub value: f64,
+    /// When [s].
+    pub t: f64,
+    /// At which angle [rad].
+    pub phi: f64,
+}
+
+/// Energies at the end of the motion [J].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Energies {
+    pub kinetic: f64,
+    pub elastic: f64,
+    pub gravity: f64,
+    /// Dissipated in the hinges since the start.
+    pub dissipated: f64,
+    /// Work done by the drive since the start.
+    pub drive_work: f64,
+}
+
+/// A time interval of the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Interval {
+    /// Start and end [s].
+    pub t_start: f64,
+    pub t_end: f64,
+    /// Angles at start and end [rad].
+    pub phi_start: f64,
+    pub phi_end: f64,
+    /// Least driving force inside [N] (infeasible intervals).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_driving_force: Option<f64>,
+}
+
+/// Whether a cable that can only pull can follow the predesigned motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Feasibility {
+    /// Driving force >= `min_tension` at every sample.
+    pub feasible: bool,
+    /// The threshold used [N].
+    pub min_tension: f64,
+    /// Intervals where the force is below `min_tension` ("ideal but not feasible").
+    pub infeasible_intervals: Vec<Interval>,
+    /// A sentence for people.
+    pub verdict: String,
+}
+
+/// The actual motion under a cable that cannot push.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActualSummary {
+    /// When the truss latches [s].
+    pub latch_time: f64,
+    /// How much earlier than planned [s].
+    pub latch_early_by: f64,
+    /// Angular speed at latching [rad/s].
+    pub latch_phi_dot: f64,
+    /// Kinetic energy at latching [J] (what the latches must absorb).
+    pub latch_kinetic_energy: f64,
+    /// Largest lead over the schedule [rad] and when [s].
+    pub max_lead: f64,
+    pub max_lead_time: f64,
+    /// Intervals with the cable slack.
+    pub slack_intervals: Vec<Interval>,
+    /// The cable snapping taut on a truss slower than the schedule.
+    pub snaps: Vec<meshdeploy_model::actual::Snap>,
+    /// Accepted steps of the adaptive integrator.
+    pub integrator_steps: usize,
+}
+
+/// The summary of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// The job's label, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Engine model version (part of the parameter hash).
+    pub model_version: String,
+    /// Number of bays n.
+    pub bays: usize,
+    /// Number of output samples.
+    pub samples: usize,
+    /// Largest and least driving force [N].
+    pub peak_driving_force: Extremum,
+    pub min_driving_force: Extremum,
+    /// Largest kinetic energy [J].
+    pub peak_kinetic_energy: Extremum,
+    /// Energies at the end.
+    pub final_energies: Energies,
+    /// `drive_work - (dT + dE_c + dE_g + dissipated)` at the end [J].
+    pub energy_balance_residual: f64,
+    /// The same relative to the largest of those terms.
+    pub energy_balance_relative: f64,
+    /// Feasibility of the predesigned motion.
+    pub feasibility: Feasibility,
+    /// The actual motion, when asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actual_motion: Option<ActualSummary>,
+    /// The cable net (onset and fully taut angles, peak tension, solver figures), when
+    /// the job has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cable_net: Option<super::net::NetSummary>,
+    /// Things a designer should know (e.g. an elastic energy that jumps).
+    pub warnings: Vec<String>,
+}
+
+/// What a run produces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunOutput {
+    pub summary: Summary,
+    pub series: Series,
+    /// Element tension histories of a cable net on its solved angles, when asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub net_tensions: Option<super::net::TensionHistory>,
+}

@@ -1,0 +1,422 @@
+//! One analysis: the inverse dynamics of the predesigned motion on an even time grid.
+//!
+//! At each output time the motion gives `(phi, phidot, phiddot)` and Eq. 30 the moment
+//! `Q_phi` and the cable force. The cumulative drive work `int Q_phi phidot dt` and the
+//! dissipated energy `int 4 n xi phidot^2 dt` are integrated independently of the energies
+//! (three-point Gauss-Legendre on every interval, split where the motion or the elastic
+//! curve is not smooth), so that `drive_work = dT + dE_c + dE_g + dissipated` is a real
+//! check of the model, reported as the energy-balance residual. A step of `E_c` (a
+//! polynomial not zero at its onset) is work the drive must deliver as an impulse; it is
+//! added to `drive_work` where the motion crosses it, and a warning says so.
+
+use nalgebra::Vector3;
+
+use super::output::{
+    ActualSummary, Column, Energies, Extremum, Feasibility, Interval, RunOutput, Series, Summary,
+};
+use super::spec::{ElasticSpec, JobSpec, KineticModel};
+use super::{EngineError, JobError, MODEL_VERSION, Phase, RunContext};
+use meshdeploy_model::actual;
+use meshdeploy_model::dynamics::Dynamics;
+use meshdeploy_model::elastic::ElasticCurve;
+use meshdeploy_model::gravity::Gravity;
+use meshdeploy_model::inertia::{Inertia, Kinetics};
+use meshdeploy_model::motion::Motion;
+use meshdeploy_model::ode::{OdeError, Tolerances};
+use meshdeploy_model::truss::Truss;
+
+/// The names of the predesigned series, in output order.
+pub const SERIES: [&str; 12] = [
+    "t",
+    "phi",
+    "phi_dot",
+    "phi_ddot",
+    "kinetic_energy",
+    "elastic_energy",
+    "gravity_energy",
+    "dissipated_energy",
+    "drive_work",
+    "generalized_moment",
+    "driving_force",
+    "feasible",
+];
+
+/// Builds the dynamics model of a job with a given elastic curve.
+pub fn dynamics(job: &JobSpec, elastic: ElasticCurve) -> Result<Dynamics, JobError> {
+    let truss = Truss::new(job.truss.clone()).map_err(|e| JobError::from(e.under("truss")))?;
+    let kinetics = match job.kinetic_model {
+        KineticModel::RigidRod => Kinetics::RigidRod,
+        KineticModel::LumpedMass => Kinetics::LumpedMass,
+    };
+    Ok(Dynamics {
+        inertia: Inertia::new(&truss, kinetics),
+        gravity: Gravity::new(&truss, Vector3::from(job.gravity)),
+        truss,
+        elastic,
+        xi: job.damping.xi_si(),
+        diagonals: f64::from(job.drive.diagonals),
+    })
+}
+
+/// Runs a job.
+pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
+    job.validate()?;
+    let motion = job.build_motion()?;
+    let mut net = None;
+    let elastic = match (job.simple_elastic_curve()?, &job.elastic) {
+        (Some(c), _) => c,
+        (None, ElasticSpec::CableNet(spec)) => {
+            let n = super::net::net_curve(job, spec, &motion, ctx, 0.5)?;
+            let curve = ElasticCurve::Table(n.curve.clone());
+            net = Some(n);
+            curve
+        }
+        (None, _) => {
+            return Err(EngineError::Numerical(
+                "this elastic model has no curve".into(),
+            ));
+        }
+    };
+    let model = dynamics(job, elastic)?;
+    ctx.check()?;
+    let mut warnings = Vec::new();
+    for d in model.elastic.discontinuities() {
+        warnings.push(format!(
+            "the elastic energy jumps by {:.6e} J at phi = {:.6} rad (the polynomial is not \
+             zero at its onset): the drive must deliver that work as an impulse there; it is \
+             included in drive_work but not in driving_force",
+            d.jump, d.phi
+        ));
+    }
+    let series = time_series(&model, &motion, job, ctx)?;
+    let mut summary = summarize(job, &series, warnings);
+    let mut net_tensions = None;
+    if let Some(n) = net {
+        summary.cable_net = Some(n.summary);
+        net_tensions = n.tensions;
+    }
+    let mut series = series.into_series();
+    if job.actual_motion {
+        ctx.report(Phase::ActualMotion, 0.5);
+        let times = series.f64("t").map(<[f64]>::to_vec).unwrap_or_default();
+        let am = actual::simulate(&model, &motion, &times, &Tolerances::default(), ctx.cancel)
+            .map_err(|e| match e {
+                OdeError::Cancelled => EngineError::Cancelled,
+                e => EngineError::Numerical(format!("actual motion: {e}")),
+            })?;
+        summary.actual_motion = Some(actual_summary(&am, &motion));
+        push_actual(&mut series, &am, &model);
+    }
+    ctx.report(Phase::TimeSeries, 1.0);
+    Ok(RunOutput {
+        summary,
+        series,
+        net_tensions,
+    })
+}
+
+/// The predesigned series, column by column.
+struct Columns {
+    t: Vec<f64>,
+    phi: Vec<f64>,
+    phi_dot: Vec<f64>,
+    phi_ddot: Vec<f64>,
+    kinetic: Vec<f64>,
+    elastic: Vec<f64>,
+    gravity: Vec<f64>,
+    dissipated: Vec<f64>,
+    drive_work: Vec<f64>,
+    moment: Vec<f64>,
+    force: Vec<f64>,
+    feasible: Vec<bool>,
+}
+
+impl Columns {
+    fn into_series(self) -> Series {
+        let mut s = Series::new();
+        let cols = [
+            self.t,
+            self.phi,
+            self.phi_dot,
+            self.phi_ddot,
+            self.kinetic,
+            self.elastic,
+            self.gravity,
+            self.dissipated,
+            self.drive_work,
+            self.moment,
+            self.force,
+        ];
+        for (name, c) in SERIES.iter().zip(cols) {
+            s.push(*name, Column::F64(c));
+        }
+        s.push(SERIES[11], Column::Bool(self.feasible));
+        s
+    }
+}
+
+/// Three-point Gauss-Legendre nodes on [0, 1] and weights.
+const GAUSS: [(f64, f64); 3] = [
+    (0.112_701_665_379_258_31, 5.0 / 18.0),
+    (0.5, 8.0 / 18.0),
+    (0.887_298_334_620_741_7, 5.0 / 18.0),
+];
+
+/// `int (drive power, dissipated power) dt` over `[a, b]`, split at `cuts` inside it.
+fn integrate_powers(model: &Dynamics, motion: &Motion, a: f64, b: f64, cuts: &[f64]) -> (f64, f64) {
+    let mut w = 0.0;
+    let mut d = 0.0;
+    let mut lo = a;
+    for &hi in cuts
+        .iter()
+        .filter(|&&c| c > a && c < b)
+        .chain(std::iter::once(&b))
+    {
+        let h = hi - lo;
+        for (x, wt) in GAUSS {
+            let s = motion.eval(lo + x * h);
+            let (pw, pd) = model.powers(s.phi, s.phi_dot, s.phi_ddot);
+            w += wt * h * pw;
+            d += wt * h * pd;
+        }
+        lo = hi;
+    }
+    (w, d)
+}
+
+/// First time in `[a, b]` where `phi(t) = target`, given a sign change of `phi - target`.
+fn crossing(motion: &Motion, a: f64, b: f64, target: f64) -> f64 {
+    let (mut lo, mut hi) = (a, b);
+    let below_at_lo = motion.eval(lo).phi < target;
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if (motion.eval(mid).phi < target) == below_at_lo {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+fn time_series(
+    model: &Dynamics,
+    motion: &Motion,
+    job: &JobSpec,
+    ctx: &RunContext,
+) -> Result<Columns, EngineError> {
+    let n = job.samples;
+    let (t0, t1) = (motion.t_start(), motion.t_end());
+    let dt = (t1 - t0) / (n - 1) as f64;
+    let mut c = Columns {
+        t: Vec::with_capacity(n),
+        phi: Vec::with_capacity(n),
+        phi_dot: Vec::with_capacity(n),
+        phi_ddot: Vec::with_capacity(n),
+        kinetic: Vec::with_capacity(n),
+        elastic: Vec::with_capacity(n),
+        gravity: Vec::with_capacity(n),
+        dissipated: Vec::with_capacity(n),
+        drive_work: Vec::with_capacity(n),
+        moment: Vec::with_capacity(n),
+        force: Vec::with_capacity(n),
+        feasible: Vec::with_capacity(n),
+    };
+    let time_cuts = motion.breakpoints();
+    let angle_cuts = model.elastic.breakpoints();
+    let jumps = model.elastic.discontinuities();
+    let min_tension = job.drive.min_tension;
+    let (mut work, mut dissipated) = (0.0, 0.0);
+    let mut cuts: Vec<f64> = Vec::new();
+    let chunk = (n / 100).max(1000);
+    for i in 0..n {
+        let t = if i + 1 == n { t1 } else { t0 + dt * i as f64 };
+        let s = motion.eval(t);
+        if i > 0 {
+            let ta = c.t[i - 1];
+            let pa = c.phi[i - 1];
+            cuts.clear();
+            cuts.extend(time_cuts.iter().copied().filter(|&x| x > ta && x < t));
+            let (lo, hi) = (pa.min(s.phi), pa.max(s.phi));
+            // angle_cuts is sorted: the ones between the two angles.
+            let from = angle_cuts.partition_point(|&x| x <= lo);
+            for &phi_b in angle_cuts[from..].iter().take_while(|&&x| x < hi) {
+                cuts.push(crossing(motion, ta, t, phi_b));
+            }
+            cuts.sort_by(f64::total_cmp);
+            let (w, d) = integrate_powers(model, motion, ta, t, &cuts);
+            work += w;
+            dissipated += d;
+            for j in &jumps {
+                if pa <= j.phi && s.phi > j.phi {
+                    work += j.jump;
+                } else if pa > j.phi && s.phi <= j.phi {
+                    work -= j.jump;
+                }
+            }
+        }
+        let f = model.forces(s.phi, s.phi_dot, s.phi_ddot);
+        c.t.push(t);
+        c.phi.push(s.phi);
+        c.phi_dot.push(s.phi_dot);
+        c.phi_ddot.push(s.phi_ddot);
+        c.kinetic.push(f.kinetic_energy);
+        c.elastic.push(f.elastic_energy);
+        c.gravity.push(f.gravity_energy);
+        c.dissipated.push(dissipated);
+        c.drive_work.push(work);
+        c.moment.push(f.generalized_moment);
+        c.force.push(f.driving_force);
+        c.feasible.push(f.driving_force >= min_tension);
+        if i % chunk == chunk - 1 {
+            ctx.check()?;
+            ctx.report(Phase::TimeSeries, i as f64 / n as f64);
+        }
+    }
+    Ok(c)
+}
+
+fn extremum(c: &Columns, values: &[f64], max: bool) -> Extremum {
+    let mut k = 0;
+    for (i, v) in values.iter().enumerate() {
+        if (max && *v > values[k]) || (!max && *v < values[k]) {
+            k = i;
+        }
+    }
+    Extremum {
+        value: values[k],
+        t: c.t[k],
+        phi: c.phi[k],
+    }
+}
+
+fn summarize(job: &JobSpec, c: &Columns, warnings: Vec<String>) -> Summary {
+    let last = c.t.len() - 1;
+    let d_t = c.kinetic[last] - c.kinetic[0];
+    let d_e = c.elastic[last] - c.elastic[0];
+    let d_g = c.gravity[last] - c.gravity[0];
+    let residual = c.drive_work[last] - (d_t + d_e + d_g + c.dissipated[last]);
+    let scale = [c.drive_work[last], d_t, d_e, d_g, c.dissipated[last]]
+        .iter()
+        .map(|v| v.abs())
+        .fold(0.0, f64::max);
+    let min_tension = job.drive.min_tension;
+    let mut intervals = Vec::new();
+    let mut i = 0;
+    while i <= last {
+        if c.feasible[i] {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        let mut least = c.force[i];
+        while i <= last && !c.feasible[i] {
+            least = least.min(c.force[i]);
+            i += 1;
+        }
+        let end = i - 1;
+        intervals.push(Interval {
+            t_start: c.t[start],
+            t_end: c.t[end],
+            phi_start: c.phi[start],
+            phi_end: c.phi[end],
+            min_driving_force: Some(least),
+        });
+    }
+    let feasible = intervals.is_empty();
+    let verdict = if feasible {
+        format!("feasible: the cable force stays >= {min_tension} N throughout")
+    } else {
+        let total: f64 = intervals.iter().map(|iv| iv.t_end - iv.t_start).sum();
+        format!(
+            "ideal but not feasible: the cable would have to push (force < {min_tension} N) \
+             in {} interval(s), {:.4} s in all",
+            intervals.len(),
+            total
+        )
+    };
+    Summary {
+        name: job.name.clone(),
+        model_version: MODEL_VERSION.to_string(),
+        bays: job.truss.bays,
+        samples: c.t.len(),
+        peak_driving_force: extremum(c, &c.force, true),
+        min_driving_force: extremum(c, &c.force, false),
+        peak_kinetic_energy: extremum(c, &c.kinetic, true),
+        final_energies: Energies {
+            kinetic: c.kinetic[last],
+            elastic: c.elastic[last],
+            gravity: c.gravity[last],
+            dissipated: c.dissipated[last],
+            drive_work: c.drive_work[last],
+        },
+        energy_balance_residual: residual,
+        energy_balance_relative: if scale > 0.0 { residual / scale } else { 0.0 },
+        feasibility: Feasibility {
+            feasible,
+            min_tension,
+            infeasible_intervals: intervals,
+            verdict,
+        },
+        actual_motion: None,
+        cable_net: None,
+        warnings,
+    }
+}
+
+fn actual_summary(am: &actual::ActualMotion, motion: &Motion) -> ActualSummary {
+    ActualSummary {
+        latch_time: am.latch_time,
+        latch_early_by: motion.t_end() - am.latch_time,
+        latch_phi_dot: am.latch_phi_dot,
+        latch_kinetic_energy: am.latch_kinetic_energy,
+        max_lead: am.max_lead,
+        max_lead_time: am.max_lead_time,
+        slack_intervals: am
+            .slack_intervals
+            .iter()
+            .map(|&(a, b)| Interval {
+                t_start: a,
+                t_end: b,
+                phi_start: motion.eval(a).phi,
+                phi_end: motion.eval(b).phi,
+                min_driving_force: None,
+            })
+            .collect(),
+        snaps: am.snaps.clone(),
+        integrator_steps: am.steps,
+    }
+}
+
+fn push_actual(series: &mut Series, am: &actual::ActualMotion, model: &Dynamics) {
+    let s = &am.samples;
+    series.push("actual_phi", Column::F64(s.iter().map(|x| x.phi).collect()));
+    series.push(
+        "actual_phi_dot",
+        Column::F64(s.iter().map(|x| x.phi_dot).collect()),
+    );
+    series.push(
+        "actual_lead",
+        Column::F64(s.iter().map(|x| x.lead).collect()),
+    );
+    series.push(
+        "actual_driving_force",
+        Column::F64(s.iter().map(|x| x.cable_force).collect()),
+    );
+    series.push(
+        "actual_kinetic_energy",
+        Column::F64(
+            s.iter()
+                .map(|x| 0.5 * model.inertia.eval(x.phi).0 * x.phi_dot * x.phi_dot)
+                .collect(),
+        ),
+    );
+    series.push(
+        "cable_slack",
+        Column::Bool(s.iter().map(|x| x.slack).collect()),
+    );
+    series.push(
+        "latched",
+        Column::Bool(s.iter().map(|x| x.latched).collect()),
+    );
+}

@@ -1,0 +1,414 @@
+//! The job: everything one analysis needs, as JSON (`meshdeploy run JOB.json`, `POST
+//! /v1/jobs`). Units are SI unless a field says otherwise; angles in jobs are in degrees
+//! where the field name ends in `_deg`, else radians.
+//!
+//! Parsing goes through [`parse_job`], which rejects unknown fields and wrong types with
+//! the JSON path of the offending field, then [`JobSpec::validate`] checks every value.
+
+use serde::{Deserialize, Serialize};
+
+use meshdeploy_model::ModelError;
+use meshdeploy_model::elastic::{ElasticCurve, HermiteCurve, OnsetPolynomial};
+use meshdeploy_model::motion::{Motion, Spline, ThreeStage};
+use meshdeploy_model::truss::TrussParams;
+
+/// An invalid job: the JSON path of the field (`truss.bays`, `motion.table.t[3]`) and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
+#[error("{path}: {message}")]
+pub struct JobError {
+    pub path: String,
+    pub message: String,
+}
+
+impl From<ModelError> for JobError {
+    fn from(e: ModelError) -> Self {
+        Self {
+            path: e.path,
+            message: e.message,
+        }
+    }
+}
+
+/// Kinetic-energy model of the truss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KineticModel {
+    /// Rods as homogeneous rigid bodies with their true angular velocity (default).
+    #[default]
+    RigidRod,
+    /// Rod masses lumped at their centroids, no rotation (the paper's curve B).
+    LumpedMass,
+}
+
+/// Elastic energy of the net (`elastic`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ElasticSpec {
+    /// No net: `{"none": {}}`.
+    None {},
+    /// `E_c = sum c_i phi^i` above `onset` [rad], zero below [J] (the paper's Eq. 33 form).
+    Polynomial {
+        /// `c_0, c_1, ...` [J/rad^i].
+        coefficients: Vec<f64>,
+        /// Onset angle phi0 [rad].
+        onset: f64,
+    },
+    /// A table interpolated by a C1 cubic Hermite curve.
+    Table {
+        /// Angles [rad], strictly increasing, covering the motion's range.
+        phi: Vec<f64>,
+        /// Energies [J].
+        energy: Vec<f64>,
+        /// dE/dphi [J/rad]; estimated by finite differences when absent.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        derivative: Option<Vec<f64>>,
+    },
+    /// A cable net solved over the deployment (`{"cable_net": {"net": {...}}}`, `{"file":
+    /// "net.json"}` or `{"generate": {...}}`; see [`super::net::CableNetSpec`]).
+    CableNet(super::net::CableNetSpec),
+}
+
+impl Default for ElasticSpec {
+    fn default() -> Self {
+        Self::None {}
+    }
+}
+
+/// Unit of the hinge damping coefficient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum DampingUnit {
+    /// N*m*s/rad (SI, default).
+    #[default]
+    #[serde(rename = "N*m*s/rad")]
+    NewtonMetreSecondPerRad,
+    /// N*m/(deg/s), the paper's unit: 1 N*m/(deg/s) = 180/pi N*m*s/rad.
+    #[serde(rename = "N*m/(deg/s)")]
+    NewtonMetrePerDegPerSecond,
+}
+
+/// Viscous hinge damping: moment `4 n xi phidot` (Eq. 28).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DampingSpec {
+    /// Damping coefficient xi of one hinge, >= 0, in `unit`. Default 0.
+    pub hinge: f64,
+    /// Unit of `hinge`. Default `"N*m*s/rad"`.
+    #[serde(default)]
+    pub unit: DampingUnit,
+}
+
+impl DampingSpec {
+    /// xi in N*m*s/rad.
+    pub fn xi_si(&self) -> f64 {
+        match self.unit {
+            DampingUnit::NewtonMetreSecondPerRad => self.hinge,
+            DampingUnit::NewtonMetrePerDegPerSecond => self.hinge * 180.0 / std::f64::consts::PI,
+        }
+    }
+}
+
+fn default_start_deg() -> f64 {
+    1.0
+}
+fn default_end_deg() -> f64 {
+    90.0
+}
+fn default_ramp_fraction() -> f64 {
+    0.2
+}
+
+/// How a tabulated motion's spline ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplineEnds {
+    /// Zero second derivative at both ends (default).
+    #[default]
+    Natural,
+    /// Zero first derivative at both ends: the truss starts and latches at rest.
+    Rest,
+}
+
+/// The predesigned motion `phi(t)` (`motion`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum MotionSpec {
+    /// The paper's Eq. 32, generalised: quintic-smoothstep speed ramps of
+    /// `ramp_fraction * duration` at both ends, constant speed between.
+    ThreeStage {
+        /// Total duration T [s], > 0.
+        duration: f64,
+        /// Start angle [deg], in (0, end_deg). Default 1.
+        #[serde(default = "default_start_deg")]
+        start_deg: f64,
+        /// End (latching) angle [deg], in (start_deg, 90]. Default 90.
+        #[serde(default = "default_end_deg")]
+        end_deg: f64,
+        /// Each ramp's share of the duration, in (0, 0.5]. Default 0.2 (Eq. 32).
+        #[serde(default = "default_ramp_fraction")]
+        ramp_fraction: f64,
+    },
+    /// A table fitted by a C2 cubic spline.
+    Table {
+        /// Times [s], strictly increasing, starting anywhere; at least two.
+        t: Vec<f64>,
+        /// Angles [deg], each in (0, 90].
+        phi_deg: Vec<f64>,
+        /// Spline end conditions. Default `"natural"`.
+        #[serde(default)]
+        ends: SplineEnds,
+    },
+}
+
+fn default_diagonals() -> u32 {
+    1
+}
+
+/// The drive (`drive`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSpec {
+    /// Number of diagonals k the motor cable shortens at once, >= 1. Default 1 (Eq. 31).
+    #[serde(default = "default_diagonals")]
+    pub diagonals: u32,
+    /// Least cable tension counted as feasible [N], >= 0. Default 0.
+    #[serde(default)]
+    pub min_tension: f64,
+}
+
+impl Default for DriveSpec {
+    fn default() -> Self {
+        Self {
+            diagonals: 1,
+            min_tension: 0.0,
+        }
+    }
+}
+
+fn default_samples() -> usize {
+    1001
+}
+
+/// One analysis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    /// Optional label, echoed in results; not part of the parameter hash.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The ring truss.
+    pub truss: TrussParams,
+    /// Kinetic-energy model. Default `"rigid_rod"`.
+    #[serde(default)]
+    pub kinetic_model: KineticModel,
+    /// Gravity vector in the truss frame [m/s^2]. Default `[0, 0, 0]`; the paper's ground
+    /// test is `[0, -9.8, 0]`.
+    #[serde(default)]
+    pub gravity: [f64; 3],
+    /// Elastic energy of the net. Default none.
+    #[serde(default)]
+    pub elastic: ElasticSpec,
+    /// Hinge damping. Default none.
+    #[serde(default)]
+    pub damping: DampingSpec,
+    /// The predesigned motion.
+    pub motion: MotionSpec,
+    /// The drive.
+    #[serde(default)]
+    pub drive: DriveSpec,
+    /// Number of evenly spaced output times, >= 2. Default 1001.
+    #[serde(default = "default_samples")]
+    pub samples: usize,
+    /// Also compute the actual motion under a cable that cannot push. Default false.
+    #[serde(default)]
+    pub actual_motion: bool,
+}
+
+/// Largest number of output samples a job may ask for.
+pub const MAX_SAMPLES: usize = 10_000_000;
+
+/// Parses and validates a JSON job. Type errors and unknown fields name their JSON path.
+pub fn parse_job(json: &str) -> Result<JobSpec, JobError> {
+    let de = &mut serde_json::Deserializer::from_str(json);
+    let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        JobError {
+            path: if path == "." { String::new() } else { path },
+            message: e.into_inner().to_string(),
+        }
+    })?;
+    spec.validate()?;
+    Ok(spec)
+}
+
+fn err(path: impl Into<String>, message: impl Into<String>) -> JobError {
+    JobError {
+        path: path.into(),
+        message: message.into(),
+    }
+}
+
+impl JobSpec {
+    /// Checks every value; the error names the field by its JSON path.
+    pub fn validate(&self) -> Result<(), JobError> {
+        self.truss
+            .validate()
+            .map_err(|e| JobError::from(e.under("truss")))?;
+        for (i, g) in self.gravity.iter().enumerate() {
+            if !g.is_finite() {
+                return Err(err(
+                    format!("gravity[{i}]"),
+                    format!("must be a finite acceleration in m/s^2, got {g}"),
+                ));
+            }
+        }
+        if !self.damping.hinge.is_finite() || self.damping.hinge < 0.0 {
+            return Err(err(
+                "damping.hinge",
+                format!(
+                    "must be a finite coefficient >= 0, got {}",
+                    self.damping.hinge
+                ),
+            ));
+        }
+        if self.drive.diagonals == 0 {
+            return Err(err("drive.diagonals", "must be at least 1"));
+        }
+        if !self.drive.min_tension.is_finite() || self.drive.min_tension < 0.0 {
+            return Err(err(
+                "drive.min_tension",
+                format!(
+                    "must be a finite force >= 0 N, got {}",
+                    self.drive.min_tension
+                ),
+            ));
+        }
+        if self.samples < 2 || self.samples > MAX_SAMPLES {
+            return Err(err(
+                "samples",
+                format!("must be between 2 and {MAX_SAMPLES}, got {}", self.samples),
+            ));
+        }
+        // Motion and elastic curve validate as they are built.
+        let motion = self.build_motion()?;
+        if let ElasticSpec::CableNet(net) = &self.elastic {
+            super::net::validate(net, self, &motion)?;
+        }
+        if let Some(ElasticCurve::Table(t)) = self.simple_elastic_curve()? {
+            let (lo, hi) = motion.angle_range();
+            let a = t.angles();
+            let tol = 1e-9;
+            if a[0] > lo + tol || a[a.len() - 1] < hi - tol {
+                return Err(err(
+                    "elastic.table.phi",
+                    format!(
+                        "covers [{:.6}, {:.6}] rad but the motion spans [{lo:.6}, {hi:.6}] rad",
+                        a[0],
+                        a[a.len() - 1]
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The motion of the job (errors under `motion`).
+    pub fn build_motion(&self) -> Result<Motion, JobError> {
+        let m = match &self.motion {
+            MotionSpec::ThreeStage {
+                duration,
+                start_deg,
+                end_deg,
+                ramp_fraction,
+            } => ThreeStage::new(*duration, *start_deg, *end_deg, *ramp_fraction)
+                .map(Motion::ThreeStage)
+                .map_err(|e| e.under("motion.three_stage")),
+            MotionSpec::Table { t, phi_deg, ends } => {
+                Spline::new(t.clone(), phi_deg.clone(), *ends == SplineEnds::Rest)
+                    .map(Motion::Spline)
+                    .map_err(|e| e.under("motion.table"))
+            }
+        };
+        m.map_err(JobError::from)
+    }
+
+    /// The elastic curve of the job when it needs no net solve (`None` for a net).
+    pub fn simple_elastic_curve(&self) -> Result<Option<ElasticCurve>, JobError> {
+        let c = match &self.elastic {
+            ElasticSpec::None {} => Ok(ElasticCurve::None),
+            ElasticSpec::Polynomial {
+                coefficients,
+                onset,
+            } => OnsetPolynomial::new(coefficients.clone(), *onset)
+                .map(ElasticCurve::Polynomial)
+                .map_err(|e| e.under("elastic.polynomial")),
+            ElasticSpec::Table {
+                phi,
+                energy,
+                derivative,
+            } => HermiteCurve::new(phi.clone(), energy.clone(), derivative.clone())
+                .map(ElasticCurve::Table)
+                .map_err(|e| e.under("elastic.table")),
+            ElasticSpec::CableNet(_) => return Ok(None),
+        };
+        c.map(Some).map_err(JobError::from)
+    }
+
+    /// Inlines a cable net given by `file` (relative to `base_dir`, normally the job
+    /// file's folder). The command line calls this; the service does not, and the engine
+    /// rejects a job whose file reference is unresolved.
+    pub fn resolve_files(&mut self, base_dir: &std::path::Path) -> Result<(), JobError> {
+        if let ElasticSpec::CableNet(net) = &mut self.elastic {
+            super::net::resolve_file(net, base_dir)?;
+        }
+        Ok(())
+    }
+
+    /// The canonical form used for the parameter hash: the label dropped, defaults filled
+    /// (serde does that on parsing) and damping converted to SI.
+    pub fn normalized(&self) -> JobSpec {
+        let mut n = self.clone();
+        n.name = None;
+        n.damping = DampingSpec {
+            hinge: self.damping.xi_si(),
+            unit: DampingUnit::NewtonMetreSecondPerRad,
+        };
+        n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = r#"{"truss": {"bays": 18, "batten_length": 1.6, "longeron_length": 0.8335,
+        "masses": {"batten": 0.168, "longeron": 0.0875, "diagonal": 0.24, "hinge_3d": 0.36,
+                   "hinge_5d": 0.48, "sleeve": 0.1}},
+        "motion": {"three_stage": {"duration": 100}}}"#;
+
+    #[test]
+    fn defaults_fill_in() {
+        let j = parse_job(MIN).unwrap();
+        assert_eq!(j.samples, 1001);
+        assert_eq!(j.kinetic_model, KineticModel::RigidRod);
+        assert_eq!(j.drive.diagonals, 1);
+        assert_eq!(j.gravity, [0.0; 3]);
+        match j.motion {
+            MotionSpec::ThreeStage {
+                start_deg,
+                end_deg,
+                ramp_fraction,
+                ..
+            } => assert_eq!((start_deg, end_deg, ramp_fraction), (1.0, 90.0, 0.2)),
+            _ => unreachable!("parsed a three-stage motion"),
+        }
+    }
+
+    #[test]
+    fn paper_damping_unit_converts_to_si() {
+        let d = DampingSpec {
+            hinge: 1.0,
+            unit: DampingUnit::NewtonMetrePerDegPerSecond,
+        };
+        assert!((d.xi_si() - 57.295_779_513_082_32).abs() < 1e-12);
+    }
+}

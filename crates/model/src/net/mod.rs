@@ -1,0 +1,47 @@
+//! Cable nets (issue 3, Sect. 3.2 of the reference): the front net, rear net and tension
+//! ties whose elastic energy `E_c(phi)` drives the driving force up at the end of the
+//! deployment.
+//!
+//! - [`file`]: the net file (nodes free or attached to batten ends, tension-only elements)
+//!   and its validation.
+//! - [`generate`]: parametric AstroMesh-style nets (hexagonal three-direction lattices).
+//! - [`formfind`]: a self-equilibrated tension state at the design and the rest lengths
+//!   `l = L - t/k`.
+//! - [`solver`]: the tension-only equilibrium `min_x E_c(x, phi)` (Eqs. 23-24) by a
+//!   regularised sparse Newton method, and the envelope slope `dE_c/dphi`.
+//! - [`deploy`]: continuation from 90 deg down to the motion's start angle with adaptive
+//!   steps, giving the table of a C1 Hermite curve `E_c(phi)`.
+//!
+//! Pure physics: serde types but no I/O.
+
+pub mod deploy;
+pub mod file;
+pub mod formfind;
+pub mod generate;
+pub mod solver;
+
+pub use deploy::{
+    CurveError, CurveOptions, CurvePoint, DeploymentCurve, ErrorEstimate, deployment_curve,
+    deployment_curve_until,
+};
+pub use file::{Attach, Net, NetElement, NetFile, NetNode, NetTruss, RestLengths};
+pub use formfind::{FormFindReport, FormFound, GroupTension, form_find};
+pub use generate::{GenerateSpec, Paraboloid, generate};
+pub use solver::{Equilibrium, EquilibriumSolver, SolveError, SolverOptions};
+
+use crate::ModelError;
+use crate::truss::Truss;
+
+/// Generates a net on `truss` and form-finds it: the returned file has rest lengths and
+/// can be solved; the report is that of [`form_find`].
+pub fn generate_form_found(
+    truss: &Truss,
+    spec: &GenerateSpec,
+) -> Result<(NetFile, FormFindReport), ModelError> {
+    let mut file = generate(&NetTruss::of(truss), spec)?;
+    let net = file.compile(truss.bays(), RestLengths::Optional)?;
+    let surface = Paraboloid::front(truss, spec.focal_length);
+    let found = form_find(&net, truss, std::f64::consts::FRAC_PI_2, Some(&surface))?;
+    Net::write_rest_lengths(&mut file, &found.rest_lengths);
+    Ok((file, found.report))
+}

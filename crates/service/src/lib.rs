@@ -1,0 +1,10 @@
+//! The meshdeploy service: the engine of `meshdeploy-engine` behind a persisted job queue.
+//!
+//! [`store`] keeps jobs and results (one trait; SQLite and PostgreSQL behind it),
+//! [`service`] runs the worker pool, the result cache, progress and cancellation, and
+//! [`api`] puts REST (axum) and gRPC (tonic) in front of it. Nothing here computes physics:
+//! the service reaches the engine through one trait, [`service::Engine`].
+
+pub mod api;
+pub mod service;
+pub mod store;

@@ -1,0 +1,146 @@
+//! The seam between the service and the analysis engine, and the parameter hash.
+//!
+//! The service needs three things of a job: validation (an invalid job never enters the
+//! queue), a parameter hash (the cache key), and a run with progress and cancellation.
+//! [`Engine`] is that seam; [`PhysicsEngine`] implements it with
+//! [`meshdeploy_engine`], the engine of `meshdeploy run`, and tests substitute engines whose
+//! timing they control (to hold a job running, or to run until cancelled).
+//!
+//! Parameter hash: SHA-256 (hex) of `meshdeploy-job\n{model_version}\n{canonical}` where
+//! `canonical` is the JSON text of the normalised job (defaults filled in, units in SI,
+//! label dropped: [`meshdeploy_engine::spec::JobSpec::normalized`]) with object keys sorted at
+//! every level and numbers in serde_json's shortest round-trip form. Two jobs that differ
+//! only in key order, number spelling (`1e3` and `1000.0`), label or defaults left out
+//! hash alike; a new model version changes every hash.
+
+use std::sync::atomic::AtomicBool;
+
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+
+use meshdeploy_engine::output::Series;
+
+/// A validated job: what the queue stores besides the job text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prepared {
+    /// Parameter hash (64 hex digits).
+    pub hash: String,
+    /// The job's `name`, if it has one.
+    pub name: Option<String>,
+}
+
+/// Why a job was rejected at submission: the JSON path of the field and the reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", if path.is_empty() { message.clone() } else { format!("{path}: {message}") })]
+pub struct InvalidJob {
+    pub path: String,
+    pub message: String,
+}
+
+/// What a successful run produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Computed {
+    /// The engine summary, as JSON.
+    pub summary: Value,
+    pub series: Series,
+}
+
+/// Why a run did not produce a result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunFailure {
+    /// The cancel flag was raised and the engine stopped.
+    #[error("cancelled")]
+    Cancelled,
+    /// The job is valid but could not be computed (numerical failure, infeasible input).
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// Progress and cancellation for one run. `progress(phase, fraction)` takes the phase
+/// name (`net_curve`, `time_series`, `actual_motion`) and the fraction of the whole job
+/// done, 0..=1; the engine stops with [`RunFailure::Cancelled`] soon after `cancel` is set.
+pub struct RunHooks<'a> {
+    pub progress: &'a (dyn Fn(&str, f64) + Send + Sync),
+    pub cancel: &'a AtomicBool,
+}
+
+/// The analysis engine as the service sees it. Both calls are synchronous; `run` is
+/// CPU-bound and is only ever called on a worker thread, never on the async runtime.
+pub trait Engine: Send + Sync + 'static {
+    /// Validates the job JSON of `meshdeploy run` and computes its parameter hash.
+    fn prepare(&self, job_json: &str) -> Result<Prepared, InvalidJob>;
+    /// Runs a job that [`Engine::prepare`] accepted.
+    fn run(&self, job_json: &str, hooks: &RunHooks) -> Result<Computed, RunFailure>;
+}
+
+/// The parameter hash of a normalised job (see the module documentation).
+pub fn parameter_hash(normalized: &Value, model_version: &str) -> String {
+    let mut text = String::new();
+    write_canonical(normalized, &mut text);
+    let mut hasher = Sha256::new();
+    hasher.update(b"meshdeploy-job\n");
+    hasher.update(model_version.as_bytes());
+    hasher.update(b"\n");
+    hasher.update(text.as_bytes());
+    hex::encode(hasher.finalize())
+}
+
+/// JSON text with object keys sorted at every level, whatever the map implementation.
+pub fn write_canonical(value: &Value, out: &mut String) {
+    match value {
+        Value::Object(map) => {
+            let mut keys: Vec<&String> = map.keys().collect();
+            keys.sort();
+            out.push('{');
+            for (i, k) in keys.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                out.push_str(&Value::String(k.clone()).to_string());
+                out.push(':');
+                write_canonical(&map[k], out);
+            }
+            out.push('}');
+        }
+        Value::Array(items) => {
+            out.push('[');
+            for (i, v) in items.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                write_canonical(v, out);
+            }
+            out.push(']');
+        }
+        other => out.push_str(&other.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn hash_ignores_key_order_and_follows_model_version() {
+        let a = json!({"b": 1.5, "a": {"y": [1, 2], "x": true}});
+        let b: Value = serde_json::from_str(r#"{"a":{"x":true,"y":[1,2]},"b":1.5}"#).unwrap();
+        assert_eq!(parameter_hash(&a, "1"), parameter_hash(&b, "1"));
+        assert_ne!(parameter_hash(&a, "1"), parameter_hash(&a, "2"));
+        let c = json!({"b": 1.5000001, "a": {"y": [1, 2], "x": true}});
+        assert_ne!(parameter_hash(&a, "1"), parameter_hash(&c, "1"));
+        let mut text = String::new();
+        write_canonical(&a, &mut text);
+        assert_eq!(text, r#"{"a":{"x":true,"y":[1,2]},"b":1.5}"#);
+        // SHA-256 is 32 bytes, 64 hex digits.
+        assert_eq!(parameter_hash(&a, "1").len(), 64);
+    }
+
+    #[test]
+    fn hash_is_sha256_of_the_documented_text() {
+        // Independent check: hash the documented preimage directly.
+        let v = json!({"k": 1});
+        let expected = hex::encode(Sha256::digest(b"meshdeploy-job\nv9\n{\"k\":1}"));
+        assert_eq!(parameter_hash(&v, "v9"), expected);
+    }
+}

@@ -1,0 +1,99 @@
+//! The event stream of one job, shared by SSE (`GET /v1/jobs/{id}/events`) and gRPC
+//! (`StreamSeries`, `Analyze`): a `Status` event whenever the job's status or progress
+//! changes, then, for a succeeded job, the series in chunks of `chunk_rows` rows
+//! (`offset` counts rows from 0, chunks are contiguous, so every sample comes exactly once
+//! and in order), then `Done`. A failed or cancelled job ends with `Ended` instead.
+//!
+//! The stream reads the job from the store, so it follows a job computed by any instance;
+//! it wakes on this process's change notifications and otherwise re-reads every
+//! `poll` interval. The engine returns its series at the end of a run, so the chunks
+//! follow the last progress event.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use futures::Stream;
+use tokio::sync::broadcast::error::RecvError;
+
+use super::{Service, ServiceError};
+use crate::store::{JobRecord, JobStatus};
+use meshdeploy_engine::output::Series;
+
+/// Default rows per chunk.
+pub const DEFAULT_CHUNK_ROWS: usize = 500;
+/// Largest accepted rows per chunk.
+pub const MAX_CHUNK_ROWS: usize = 100_000;
+
+/// One event of a job's stream.
+#[derive(Debug, Clone)]
+pub enum JobEvent {
+    Status(JobRecord),
+    Chunk { offset: usize, series: Series },
+    Done(JobRecord),
+    Ended(JobRecord),
+}
+
+impl Service {
+    /// The event stream of job `id` (see the module documentation).
+    pub fn events(
+        self: &Arc<Self>,
+        id: String,
+        chunk_rows: usize,
+    ) -> impl Stream<Item = Result<JobEvent, ServiceError>> + Send + 'static {
+        let svc = Arc::clone(self);
+        let rows = chunk_rows.clamp(1, MAX_CHUNK_ROWS);
+        let poll = Duration::from_millis(500);
+        async_stream::try_stream! {
+            let mut changes = svc.changes.subscribe();
+            let mut stopping = svc.stopping.subscribe();
+            let mut last: Option<(JobStatus, Option<String>, u64)> = None;
+            let job = loop {
+                let job = svc.job(&id).await?;
+                let key = (job.status(), job.phase.clone(), job.progress.to_bits());
+                if last.as_ref() != Some(&key) {
+                    last = Some(key);
+                    if !job.status().is_terminal() {
+                        yield JobEvent::Status(job.clone());
+                    }
+                }
+                if job.status().is_terminal() {
+                    break job;
+                }
+                if !svc.accepting() {
+                    Err(ServiceError::ShuttingDown)?;
+                }
+                let _ = tokio::time::timeout(poll, async {
+                    loop {
+                        tokio::select! {
+                            changed = changes.recv() => match changed {
+                                Ok(changed) if changed == id => return,
+                                Ok(_) => {}
+                                Err(RecvError::Lagged(_)) => return,
+                                Err(RecvError::Closed) => {
+                                    let _ = stopping.changed().await;
+                                    return;
+                                }
+                            },
+                            _ = stopping.changed() => return,
+                        }
+                    }
+                })
+                .await;
+            };
+            if job.status() == JobStatus::Succeeded {
+                let (job, result) = svc.job_result(&job.id).await?;
+                let series: Series = serde_json::from_str(&result.series)
+                    .map_err(|e| ServiceError::Internal(format!("stored series unreadable: {e}")))?;
+                let mut offset = 0;
+                while offset < series.len() {
+                    let end = (offset + rows).min(series.len());
+                    yield JobEvent::Chunk { offset, series: series.slice(offset..end) };
+                    offset = end;
+                }
+                yield JobEvent::Done(job);
+            } else {
+                yield JobEvent::Ended(job);
+            }
+        }
+    }
+}

@@ -1,0 +1,243 @@
+//! [`PhysicsEngine`]: the service's [`Engine`] over [`meshdeploy_engine`], the engine of
+//! `meshdeploy run`, so a job means the same thing on the command line and in the service.
+//!
+//! - Validation is [`parse_job`] (JSON-path errors, then `validate()`); a job whose
+//!   `elastic` names a net file (`{"cable_net": {"file": ...}}`) is refused with its own
+//!   message, since a file path means nothing to a server on another machine.
+//! - The parameter hash is [`parameter_hash`] of `JobSpec::normalized()` and
+//!   [`MODEL_VERSION`].
+//! - The stored summary drops the job's label (`name`): results are shared by every job
+//!   with the same hash, whatever its label; the label stays on the job record.
+
+use serde_json::Value;
+
+use super::engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, parameter_hash};
+use meshdeploy_engine::net::TensionSelection;
+use meshdeploy_engine::{
+    self, EngineError, JobError, MODEL_VERSION, Phase, Progress, RunContext, parse_job,
+};
+
+/// The physics engine of `meshdeploy run`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PhysicsEngine;
+
+fn invalid(e: JobError) -> InvalidJob {
+    InvalidJob {
+        path: e.path,
+        message: e.message,
+    }
+}
+
+/// Refuses net files: the server cannot read the client's files.
+fn reject_net_file(job_json: &str) -> Result<(), InvalidJob> {
+    let Ok(v) = serde_json::from_str::<Value>(job_json) else {
+        return Ok(()); // parse_job reports the syntax error with its position
+    };
+    if v.pointer("/elastic/cable_net/file").is_some() {
+        return Err(InvalidJob {
+            path: "elastic.cable_net.file".into(),
+            message: "a net file can only be read by `meshdeploy run` on the machine that has \
+                      it; the service needs the net inline in the job"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
+/// The phase names of the service and its APIs.
+pub fn phase_name(phase: Phase) -> &'static str {
+    match phase {
+        Phase::NetCurve => "net_curve",
+        Phase::TimeSeries => "time_series",
+        Phase::ActualMotion => "actual_motion",
+    }
+}
+
+/// Most element tension histories a job's summary carries in the service: with about 30-40
+/// solved angles, some 10 MB of JSON. (`"all"` on a 1e5-element net would be about 300 MB
+/// in one stored summary, over the gRPC message limit.) `meshdeploy run` has no limit.
+pub const MAX_HISTORIES: usize = 20_000;
+
+/// Refuses a tension selection of more than [`MAX_HISTORIES`] elements.
+fn limit_histories(spec: &meshdeploy_engine::JobSpec) -> Result<(), InvalidJob> {
+    let meshdeploy_engine::spec::ElasticSpec::CableNet(net) = &spec.elastic else {
+        return Ok(());
+    };
+    // `parse_job` has checked the selection; only `all` and a group need the net counted
+    // (a generated one generated again).
+    let count = match &net.tensions {
+        TensionSelection::None => Some(0),
+        TensionSelection::Ids(ids) => Some(ids.len()),
+        TensionSelection::All | TensionSelection::Group(_) => {
+            meshdeploy_engine::net::selected_elements(net, spec).map_err(invalid)?
+        }
+    };
+    match count {
+        Some(n) if n > MAX_HISTORIES => Err(InvalidJob {
+            path: "elastic.cable_net.tensions".into(),
+            message: format!(
+                "selects the tension histories of {n} elements; the service returns at most \
+                 {MAX_HISTORIES} in a job's summary: select a group or ids, or run the job \
+                 with `meshdeploy run`"
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
+impl Engine for PhysicsEngine {
+    fn prepare(&self, job_json: &str) -> Result<Prepared, InvalidJob> {
+        reject_net_file(job_json)?;
+        let spec = parse_job(job_json).map_err(invalid)?;
+        limit_histories(&spec)?;
+        let normalized = serde_json::to_value(spec.normalized()).map_err(|e| InvalidJob {
+            path: String::new(),
+            message: format!("the job cannot be normalised: {e}"),
+        })?;
+        Ok(Prepared {
+            hash: parameter_hash(&normalized, MODEL_VERSION),
+            name: spec.name,
+        })
+    }
+
+    fn run(&self, job_json: &str, hooks: &RunHooks) -> Result<Computed, RunFailure> {
+        let spec = parse_job(job_json).map_err(|e| RunFailure::Failed(e.to_string()))?;
+        let progress = |p: Progress| (hooks.progress)(phase_name(p.phase), p.fraction);
+        let ctx = RunContext {
+            progress: &progress,
+            cancel: hooks.cancel,
+        };
+        match meshdeploy_engine::run(&spec, &ctx) {
+            Ok(mut out) => {
+                out.summary.name = None;
+                let encoding =
+                    |e: serde_json::Error| RunFailure::Failed(format!("encoding the summary: {e}"));
+                let mut summary = serde_json::to_value(&out.summary).map_err(encoding)?;
+                // The service's one JSON result is the summary: the net's tension
+                // histories (asked for by `elastic.cable_net.tensions`) go in it.
+                if let (Some(h), Value::Object(map)) = (&out.net_tensions, &mut summary) {
+                    map.insert(
+                        "net_tensions".into(),
+                        serde_json::to_value(h).map_err(encoding)?,
+                    );
+                }
+                Ok(Computed {
+                    summary,
+                    series: out.series,
+                })
+            }
+            Err(EngineError::Cancelled) => Err(RunFailure::Cancelled),
+            Err(e) => Err(RunFailure::Failed(e.to_string())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/paper-18-bay.json"
+        ))
+        .expect("example file")
+    }
+
+    #[test]
+    fn hash_ignores_label_and_damping_unit_spelling() {
+        let e = PhysicsEngine;
+        let a = e.prepare(&paper()).unwrap();
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["name"] = Value::String("another label".into());
+        // 1 N*m/(deg/s) = 180/pi N*m*s/rad: the same damping in SI.
+        v["damping"] =
+            serde_json::json!({"hinge": 180.0 / std::f64::consts::PI, "unit": "N*m*s/rad"});
+        let b = e.prepare(&v.to_string()).unwrap();
+        assert_eq!(a.hash, b.hash);
+        assert_eq!(b.name.as_deref(), Some("another label"));
+        v["samples"] = Value::from(1002);
+        assert_ne!(e.prepare(&v.to_string()).unwrap().hash, a.hash);
+    }
+
+    #[test]
+    fn a_net_jobs_tension_histories_are_in_its_summary() {
+        let job = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/paper-12-bay-net.json"
+        ))
+        .expect("example file");
+        let mut v: Value = serde_json::from_str(&job).unwrap();
+        v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"ids": [1, 61]});
+        v["samples"] = Value::from(101);
+        let e = PhysicsEngine;
+        let cancel = std::sync::atomic::AtomicBool::new(false);
+        let hooks = RunHooks {
+            progress: &|_, _| {},
+            cancel: &cancel,
+        };
+        let with = e.run(&v.to_string(), &hooks).unwrap();
+        let h = &with.summary["net_tensions"];
+        let phi = h["phi"].as_array().unwrap();
+        let solved = with.summary["cable_net"]["solved_angles"].as_u64().unwrap();
+        assert_eq!(phi.len() as u64, solved);
+        assert_eq!(h["t"].as_array().unwrap().len(), phi.len());
+        let elements = h["elements"].as_object().unwrap();
+        assert_eq!(elements.keys().collect::<Vec<_>>(), ["1", "61"]);
+        for series in elements.values() {
+            let series = series.as_array().unwrap();
+            assert_eq!(series.len(), phi.len());
+            assert!(series.iter().all(|t| t.as_f64().unwrap() >= 0.0));
+        }
+        // At 90 deg (the last angle) the tensions are the form-found ones: taut.
+        assert!(elements["1"][phi.len() - 1].as_f64().unwrap() > 0.0);
+        // The selection is part of the parameters: a job without it hashes differently
+        // and its summary has no histories.
+        let plain = v.clone();
+        v["elastic"]["cable_net"]["tensions"] = Value::from("none");
+        assert_ne!(
+            e.prepare(&plain.to_string()).unwrap().hash,
+            e.prepare(&v.to_string()).unwrap().hash
+        );
+        let without = e.run(&v.to_string(), &hooks).unwrap();
+        assert!(without.summary.get("net_tensions").is_none());
+    }
+
+    /// A selection of more histories than a summary may carry is refused at submission,
+    /// by field; a group of the same net within the limit is accepted. The 34,933-element
+    /// net of 40 rings (246 bays) is generated, not form-found, to count.
+    #[test]
+    fn too_many_tension_histories_are_refused() {
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        let bays = 246;
+        v["truss"]["bays"] = Value::from(bays);
+        v["truss"]["longeron_length"] =
+            Value::from(4.8 * (std::f64::consts::PI / bays as f64).sin());
+        v["elastic"] = serde_json::json!({"cable_net": {
+            "generate": {"rings": 40, "focal_length": 1.5}, "tensions": "all"}});
+        let e = PhysicsEngine.prepare(&v.to_string()).unwrap_err();
+        assert_eq!(e.path, "elastic.cable_net.tensions");
+        assert!(e.message.contains("34933 elements"), "{e}");
+        v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"group": "tie"});
+        PhysicsEngine.prepare(&v.to_string()).unwrap();
+        // A misspelt group of a generated net is refused at submission too, before any
+        // form finding.
+        v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"group": "ties"});
+        let e = PhysicsEngine.prepare(&v.to_string()).unwrap_err();
+        assert_eq!(e.path, "elastic.cable_net.tensions.group");
+    }
+
+    #[test]
+    fn net_files_and_bad_fields_are_refused_by_name() {
+        let e = PhysicsEngine;
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["elastic"] = serde_json::json!({"cable_net": {"file": "net.json"}});
+        assert_eq!(
+            e.prepare(&v.to_string()).unwrap_err().path,
+            "elastic.cable_net.file"
+        );
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["truss"]["bays"] = Value::from(17);
+        assert_eq!(e.prepare(&v.to_string()).unwrap_err().path, "truss.bays");
+    }
+}

@@ -1,0 +1,493 @@
+//! The SQLite and PostgreSQL stores. Both run the same operations; the SQL of each is in
+//! `queries/<backend>/<operation>.sql`, and one macro writes the two `Store`
+//! implementations so that the Rust side cannot drift apart.
+//!
+//! SQLite: one writer connection (SQLite serialises writers anyway; one connection avoids
+//! `SQLITE_BUSY` on lock upgrades) and a pool of readers, WAL journal, `synchronous=FULL`
+//! so that an accepted job survives a crash of the process or the machine.
+//! PostgreSQL: one pool; optionally every connection pinned to a schema (`search_path`),
+//! which is how the tests isolate themselves.
+
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+// The schema name is quoted as an identifier; it comes from the caller, not from users.
+use sqlx::{AssertSqlSafe, ConnectOptions, Executor, PgPool, SqlitePool};
+
+use super::{
+    Claimed, Ending, Heartbeat, JobRecord, JobStatus, NewJob, Store, StoreError, StoredResult,
+    Submission,
+};
+
+/// The SQL text of every operation of one backend.
+macro_rules! sql_files {
+    ($dir:literal: $($name:ident = $file:literal),* $(,)?) => {
+        $(pub const $name: &str =
+            include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../queries/", $dir, "/", $file, ".sql"));)*
+    };
+}
+
+macro_rules! all_sql_files {
+    ($dir:literal) => {
+        sql_files!($dir:
+            ACTIVE_JOB_BY_HASH = "active_job_by_hash",
+            BATCH_JOBS = "batch_jobs",
+            CANCEL_QUEUED = "cancel_queued",
+            CLAIM_JOB = "claim_job",
+            COMPLETE_JOB = "complete_job",
+            COUNT_ACTIVE = "count_active",
+            COUNT_BY_STATUS = "count_by_status",
+            FINISH_JOB = "finish_job",
+            GET_JOB = "get_job",
+            GET_RESULT = "get_result",
+            HEARTBEAT = "heartbeat",
+            INSERT_BATCH_JOB = "insert_batch_job",
+            INSERT_JOB = "insert_job",
+            INSERT_RESULT = "insert_result",
+            LIST_JOBS = "list_jobs",
+            PING = "ping",
+            RECOVER_RUNNING = "recover_running",
+            REQUEUE_JOB = "requeue_job",
+            REQUEST_CANCEL = "request_cancel",
+            RESULT_SAMPLES = "result_samples",
+        );
+    };
+}
+
+mod sqlite_sql {
+    all_sql_files!("sqlite");
+}
+mod postgres_sql {
+    all_sql_files!("postgres");
+}
+
+/// SQLite store (single instance).
+#[derive(Debug, Clone)]
+pub struct SqliteStore {
+    read: SqlitePool,
+    write: SqlitePool,
+    /// Lease operations (claim, renew, complete, finish, requeue): the writer.
+    lease: SqlitePool,
+}
+
+impl SqliteStore {
+    /// Opens (creating if missing) the database file at `path` and migrates it.
+    pub async fn open(path: &str) -> Result<Self, StoreError> {
+        let options = SqliteConnectOptions::from_str(&format!("sqlite:{path}"))?
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Full)
+            .busy_timeout(Duration::from_secs(10))
+            .foreign_keys(true);
+        let write = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(options.clone())
+            .await?;
+        sqlx::migrate!("../../migrations/sqlite")
+            .run(&write)
+            .await?;
+        let read = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(options.read_only(true))
+            .await?;
+        Ok(Self {
+            read,
+            lease: write.clone(),
+            write,
+        })
+    }
+}
+
+/// PostgreSQL store (shared by any number of instances).
+#[derive(Debug, Clone)]
+pub struct PostgresStore {
+    read: PgPool,
+    write: PgPool,
+    /// Lease operations (claim, renew, complete, finish, requeue) commit asynchronously
+    /// (`synchronous_commit = off`): a database crash can lose the last few hundred
+    /// milliseconds of them, which only makes a job run again once its lease expires (results
+    /// are deterministic and stored by hash), while it saves a WAL flush per operation.
+    /// Submissions and cancellations stay synchronous: an accepted job is never lost.
+    lease: PgPool,
+}
+
+impl PostgresStore {
+    /// Connects to `url` and migrates. With `schema`, every connection uses that schema
+    /// (created if missing) as its `search_path`.
+    pub async fn connect(url: &str, schema: Option<&str>) -> Result<Self, StoreError> {
+        let options = PgConnectOptions::from_str(url)?;
+        let mut setup = Vec::new();
+        if let Some(schema) = schema {
+            let quoted = format!("\"{}\"", schema.replace('"', "\"\""));
+            let mut conn = options.connect().await?;
+            conn.execute(AssertSqlSafe(format!(
+                "CREATE SCHEMA IF NOT EXISTS {quoted}"
+            )))
+            .await?;
+            setup.push(format!("SET search_path TO {quoted}"));
+        }
+        let pool = Self::pool(&options, 8, setup.clone()).await?;
+        sqlx::migrate!("../../migrations/postgres")
+            .run(&pool)
+            .await?;
+        setup.push("SET synchronous_commit TO off".to_string());
+        let lease = Self::pool(&options, 4, setup).await?;
+        Ok(Self {
+            read: pool.clone(),
+            write: pool,
+            lease,
+        })
+    }
+
+    /// A pool whose connections run `setup` when they open.
+    async fn pool(
+        options: &PgConnectOptions,
+        max: u32,
+        setup: Vec<String>,
+    ) -> Result<PgPool, StoreError> {
+        let setup = std::sync::Arc::new(setup);
+        Ok(PgPoolOptions::new()
+            .max_connections(max)
+            .after_connect(move |conn, _meta| {
+                let setup = std::sync::Arc::clone(&setup);
+                Box::pin(async move {
+                    for statement in setup.iter() {
+                        conn.execute(AssertSqlSafe(statement.clone())).await?;
+                    }
+                    Ok(())
+                })
+            })
+            .connect_with(options.clone())
+            .await?)
+    }
+
+    /// Drops `schema` and everything in it (test clean-up).
+    pub async fn drop_schema(url: &str, schema: &str) -> Result<(), StoreError> {
+        let options = PgConnectOptions::from_str(url)?;
+        let mut conn = options.connect().await?;
+        let quoted = format!("\"{}\"", schema.replace('"', "\"\""));
+        conn.execute(AssertSqlSafe(format!(
+            "DROP SCHEMA IF EXISTS {quoted} CASCADE"
+        )))
+        .await?;
+        Ok(())
+    }
+}
+
+macro_rules! impl_store {
+    ($store:ty, $sql:ident, $backend:literal, single_instance = $single:literal) => {
+        #[async_trait::async_trait]
+        impl Store for $store {
+            fn backend(&self) -> &'static str {
+                $backend
+            }
+
+            fn notify_pool(&self) -> Option<PgPool> {
+                NotifyPool::pool(self)
+            }
+
+            async fn ping(&self) -> Result<(), StoreError> {
+                sqlx::query($sql::PING).execute(&self.read).await?;
+                Ok(())
+            }
+
+            async fn recover(&self) -> Result<u64, StoreError> {
+                if !$single {
+                    return Ok(0);
+                }
+                let done = sqlx::query($sql::RECOVER_RUNNING)
+                    .execute(&self.write)
+                    .await?;
+                Ok(done.rows_affected())
+            }
+
+            async fn submit(&self, job: &NewJob, now_ms: i64) -> Result<Submission, StoreError> {
+                // Twice at most: an active job we collided with may finish between our
+                // insert and our select, and then the next round finds its result.
+                for _ in 0..3 {
+                    let mut tx = self.write.begin().await?;
+                    let samples: Option<i64> = sqlx::query_scalar($sql::RESULT_SAMPLES)
+                        .bind(&job.hash)
+                        .fetch_optional(&mut *tx)
+                        .await?;
+                    let cached = samples.is_some();
+                    let (status, progress, finished) = if cached {
+                        (JobStatus::Succeeded, 1.0, Some(now_ms))
+                    } else {
+                        (JobStatus::Queued, 0.0, None)
+                    };
+                    let inserted = sqlx::query($sql::INSERT_JOB)
+                        .bind(&job.id)
+                        .bind(&job.hash)
+                        .bind(&job.name)
+                        .bind(&job.batch_id)
+                        .bind(&job.spec)
+                        .bind(status.as_str())
+                        .bind(cached)
+                        .bind(progress)
+                        .bind(job.timeout_ms)
+                        .bind(now_ms)
+                        .bind(finished)
+                        .execute(&mut *tx)
+                        .await?
+                        .rows_affected();
+                    if inserted == 1 {
+                        let record = sqlx::query_as::<_, JobRecord>($sql::GET_JOB)
+                            .bind(&job.id)
+                            .fetch_one(&mut *tx)
+                            .await?;
+                        tx.commit().await?;
+                        return Ok(if cached {
+                            Submission::Cached(record)
+                        } else {
+                            Submission::Queued(record)
+                        });
+                    }
+                    let active = sqlx::query_as::<_, JobRecord>($sql::ACTIVE_JOB_BY_HASH)
+                        .bind(&job.hash)
+                        .fetch_optional(&mut *tx)
+                        .await?;
+                    tx.commit().await?;
+                    if let Some(active) = active {
+                        return Ok(Submission::Attached(active));
+                    }
+                }
+                Err(StoreError::Sql(sqlx::Error::Protocol(format!(
+                    "submission of {} kept colliding with finishing jobs",
+                    job.hash
+                ))))
+            }
+
+            async fn add_batch(
+                &self,
+                batch_id: &str,
+                job_ids: &[String],
+            ) -> Result<(), StoreError> {
+                let mut tx = self.write.begin().await?;
+                for (position, id) in job_ids.iter().enumerate() {
+                    sqlx::query($sql::INSERT_BATCH_JOB)
+                        .bind(batch_id)
+                        .bind(i64::try_from(position).unwrap_or(i64::MAX))
+                        .bind(id)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                tx.commit().await?;
+                Ok(())
+            }
+
+            async fn batch_jobs(&self, batch_id: &str) -> Result<Vec<JobRecord>, StoreError> {
+                Ok(sqlx::query_as($sql::BATCH_JOBS)
+                    .bind(batch_id)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn get_job(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+                Ok(sqlx::query_as($sql::GET_JOB)
+                    .bind(id)
+                    .fetch_optional(&self.read)
+                    .await?)
+            }
+
+            async fn list_jobs(
+                &self,
+                status: Option<JobStatus>,
+                before_seq: Option<i64>,
+                limit: i64,
+            ) -> Result<Vec<JobRecord>, StoreError> {
+                Ok(sqlx::query_as($sql::LIST_JOBS)
+                    .bind(status.map(JobStatus::as_str))
+                    .bind(before_seq)
+                    .bind(limit)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn count_active(&self) -> Result<i64, StoreError> {
+                Ok(sqlx::query_scalar($sql::COUNT_ACTIVE)
+                    .fetch_one(&self.read)
+                    .await?)
+            }
+
+            async fn count_by_status(&self) -> Result<Vec<(JobStatus, i64)>, StoreError> {
+                let rows: Vec<(String, i64)> = sqlx::query_as($sql::COUNT_BY_STATUS)
+                    .fetch_all(&self.read)
+                    .await?;
+                Ok(rows
+                    .into_iter()
+                    .filter_map(|(s, n)| JobStatus::parse(&s).map(|s| (s, n)))
+                    .collect())
+            }
+
+            async fn cancel(&self, id: &str, now_ms: i64) -> Result<bool, StoreError> {
+                let mut tx = self.write.begin().await?;
+                let cancelled = sqlx::query($sql::CANCEL_QUEUED)
+                    .bind(id)
+                    .bind("cancelled by request")
+                    .bind(now_ms)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                if cancelled == 0 {
+                    sqlx::query($sql::REQUEST_CANCEL)
+                        .bind(id)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                tx.commit().await?;
+                Ok(cancelled == 1)
+            }
+
+            async fn claim(
+                &self,
+                worker: &str,
+                now_ms: i64,
+                lease_ms: i64,
+            ) -> Result<Option<Claimed>, StoreError> {
+                Ok(sqlx::query_as($sql::CLAIM_JOB)
+                    .bind(worker)
+                    .bind(now_ms)
+                    .bind(lease_ms)
+                    .fetch_optional(&self.lease)
+                    .await?)
+            }
+
+            async fn heartbeat(
+                &self,
+                id: &str,
+                worker: &str,
+                lease_until_ms: i64,
+                progress: Option<(&str, f64)>,
+            ) -> Result<Heartbeat, StoreError> {
+                let flag: Option<bool> = sqlx::query_scalar($sql::HEARTBEAT)
+                    .bind(id)
+                    .bind(worker)
+                    .bind(lease_until_ms)
+                    .bind(progress.map(|p| p.0))
+                    .bind(progress.map(|p| p.1))
+                    .fetch_optional(&self.lease)
+                    .await?;
+                Ok(match flag {
+                    Some(cancel_requested) => Heartbeat::Held { cancel_requested },
+                    None => Heartbeat::Lost,
+                })
+            }
+
+            async fn complete(
+                &self,
+                id: &str,
+                worker: &str,
+                result: &StoredResult,
+                cached: bool,
+                now_ms: i64,
+            ) -> Result<bool, StoreError> {
+                let mut tx = self.lease.begin().await?;
+                let held = sqlx::query($sql::COMPLETE_JOB)
+                    .bind(id)
+                    .bind(worker)
+                    .bind(cached)
+                    .bind(now_ms)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                if held == 0 {
+                    tx.rollback().await?;
+                    return Ok(false);
+                }
+                if !cached {
+                    sqlx::query($sql::INSERT_RESULT)
+                        .bind(&result.hash)
+                        .bind(&result.summary)
+                        .bind(&result.series)
+                        .bind(result.samples)
+                        .bind(now_ms)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                tx.commit().await?;
+                Ok(true)
+            }
+
+            async fn finish(
+                &self,
+                id: &str,
+                worker: &str,
+                ending: Ending,
+                error: &str,
+                now_ms: i64,
+            ) -> Result<bool, StoreError> {
+                let status = match ending {
+                    Ending::Failed => JobStatus::Failed,
+                    Ending::Cancelled => JobStatus::Cancelled,
+                };
+                let done = sqlx::query($sql::FINISH_JOB)
+                    .bind(id)
+                    .bind(worker)
+                    .bind(status.as_str())
+                    .bind(error)
+                    .bind(now_ms)
+                    .execute(&self.lease)
+                    .await?;
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError> {
+                let done = sqlx::query($sql::REQUEUE_JOB)
+                    .bind(id)
+                    .bind(worker)
+                    .execute(&self.lease)
+                    .await?;
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn get_result(&self, hash: &str) -> Result<Option<StoredResult>, StoreError> {
+                Ok(sqlx::query_as($sql::GET_RESULT)
+                    .bind(hash)
+                    .fetch_optional(&self.read)
+                    .await?)
+            }
+
+            async fn active_job(&self, hash: &str) -> Result<Option<JobRecord>, StoreError> {
+                Ok(sqlx::query_as($sql::ACTIVE_JOB_BY_HASH)
+                    .bind(hash)
+                    .fetch_optional(&self.read)
+                    .await?)
+            }
+
+            async fn result_samples(&self, hash: &str) -> Result<Option<i64>, StoreError> {
+                Ok(sqlx::query_scalar($sql::RESULT_SAMPLES)
+                    .bind(hash)
+                    .fetch_optional(&self.read)
+                    .await?)
+            }
+        }
+    };
+}
+
+/// Which stores have a pool to LISTEN on.
+trait NotifyPool {
+    fn pool(&self) -> Option<PgPool>;
+}
+
+impl NotifyPool for SqliteStore {
+    fn pool(&self) -> Option<PgPool> {
+        None
+    }
+}
+
+impl NotifyPool for PostgresStore {
+    fn pool(&self) -> Option<PgPool> {
+        Some(self.read.clone())
+    }
+}
+
+impl_store!(SqliteStore, sqlite_sql, "sqlite", single_instance = true);
+impl_store!(
+    PostgresStore,
+    postgres_sql,
+    "postgres",
+    single_instance = false
+);
