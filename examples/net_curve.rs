@@ -5,7 +5,7 @@
 //! energy, slope, slack elements, iterations and the factorisations so far; each rejected
 //! step and why; each interior-point run; `NET_TRACE=2` each interior-point iteration too);
 //! the service and the CLI log the same events
-//! under `RUST_LOG=meshdeploy::model::net=debug`. `NET_SPLIT_MIN_FREE=N` sets
+//! under `RUST_LOG=meshdeploy_model::net=debug`. `NET_SPLIT_MIN_FREE=N` sets
 //! `SolverOptions::split_min_free` (0 splits any net in two domains, a large number none);
 //! `NET_ESTIMATE=quintic` runs the step control with `ErrorEstimate::Quintic`.
 
@@ -50,9 +50,9 @@ fn main() {
     // centring, step and slack count).
     if let Some(level) = std::env::var_os("NET_TRACE") {
         let filter = if level == "2" {
-            "meshdeploy::model::net=trace"
+            "meshdeploy_model::net=trace"
         } else {
-            "meshdeploy::model::net=debug"
+            "meshdeploy_model::net=debug"
         };
         tracing_subscriber::fmt()
             .with_writer(std::io::stderr)

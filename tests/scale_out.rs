@@ -109,7 +109,7 @@ fn serve(db: &Db, dir: &Path, name: &str, o: &Options) -> Instance {
         .arg(o.lease_s.to_string())
         .arg("--database")
         .arg(db.instance_url())
-        .env("RUST_LOG", "meshdeploy=debug,warn")
+        .env("RUST_LOG", "meshdeploy=debug,meshdeploy_service=debug,meshdeploy_engine=debug,warn")
         .stdout(Stdio::piped())
         .stderr(std::fs::File::create(&log).unwrap());
     match o.hold {
