@@ -4,7 +4,7 @@
 //!
 //! The curve runs from the motion's lowest angle up to the design angle 90 deg, solved
 //! downward from the design state by [`meshdeploy_model::net::deployment_curve`] with exact
-//! slopes `dE_c/dphi` (envelope result, model notes "Potential energy"). Progress is
+//! slopes `dE_c/dphi` (envelope result, `docs/model.md`, "Cable net"). Progress is
 //! reported as [`Phase::NetCurve`] through the run's callback, and the cancellation flag is
 //! checked after every solved angle.
 

@@ -18,7 +18,7 @@
 //! faster" (Sect. 4.3).
 //!
 //! ## Reference
-//! Paper Sects. 4.3, 4.4; `shared/reference/model-notes.md`, "Motion feasibility".
+//! Paper Sects. 4.3, 4.4; `docs/model.md`, "Feasibility" and "Actual motion".
 
 use std::sync::atomic::{AtomicBool, Ordering};
 

@@ -12,7 +12,7 @@
 //! a motion needing `F < 0` is "ideal but not feasible".
 //!
 //! ## Reference
-//! Paper Eqs. 28-31; `shared/reference/model-notes.md`, "Dissipation and the equation of
+//! Paper Eqs. 28-31; `docs/model.md`, "Dissipation and the equation of
 //! motion".
 
 use super::elastic::ElasticCurve;

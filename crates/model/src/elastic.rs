@@ -9,7 +9,7 @@
 //! - a table `(phi_k, E_k, E'_k)` interpolated by a C1 cubic Hermite curve. When the
 //!   derivatives are not given they are estimated by second-order finite differences. The
 //!   cable-net solver produces such a table with exact derivatives (the envelope result of
-//!   the model notes), so it serves both user tables and nets.
+//!   `docs/model.md`, "Cable net"), so it serves both user tables and nets.
 
 use super::{ModelError, check_finite};
 

@@ -12,7 +12,7 @@
 //! test with the ring axis horizontal) follow from the same sums.
 //!
 //! ## Reference
-//! Paper Eq. 26; `shared/reference/model-notes.md`, "Potential energy".
+//! Paper Eq. 26; `docs/model.md`, "Gravity".
 
 use nalgebra::Vector3;
 

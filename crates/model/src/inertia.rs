@@ -22,7 +22,7 @@
 //! at its centroid and drops the `J w^2` terms (the paper's curve B, Fig. 11).
 //!
 //! ## Reference
-//! Paper Sect. 3.1; `shared/reference/model-notes.md`, "Kinetic energy".
+//! Paper Sect. 3.1; `docs/model.md`, "Kinetic energy".
 
 use super::truss::{Body, Truss};
 

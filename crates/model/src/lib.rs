@@ -2,7 +2,7 @@
 //!
 //! - [`truss`]: node positions of the ring truss for any even number of bays (Eq. 1).
 //! - [`inertia`]: the generalised inertia `M(phi)` of `T = 1/2 M phidot^2` and `dM/dphi`,
-//!   rigid-rod and lumped-mass models (Eqs. 7-15, corrected per the model notes).
+//!   rigid-rod and lumped-mass models (Eqs. 7-15, corrected: `docs/model.md`, "Kinetic energy").
 //! - [`gravity`]: gravity potential measured from the deployed configuration (Eq. 26).
 //! - [`elastic`]: elastic energy curves of the net `E_c(phi)` (Eq. 33 form, tables).
 //! - [`motion`]: predesigned motions `phi(t)` (Eq. 32 generalised, tabulated splines).

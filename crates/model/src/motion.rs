@@ -10,7 +10,7 @@
 //!   (`phiddot = 0`) or rest ends (`phidot = 0`).
 //!
 //! ## Reference
-//! Paper Eq. 32; `shared/reference/model-notes.md`, "Predesigned motion".
+//! Paper Eq. 32; `docs/model.md`, "Predesigned motion".
 
 use super::{ModelError, check_finite};
 

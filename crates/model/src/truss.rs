@@ -13,7 +13,7 @@
 //! exploit that to evaluate in closed form with a handful of precomputed constants.
 //!
 //! ## Reference
-//! See `shared/reference/model-notes.md`, "Geometry" and "Bodies of bay j".
+//! See `docs/model.md`, "Geometry" and "Bodies of a bay".
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -168,7 +168,7 @@ impl NodeForm {
     }
 }
 
-/// The parts of a bay (model notes, "Bodies of bay j").
+/// The parts of a bay (`docs/model.md`, "Bodies of a bay").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BodyKind {
     Batten,
@@ -287,7 +287,7 @@ impl Truss {
         -self.r1() * self.r2() * phi.sin() / self.diagonal_length(phi)
     }
 
-    /// Every body of the truss, bay by bay (model notes table).
+    /// Every body of the truss, bay by bay (`docs/model.md`, "Bodies of a bay").
     pub fn bodies(&self) -> Vec<Body> {
         let n = self.bays();
         let m = &self.params.masses;
@@ -395,7 +395,7 @@ mod tests {
             let r = t.node_position(j, End::Bottom, phi) - centre;
             assert!((r.norm() - want).abs() < 1e-12);
         }
-        // 4.8 m aperture for the paper's truss (model notes).
+        // 4.8 m aperture for the paper's truss (`docs/model.md`, "Geometry").
         assert!((2.0 * want - 4.8).abs() < 0.01);
     }
 

@@ -39,7 +39,7 @@
 //! energy is lower than that of the slack state's own positions).
 //!
 //! ## Reference
-//! `shared/reference/model-notes.md`, "Potential energy"; the reference paper, Sect. 3.2.
+//! `docs/model.md`, "Cable net"; `docs/net-solver.md`; the reference paper, Sect. 3.2.
 
 use serde::{Deserialize, Serialize};
 

@@ -64,12 +64,12 @@
 //! `dx/dphi = H^{-1} sum_e K_e dr_b/dphi` used as a predictor by the continuation in
 //! [`super::deploy`].
 //!
-//! At an equilibrium the envelope result of the model notes gives the exact slope
+//! At an equilibrium the envelope result (`docs/model.md`, "Cable net") gives the exact slope
 //! `dE_c/dphi = sum_b f_b . dr_b/dphi`, `f_b = dE_c/dr_b` the resultant of the tensions
 //! on boundary node `b`: the free nodes contribute nothing since their residual is zero.
 //!
 //! ## Reference
-//! `shared/reference/model-notes.md`, "Potential energy"; J. Nocedal, S. Wright, *Numerical
+//! `docs/model.md`, "Cable net"; `docs/net-solver.md`; J. Nocedal, S. Wright, *Numerical
 //! Optimization*, Sect. 3.1 (Wolfe conditions), 3.4 (modified Newton) and 3.5
 //! (line search by bracketing); X. Chen, L. Qi, D. Sun, "Global and superlinear convergence
 //! of the smoothing Newton method", Math. Comp. 67 (1998) 519-540 (the smoothing and its
