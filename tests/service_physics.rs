@@ -5,11 +5,13 @@
 mod service_common;
 
 use std::process::Command;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use meshdeploy::api::grpc::pb;
 use meshdeploy::api::server::{RunningServer, start};
+use meshdeploy::engine::{NetCounts, PreparedJob};
 use meshdeploy::service::physics::PhysicsEngine;
+use meshdeploy::service::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks};
 use serde_json::Value;
 use service_common::{paper_job, test_config};
 
@@ -59,6 +61,164 @@ fn max_rel_diff(a: &Value, b: &Value) -> f64 {
 fn without_name(mut summary: Value) -> Value {
     summary.as_object_mut().unwrap().remove("name");
     summary
+}
+
+/// The physics engine, keeping every job it prepares so that a test can count what
+/// preparing and running did to their nets.
+#[derive(Default)]
+struct CountingEngine {
+    prepared: Mutex<Vec<Arc<PreparedJob>>>,
+}
+
+impl CountingEngine {
+    /// Jobs prepared, and their nets' generations and form findings in all.
+    fn counts(&self) -> (usize, NetCounts) {
+        let jobs = self.prepared.lock().unwrap();
+        let mut all = NetCounts::default();
+        for job in jobs.iter() {
+            let c = job.net_counts();
+            all.generations += c.generations;
+            all.form_findings += c.form_findings;
+        }
+        (jobs.len(), all)
+    }
+}
+
+impl Engine for CountingEngine {
+    type Job = Arc<PreparedJob>;
+
+    fn prepare(&self, job_json: &str) -> Result<Prepared<Arc<PreparedJob>>, InvalidJob> {
+        let p = PhysicsEngine.prepare(job_json)?;
+        let job = Arc::new(p.job);
+        self.prepared.lock().unwrap().push(Arc::clone(&job));
+        Ok(Prepared {
+            hash: p.hash,
+            name: p.name,
+            job,
+        })
+    }
+
+    fn run(&self, job: &Arc<PreparedJob>, hooks: &RunHooks) -> Result<Computed, RunFailure> {
+        PhysicsEngine.run(job, hooks)
+    }
+}
+
+/// The paper's 12-bay example with its generated net (one ring), fewer samples, no tension
+/// histories.
+fn generated_net_job() -> String {
+    let path = format!(
+        "{}/examples/paper-12-bay-net.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["samples"] = Value::from(101);
+    v["elastic"]["cable_net"]["tensions"] = Value::from("none");
+    v.to_string()
+}
+
+/// Submits a job over REST and polls it until it succeeds; returns the job document.
+async fn submit_and_wait(http: &str, job: &str) -> Value {
+    let client = reqwest::Client::new();
+    let res = client
+        .post(format!("{http}/v1/jobs"))
+        .body(job.to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(res.status().as_u16(), 202);
+    let id = res.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    wait_succeeded(http, &id).await
+}
+
+async fn wait_succeeded(http: &str, id: &str) -> Value {
+    let client = reqwest::Client::new();
+    for _ in 0..3000 {
+        let j: Value = client
+            .get(format!("{http}/v1/jobs/{id}"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if j["status"] == "succeeded" {
+            return j;
+        }
+        assert!(j["status"] == "queued" || j["status"] == "running", "{j}");
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    panic!("job {id} did not succeed within 60 s");
+}
+
+/// A job is parsed and prepared once from submission to result: the worker runs the job
+/// its submission prepared, so the generated net is generated once and form-found once;
+/// the summary is that of `meshdeploy run`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_generated_net_is_generated_and_form_found_once_per_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let engine = Arc::new(CountingEngine::default());
+    let server = start(test_config(dir.path()), Arc::clone(&engine))
+        .await
+        .unwrap();
+    let job = generated_net_job();
+    let done = submit_and_wait(&server.http_url(), &job).await;
+    let (prepared, nets) = engine.counts();
+    assert_eq!(prepared, 1, "jobs prepared");
+    assert_eq!(
+        nets,
+        NetCounts {
+            generations: 1,
+            form_findings: 1
+        }
+    );
+    let reference = run_cli(dir.path(), &job);
+    assert_eq!(done["summary"], without_name(reference["summary"].clone()));
+    assert!(done["summary"]["cable_net"]["form_finding"].is_object());
+    server.shutdown().await;
+}
+
+/// A job run from the store (submitted before a restart, or by another instance) is
+/// prepared once by the worker that runs it: its submission prepared it (generating the
+/// net, not form-finding it), the worker of the next process prepares the stored text once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_run_from_the_store_is_prepared_once_by_its_worker() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(dir.path());
+    config.service.workers = 0;
+    let submitter = Arc::new(CountingEngine::default());
+    let server = start(config, Arc::clone(&submitter)).await.unwrap();
+    let res = reqwest::Client::new()
+        .post(format!("{}/v1/jobs", server.http_url()))
+        .body(generated_net_job())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(res.status().as_u16(), 202);
+    let id = res.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server.shutdown().await;
+    let (prepared, nets) = submitter.counts();
+    assert_eq!((prepared, nets.generations, nets.form_findings), (1, 1, 0));
+
+    let runner = Arc::new(CountingEngine::default());
+    let server = start(test_config(dir.path()), Arc::clone(&runner))
+        .await
+        .unwrap();
+    let done = wait_succeeded(&server.http_url(), &id).await;
+    assert!(
+        done["summary"]["cable_net"]["solved_angles"]
+            .as_u64()
+            .unwrap()
+            > 2
+    );
+    let (prepared, nets) = runner.counts();
+    assert_eq!((prepared, nets.generations, nets.form_findings), (1, 1, 1));
+    server.shutdown().await;
 }
 
 async fn physics_server(dir: &std::path::Path) -> RunningServer {

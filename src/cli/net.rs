@@ -287,7 +287,7 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
     };
     let input =
         |e: meshdeploy_engine::JobError| CliError::Input(format!("{}: {e}", a.job.display()));
-    let truss = geometry_truss(&job).map_err(input)?;
+    let truss = geometry_truss(&job.truss).map_err(input)?;
     let mut angles = Vec::with_capacity(a.phi_deg.len());
     for (i, &d) in a.phi_deg.iter().enumerate() {
         if !(d.is_finite() && d > 0.0 && d <= 90.0) {

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 
 use super::{CliError, progress::Reporter, write_atomically};
-use meshdeploy_engine::{self as engine, RunContext, RunOutput};
+use meshdeploy_engine::spec::ElasticSpec;
+use meshdeploy_engine::{self as engine, PreparedJob, RunContext, RunOutput};
 
 /// Output format of `run`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -34,27 +35,43 @@ pub struct RunArgs {
     pub quiet: bool,
 }
 
-/// Reads and validates a job file; errors name the file and the field.
-pub fn load_job(path: &std::path::Path) -> Result<engine::JobSpec, CliError> {
+/// Reads a job file and inlines its net file, if it names one (read relative to the job
+/// file, after the job's other values are checked). Errors name the file and the field.
+fn read_job(path: &std::path::Path) -> Result<engine::JobSpec, CliError> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", path.display())))?;
-    let bad = |e: engine::JobError| {
-        if e.path.is_empty() {
-            CliError::Input(format!("{}: {}", path.display(), e.message))
-        } else {
-            CliError::Input(format!("{}: {e}", path.display()))
-        }
-    };
-    let mut job = engine::parse_job(&text).map_err(bad)?;
-    // A cable net given by file is read relative to the job file, then checked.
-    let base = path.parent().unwrap_or(std::path::Path::new("."));
-    job.resolve_files(base).map_err(bad)?;
-    job.validate().map_err(bad)?;
+    let mut job = engine::JobSpec::from_json(&text).map_err(|e| bad_job(path, e))?;
+    let names_a_file = matches!(&job.elastic, ElasticSpec::CableNet(net) if net.file.is_some());
+    if names_a_file {
+        job.validate().map_err(|e| bad_job(path, e))?;
+        let base = path.parent().unwrap_or(std::path::Path::new("."));
+        job.resolve_files(base).map_err(|e| bad_job(path, e))?;
+    }
     Ok(job)
 }
 
+fn bad_job(path: &std::path::Path, e: engine::JobError) -> CliError {
+    if e.path.is_empty() {
+        CliError::Input(format!("{}: {}", path.display(), e.message))
+    } else {
+        CliError::Input(format!("{}: {e}", path.display()))
+    }
+}
+
+/// Reads and validates a job file; errors name the file and the field.
+pub fn load_job(path: &std::path::Path) -> Result<engine::JobSpec, CliError> {
+    let job = read_job(path)?;
+    job.validate().map_err(|e| bad_job(path, e))?;
+    Ok(job)
+}
+
+/// Reads and prepares a job file, ready to run (its net generated once, if generated).
+pub fn prepare_job(path: &std::path::Path) -> Result<PreparedJob, CliError> {
+    PreparedJob::new(read_job(path)?).map_err(|e| bad_job(path, e))
+}
+
 /// Runs a job with progress on stderr.
-pub fn compute(job: &engine::JobSpec, quiet: bool) -> Result<RunOutput, CliError> {
+pub fn compute(job: &PreparedJob, quiet: bool) -> Result<RunOutput, CliError> {
     let reporter = Reporter::new(quiet);
     let report = |p| reporter.report(p);
     let cancel = std::sync::atomic::AtomicBool::new(false);
@@ -62,7 +79,7 @@ pub fn compute(job: &engine::JobSpec, quiet: bool) -> Result<RunOutput, CliError
         progress: &report,
         cancel: &cancel,
     };
-    let out = engine::run(job, &ctx).map_err(|e| match e {
+    let out = job.run(&ctx).map_err(|e| match e {
         engine::EngineError::Invalid(e) => CliError::Input(e.to_string()),
         other => CliError::Failure(other.to_string()),
     });
@@ -71,7 +88,7 @@ pub fn compute(job: &engine::JobSpec, quiet: bool) -> Result<RunOutput, CliError
 }
 
 pub fn run(args: &RunArgs) -> Result<(), CliError> {
-    let job = load_job(&args.job)?;
+    let job = prepare_job(&args.job)?;
     let out = compute(&job, args.quiet)?;
     let bytes = match args.format {
         Format::Json => {

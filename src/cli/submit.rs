@@ -18,7 +18,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::{Value, json};
 
 use meshdeploy_engine::output::{Column, Series};
-use meshdeploy_service::api::grpc::pb;
+use meshdeploy_service::api::grpc::{pb, phase_name, status_name};
 
 /// Output format of `submit`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -376,26 +376,6 @@ pub fn append_chunk(
         }
     }
     Ok(())
-}
-
-fn status_name(code: i32) -> &'static str {
-    match pb::JobStatus::try_from(code) {
-        Ok(pb::JobStatus::Queued) => "queued",
-        Ok(pb::JobStatus::Running) => "running",
-        Ok(pb::JobStatus::Succeeded) => "succeeded",
-        Ok(pb::JobStatus::Failed) => "failed",
-        Ok(pb::JobStatus::Cancelled) => "cancelled",
-        _ => "unknown",
-    }
-}
-
-fn phase_name(code: i32) -> Option<&'static str> {
-    match pb::Phase::try_from(code) {
-        Ok(pb::Phase::NetCurve) => Some("net_curve"),
-        Ok(pb::Phase::TimeSeries) => Some("time_series"),
-        Ok(pb::Phase::ActualMotion) => Some("actual_motion"),
-        _ => None,
-    }
 }
 
 async fn run_grpc(

@@ -11,6 +11,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use meshdeploy::api::server::{RunningServer, ServerConfig, start};
+use meshdeploy::engine::Phase;
 use meshdeploy::engine::output::{Column, Series};
 use meshdeploy::service::engine::parameter_hash;
 use meshdeploy::service::{
@@ -70,7 +71,9 @@ pub fn expected_series(samples: usize, scale: f64) -> Series {
 }
 
 impl Engine for TestEngine {
-    fn prepare(&self, job_json: &str) -> Result<Prepared, InvalidJob> {
+    type Job = TestJob;
+
+    fn prepare(&self, job_json: &str) -> Result<Prepared<TestJob>, InvalidJob> {
         let de = &mut serde_json::Deserializer::from_str(job_json);
         let job: TestJob = serde_path_to_error::deserialize(de).map_err(|e| InvalidJob {
             path: e.path().to_string().trim_start_matches('.').to_string(),
@@ -94,14 +97,13 @@ impl Engine for TestEngine {
         })?;
         Ok(Prepared {
             hash: parameter_hash(&normalized, "test-engine-1"),
-            name: job.name,
+            name: job.name.clone(),
+            job,
         })
     }
 
-    fn run(&self, job_json: &str, hooks: &RunHooks) -> Result<Computed, RunFailure> {
+    fn run(&self, job: &TestJob, hooks: &RunHooks) -> Result<Computed, RunFailure> {
         self.runs.fetch_add(1, Ordering::SeqCst);
-        let job: TestJob =
-            serde_json::from_str(job_json).map_err(|e| RunFailure::Failed(e.to_string()))?;
         let cancelled = || hooks.cancel.load(Ordering::SeqCst);
         match job.mode.as_str() {
             "gate" => {
@@ -119,7 +121,7 @@ impl Engine for TestEngine {
                 }
             }
             "spin" => loop {
-                (hooks.progress)("time_series", 0.5);
+                (hooks.progress)(Phase::TimeSeries, 0.5);
                 if cancelled() {
                     self.cancels_seen.fetch_add(1, Ordering::SeqCst);
                     return Err(RunFailure::Cancelled);
@@ -129,7 +131,7 @@ impl Engine for TestEngine {
             "fail" => return Err(RunFailure::Failed("deliberate failure".into())),
             _ => {}
         }
-        (hooks.progress)("time_series", 1.0);
+        (hooks.progress)(Phase::TimeSeries, 1.0);
         Ok(Computed {
             summary: json!({"samples": job.samples, "peak_x": job.scale * (0.1 * (job.samples - 1) as f64).powi(2)}),
             series: expected_series(job.samples, job.scale),

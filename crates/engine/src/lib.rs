@@ -1,36 +1,47 @@
 //! A job spec in, a result out, with progress and cancellation.
 //!
-//! [`run`] builds the model of [`meshdeploy_model`] from a [`JobSpec`], evaluates the inverse
-//! dynamics of the predesigned motion on an even time grid, integrates drive work and
-//! dissipation, judges feasibility and, when asked, simulates the actual motion.
+//! A job is parsed once ([`JobSpec::from_json`]) and prepared once ([`PreparedJob::new`]:
+//! every value checked, a cable net resolved or generated); [`PreparedJob::run`] then builds
+//! the model of [`meshdeploy_model`], evaluates the inverse dynamics of the predesigned
+//! motion on an even time grid, integrates drive work and dissipation, judges feasibility
+//! and, when asked, simulates the actual motion. [`run`] does both steps for a spec in hand.
+//!
+//! Modules depend one way: [`spec`] (the job) on [`net`] (its cable net), [`prepared`] on
+//! both, [`run`](mod@run) on all three.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::{Deserialize, Serialize};
 
+pub mod names;
 pub mod net;
 pub mod output;
+pub mod prepared;
 pub mod run;
 pub mod spec;
 
+pub use names::UnknownName;
 pub use output::{RunOutput, Series, Summary};
+pub use prepared::{NetCounts, PreparedJob};
 pub use run::run;
-pub use spec::{JobError, JobSpec, parse_job};
+pub use spec::{JobSpec, parse_job};
 
 /// Version of the physics; part of the parameter hash, so that results computed by an
 /// older model are not served as current.
 pub const MODEL_VERSION: &str = "meshdeploy-model-1";
 
-/// What a job is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Phase {
-    /// Solving the cable net over the deployment.
-    NetCurve,
-    /// Evaluating the predesigned motion's time series.
-    TimeSeries,
-    /// Integrating the actual motion.
-    ActualMotion,
+crate::named_enum! {
+    /// What a job is doing. Its name (`net_curve`, `time_series`, `actual_motion`) is the
+    /// one string form of the phase: in progress reports, the job store and both APIs.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+    pub enum Phase {
+        /// Solving the cable net over the deployment.
+        NetCurve => "net_curve",
+        /// Evaluating the predesigned motion's time series.
+        TimeSeries => "time_series",
+        /// Integrating the actual motion.
+        ActualMotion => "actual_motion",
+    }
 }
 
 /// Progress of a job.
@@ -78,6 +89,23 @@ impl RunContext<'_> {
     }
 }
 
+/// An invalid job: the JSON path of the field (`truss.bays`, `motion.table.t[3]`) and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
+#[error("{path}: {message}")]
+pub struct JobError {
+    pub path: String,
+    pub message: String,
+}
+
+impl From<meshdeploy_model::ModelError> for JobError {
+    fn from(e: meshdeploy_model::ModelError) -> Self {
+        Self {
+            path: e.path,
+            message: e.message,
+        }
+    }
+}
+
 /// Why a run failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EngineError {
@@ -90,4 +118,21 @@ pub enum EngineError {
     /// A solver failed (with why).
     #[error("numerical failure: {0}")]
     Numerical(String),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_phase_has_one_name_in_serde_as_str_and_from_str() {
+        for phase in Phase::ALL {
+            let json = serde_json::to_string(&phase).unwrap();
+            assert_eq!(json, format!("\"{}\"", phase.as_str()));
+            assert_eq!(phase.as_str().parse::<Phase>(), Ok(phase));
+            assert_eq!(serde_json::from_str::<Phase>(&json).unwrap(), phase);
+        }
+        assert_eq!(Phase::NAMES, ["net_curve", "time_series", "actual_motion"]);
+        assert!("net curve".parse::<Phase>().is_err());
+    }
 }

@@ -2,6 +2,13 @@
 //! form-found on the job's truss) solved over the deployment into the C1 Hermite curve
 //! `E_c(phi)` the dynamics use, plus the net's summary and tension histories.
 //!
+//! A job's net is prepared once ([`prepare`] into a [`PreparedNet`]): an inline net is
+//! checked against the truss and compiled, a generated one is generated and its tension
+//! selection checked; a generated net is form-found once, when the job first runs
+//! ([`PreparedNet::solvable`]), since form finding is part of the computation (cancellable,
+//! under the job's time limit), not of its validation. This module needs only the truss's
+//! geometry ([`TrussParams`]) and the motion, not the job.
+//!
 //! The curve runs from the motion's lowest angle up to the design angle 90 deg, solved
 //! downward from the design state by [`meshdeploy_model::net::deployment_curve`] with exact
 //! slopes `dE_c/dphi` (envelope result, model notes "Potential energy"). Progress is
@@ -13,16 +20,19 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::spec::JobSpec;
-use super::{EngineError, JobError, Phase, RunContext};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+
+use crate::{EngineError, JobError, Phase, RunContext};
 use meshdeploy_model::ModelError;
 use meshdeploy_model::elastic::HermiteCurve;
 use meshdeploy_model::motion::Motion;
 use meshdeploy_model::net::{
     CurveError, CurveOptions, EquilibriumSolver, ErrorEstimate, FormFindReport, GenerateSpec, Net,
-    NetFile, RestLengths, SolverOptions, deployment_curve_until, generate_form_found,
+    NetFile, NetTruss, Paraboloid, RestLengths, SolverOptions, deployment_curve_until, form_find,
+    generate,
 };
-use meshdeploy_model::truss::Truss;
+use meshdeploy_model::truss::{Truss, TrussParams};
 
 /// The `cable_net` elastic model of a job: exactly one of `net`, `file`, `generate`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,10 +56,11 @@ pub struct CableNetSpec {
     #[serde(default = "default_energy_tolerance")]
     pub energy_tolerance: f64,
     /// How the stepping estimates the curve's interpolation error: `"neighbour"` (default;
-    /// cheap, its curves measured at 1.1-5 times the tolerance where elements change
-    /// state) or `"quintic"` (from each piece's own `E''`; measured at 0.7-1.8 times it,
-    /// at a mixed cost in angles). Left out of the job's canonical form when default, so the parameter hash of
-    /// a job that does not set it is what it was before the field existed.
+    /// cheap, from the neighbouring pieces, so it overshoots the tolerance where elements
+    /// change state) or `"quintic"` (from each piece's own `E''`; closer to the tolerance,
+    /// at a cost in angles that depends on the net). Left out of the job's canonical form
+    /// when default, so a job that leaves it out and one that sets `"neighbour"` have the
+    /// same parameter hash.
     #[serde(default, skip_serializing_if = "ErrorEstimate::is_default")]
     pub error_estimate: ErrorEstimate,
 }
@@ -141,53 +152,63 @@ fn jerr(path: &str, e: ModelError) -> JobError {
     JobError::from(e.under(path))
 }
 
+const BASE: &str = "elastic.cable_net";
+
 /// Exactly one source, and the tolerance in range.
 fn check_sources(spec: &CableNetSpec) -> Result<(), JobError> {
-    let base = "elastic.cable_net";
     let sources =
         spec.net.is_some() as u8 + spec.file.is_some() as u8 + spec.generate.is_some() as u8;
     if sources != 1 {
         return Err(JobError {
-            path: base.into(),
+            path: BASE.into(),
             message: format!("needs exactly one of `net`, `file`, `generate`; {sources} given"),
         });
     }
     if !(spec.energy_tolerance >= 1e-10 && spec.energy_tolerance <= 1e-2) {
         return Err(JobError {
-            path: format!("{base}.energy_tolerance"),
+            path: format!("{BASE}.energy_tolerance"),
             message: format!("must be in [1e-10, 1e-2], got {}", spec.energy_tolerance),
         });
     }
     Ok(())
 }
 
-/// The net of a spec on a truss, compiled, with its file and the form-finding report of
-/// a generated one. Errors name the JSON path below `elastic.cable_net`.
-pub fn build_net(
-    spec: &CableNetSpec,
+pub(crate) fn unresolved_file() -> JobError {
+    JobError {
+        path: format!("{BASE}.file"),
+        message: "net file references are resolved by the command line only; inline the net \
+                  as `net`"
+            .into(),
+    }
+}
+
+/// Form-finds a generated net on `truss` at 90 deg with the front paraboloid of its
+/// focal length: the file gains its rest lengths. Errors name `elastic.cable_net.generate`.
+fn form_find_generated(
+    mut file: NetFile,
+    spec: &GenerateSpec,
     truss: &Truss,
-) -> Result<(NetFile, Net, Option<FormFindReport>), JobError> {
-    let base = "elastic.cable_net";
-    check_sources(spec)?;
-    let (file, report) = if let Some(g) = &spec.generate {
-        let (file, report) =
-            generate_form_found(truss, g).map_err(|e| jerr(&format!("{base}.generate"), e))?;
-        (file, Some(report))
-    } else if let Some(net) = &spec.net {
-        (net.clone(), None)
-    } else {
-        return Err(JobError {
-            path: format!("{base}.file"),
-            message: "net file references are resolved by the command line only; inline the \
-                      net as `net`"
-                .into(),
-        });
-    };
-    let path = if spec.generate.is_some() {
-        format!("{base}.generate")
-    } else {
-        format!("{base}.net")
-    };
+) -> Result<(NetFile, FormFindReport), JobError> {
+    let path = format!("{BASE}.generate");
+    let net = file
+        .compile(truss.bays(), RestLengths::Optional)
+        .map_err(|e| jerr(&path, e))?;
+    let surface = Paraboloid::front(truss, spec.focal_length);
+    let found = form_find(&net, truss, std::f64::consts::FRAC_PI_2, Some(&surface))
+        .map_err(|e| jerr(&path, e))?;
+    Net::write_rest_lengths(&mut file, &found.rest_lengths);
+    Ok((file, found.report))
+}
+
+/// A net file with rest lengths, checked against the truss it was made for and compiled,
+/// its tension selection checked. `path` is the file's JSON path (`elastic.cable_net.net`
+/// or `.generate`). Returns the net and the number of elements selected.
+fn compile_checked(
+    file: &NetFile,
+    truss: &Truss,
+    path: &str,
+    selection: &TensionSelection,
+) -> Result<(Net, usize), JobError> {
     if let Some(t) = &file.truss {
         let p = truss.params();
         if t.bays != p.bays
@@ -211,9 +232,31 @@ pub fn build_net(
     }
     let net = file
         .compile(truss.bays(), RestLengths::Required)
-        .map_err(|e| jerr(&path, e))?;
-    check_selection(&spec.tensions, &net.element_ids, &net.groups)?;
-    Ok((file, net, report))
+        .map_err(|e| jerr(path, e))?;
+    let selected = check_selection(selection, &net.element_ids, &net.groups)?;
+    Ok((net, selected))
+}
+
+/// The net of a spec on a truss, compiled, with its file and the form-finding report of
+/// a generated one. Errors name the JSON path below `elastic.cable_net`. A job's run
+/// prepares its net with [`prepare`] instead, which keeps the generated net.
+pub fn build_net(
+    spec: &CableNetSpec,
+    truss: &Truss,
+) -> Result<(NetFile, Net, Option<FormFindReport>), JobError> {
+    check_sources(spec)?;
+    if let Some(g) = &spec.generate {
+        let generated =
+            generate(&NetTruss::of(truss), g).map_err(|e| jerr(&format!("{BASE}.generate"), e))?;
+        let (file, report) = form_find_generated(generated, g, truss)?;
+        let (net, _) = compile_checked(&file, truss, &format!("{BASE}.generate"), &spec.tensions)?;
+        Ok((file, net, Some(report)))
+    } else if let Some(file) = &spec.net {
+        let (net, _) = compile_checked(file, truss, &format!("{BASE}.net"), &spec.tensions)?;
+        Ok((file.clone(), net, None))
+    } else {
+        Err(unresolved_file())
+    }
 }
 
 /// The tension selection against the net's element ids and groups: an id that no element
@@ -259,35 +302,98 @@ fn check_selection(
     })
 }
 
-/// The number of elements whose tension histories a `cable_net` spec asks for, with its
-/// selection checked against the net (generated, without form finding, or inline); `None`
-/// for a `file` reference, which only the command line resolves.
-pub fn selected_elements(spec: &CableNetSpec, job: &JobSpec) -> Result<Option<usize>, JobError> {
-    check_sources(spec)?;
-    let generated;
-    let file = match (&spec.generate, &spec.net) {
-        (Some(g), _) => {
-            let geom = meshdeploy_model::net::NetTruss::of(&geometry_truss(job)?);
-            generated = meshdeploy_model::net::generate(&geom, g)
-                .map_err(|e| jerr("elastic.cable_net.generate", e))?;
-            &generated
-        }
-        (None, Some(net)) => net,
-        (None, None) => return Ok(None),
-    };
-    let ids: Vec<u64> = file.elements.iter().map(|e| e.id).collect();
-    let groups: Vec<String> = file.elements.iter().map(|e| e.group.clone()).collect();
-    check_selection(&spec.tensions, &ids, &groups).map(Some)
+/// A net ready to solve: compiled with its rest lengths, and the form-finding report of a
+/// generated one.
+#[derive(Debug)]
+pub struct SolvableNet {
+    pub net: Net,
+    pub form_finding: Option<FormFindReport>,
 }
 
-/// Cheap checks of a `cable_net` spec inside [`JobSpec::validate`]: everything but the
-/// generated net's form finding and the solve. A `file` reference passes (the command
-/// line resolves it before running).
-pub fn validate(spec: &CableNetSpec, job: &JobSpec, motion: &Motion) -> Result<(), JobError> {
+/// Where a prepared net stands.
+#[derive(Debug)]
+enum Stage {
+    /// Generated, not yet form-found.
+    Generated { file: NetFile, spec: GenerateSpec },
+    /// Compiled and ready (an inline net from the start, a generated one once form-found).
+    Solvable(Arc<SolvableNet>),
+}
+
+/// A job's cable net, checked against the job's truss and motion: inline nets compiled,
+/// generated nets generated (and form-found on first use). Made by [`prepare`]; solved by
+/// [`net_curve`].
+#[derive(Debug)]
+pub struct PreparedNet {
+    /// The truss's geometry (no masses: the net needs only the geometry).
+    truss: Truss,
+    tensions: TensionSelection,
+    energy_tolerance: f64,
+    error_estimate: ErrorEstimate,
+    /// Elements whose tension histories are selected.
+    selected: usize,
+    /// Elements of the net.
+    elements: usize,
+    stage: Mutex<Stage>,
+    /// Calls of the generator (0 or 1) and of form finding made for this net.
+    generations: usize,
+    form_findings: AtomicUsize,
+}
+
+impl PreparedNet {
+    /// Elements whose tension histories the job asks for.
+    pub fn selected_elements(&self) -> usize {
+        self.selected
+    }
+
+    /// Elements of the net.
+    pub fn elements(&self) -> usize {
+        self.elements
+    }
+
+    /// How often the generator and form finding ran for this net: `(generations,
+    /// form_findings)`, each 0 or 1 (1 for a generated net, once it has run).
+    pub fn counts(&self) -> (usize, usize) {
+        (self.generations, self.form_findings.load(Ordering::SeqCst))
+    }
+
+    /// The net ready to solve, form-finding a generated net the first time (later calls,
+    /// and calls from other threads meanwhile, share that result). A form finding that
+    /// fails is not kept: the next call tries again (and fails alike).
+    pub fn solvable(&self) -> Result<Arc<SolvableNet>, JobError> {
+        let mut stage = self.stage.lock().unwrap_or_else(PoisonError::into_inner);
+        let (file, spec) = match &*stage {
+            Stage::Solvable(net) => return Ok(Arc::clone(net)),
+            Stage::Generated { file, spec } => (file, spec),
+        };
+        self.form_findings.fetch_add(1, Ordering::SeqCst);
+        let (file, report) = form_find_generated(file.clone(), spec, &self.truss)?;
+        let (net, _) = compile_checked(
+            &file,
+            &self.truss,
+            &format!("{BASE}.generate"),
+            &self.tensions,
+        )?;
+        let ready = Arc::new(SolvableNet {
+            net,
+            form_finding: Some(report),
+        });
+        *stage = Stage::Solvable(Arc::clone(&ready));
+        Ok(ready)
+    }
+}
+
+/// Checks a `cable_net` spec against the truss and the motion and prepares its net: `None`
+/// for a `file` reference, which only the command line resolves
+/// ([`resolve_file`]). Errors name the JSON path below `elastic.cable_net` (or `truss`).
+pub fn prepare(
+    spec: &CableNetSpec,
+    truss: &TrussParams,
+    motion: &Motion,
+) -> Result<Option<PreparedNet>, JobError> {
     let (_, hi) = motion.angle_range();
     if hi > std::f64::consts::FRAC_PI_2 + 1e-9 {
         return Err(JobError {
-            path: "elastic.cable_net".into(),
+            path: BASE.into(),
             message: format!(
                 "the net is designed at 90 deg; the motion reaches {:.6} deg",
                 hi.to_degrees()
@@ -295,15 +401,44 @@ pub fn validate(spec: &CableNetSpec, job: &JobSpec, motion: &Motion) -> Result<(
         });
     }
     check_sources(spec)?;
-    if spec.file.is_some() {
-        return Ok(());
-    }
-    if spec.generate.is_some() {
-        // Generation (and the selection's check on the generated ids and groups) is cheap;
-        // form finding runs with the job.
-        return selected_elements(spec, job).map(|_| ());
-    }
-    build_net(spec, &geometry_truss(job)?).map(|_| ())
+    let truss = geometry_truss(truss)?;
+    let (stage, selected, elements, generations) = match (&spec.generate, &spec.net) {
+        (Some(g), _) => {
+            let file = generate(&NetTruss::of(&truss), g)
+                .map_err(|e| jerr(&format!("{BASE}.generate"), e))?;
+            let ids: Vec<u64> = file.elements.iter().map(|e| e.id).collect();
+            let groups: Vec<String> = file.elements.iter().map(|e| e.group.clone()).collect();
+            let selected = check_selection(&spec.tensions, &ids, &groups)?;
+            let elements = file.elements.len();
+            let stage = Stage::Generated {
+                file,
+                spec: g.clone(),
+            };
+            (stage, selected, elements, 1)
+        }
+        (None, Some(file)) => {
+            let (net, selected) =
+                compile_checked(file, &truss, &format!("{BASE}.net"), &spec.tensions)?;
+            let elements = net.elements.len();
+            let ready = SolvableNet {
+                net,
+                form_finding: None,
+            };
+            (Stage::Solvable(Arc::new(ready)), selected, elements, 0)
+        }
+        (None, None) => return Ok(None),
+    };
+    Ok(Some(PreparedNet {
+        truss,
+        tensions: spec.tensions.clone(),
+        energy_tolerance: spec.energy_tolerance,
+        error_estimate: spec.error_estimate,
+        selected,
+        elements,
+        stage: Mutex::new(stage),
+        generations,
+        form_findings: AtomicUsize::new(0),
+    }))
 }
 
 /// Inlines a `file` net reference, the path taken relative to `base_dir`. Errors name
@@ -327,12 +462,11 @@ pub fn resolve_file(spec: &mut CableNetSpec, base_dir: &Path) -> Result<(), JobE
 }
 
 /// A truss of the job's geometry without masses (the net needs only the geometry).
-pub fn geometry_truss(job: &JobSpec) -> Result<Truss, JobError> {
-    let p = &job.truss;
-    meshdeploy_model::net::NetTruss {
-        bays: p.bays,
-        batten_length: p.batten_length,
-        longeron_length: p.longeron_length,
+pub fn geometry_truss(params: &TrussParams) -> Result<Truss, JobError> {
+    NetTruss {
+        bays: params.bays,
+        batten_length: params.batten_length,
+        longeron_length: params.longeron_length,
     }
     .truss()
     .map_err(|e| jerr("truss", e))
@@ -366,23 +500,25 @@ fn time_at(motion: &Motion, phi: f64, samples: usize) -> Option<f64> {
     ((motion.eval(t1).phi - phi).abs() <= 1e-9).then_some(t1)
 }
 
-/// Solves the job's net over the motion's angle range. `span` is the part of the job's
-/// progress fraction this takes.
+/// Solves a prepared net over the motion's angle range. `samples` is the job's number of
+/// output times (the tension histories' times are found on that grid); `span` is the part
+/// of the job's progress fraction this takes.
 pub fn net_curve(
-    job: &JobSpec,
-    spec: &CableNetSpec,
+    prepared: &PreparedNet,
     motion: &Motion,
+    samples: usize,
     ctx: &RunContext,
     span: f64,
 ) -> Result<NetCurve, EngineError> {
-    let truss = geometry_truss(job)?;
     // Not even the form finding of a generated net for a job cancelled already.
     ctx.check()?;
-    let (_, net, report) = build_net(spec, &truss)?;
+    let solvable = prepared.solvable()?;
+    let net = &solvable.net;
+    let truss = &prepared.truss;
     let (lo, _) = motion.angle_range();
-    let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())
+    let mut solver = EquilibriumSolver::new(net, truss, SolverOptions::default())
         .map_err(|e| EngineError::Numerical(format!("cable net: {e}")))?;
-    let record: Vec<usize> = match &spec.tensions {
+    let record: Vec<usize> = match &prepared.tensions {
         TensionSelection::None => Vec::new(),
         TensionSelection::All => (0..net.elements.len()).collect(),
         TensionSelection::Group(g) => (0..net.elements.len())
@@ -400,8 +536,8 @@ pub fn net_curve(
     };
     let options = CurveOptions {
         phi_start: lo.min(std::f64::consts::FRAC_PI_2 - 1e-6),
-        energy_tolerance: spec.energy_tolerance,
-        error_estimate: spec.error_estimate,
+        energy_tolerance: prepared.energy_tolerance,
+        error_estimate: prepared.error_estimate,
         ..CurveOptions::default()
     };
     let mut x: Vec<f64> = net
@@ -450,13 +586,10 @@ pub fn net_curve(
             .iter()
             .map(|p| p.state.max_residual)
             .fold(0.0, f64::max),
-        form_finding: report,
+        form_finding: solvable.form_finding.clone(),
     };
     let tensions = (!record.is_empty()).then(|| TensionHistory {
-        t: phi
-            .iter()
-            .map(|&p| time_at(motion, p, job.samples))
-            .collect(),
+        t: phi.iter().map(|&p| time_at(motion, p, samples)).collect(),
         phi: phi.clone(),
         elements: record
             .iter()

@@ -11,11 +11,12 @@
 
 use nalgebra::Vector3;
 
-use super::output::{
+use crate::net::PreparedNet;
+use crate::output::{
     ActualSummary, Column, Energies, Extremum, Feasibility, Interval, RunOutput, Series, Summary,
 };
-use super::spec::{ElasticSpec, JobSpec, KineticModel};
-use super::{EngineError, JobError, MODEL_VERSION, Phase, RunContext};
+use crate::spec::{JobSpec, KineticModel};
+use crate::{EngineError, JobError, MODEL_VERSION, Phase, RunContext};
 use meshdeploy_model::actual;
 use meshdeploy_model::dynamics::Dynamics;
 use meshdeploy_model::elastic::ElasticCurve;
@@ -58,20 +59,31 @@ pub fn dynamics(job: &JobSpec, elastic: ElasticCurve) -> Result<Dynamics, JobErr
     })
 }
 
-/// Runs a job.
+/// Checks and runs a job: [`crate::PreparedJob::new`] then [`crate::PreparedJob::run`],
+/// without copying the spec.
 pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
-    job.validate()?;
-    let motion = job.build_motion()?;
+    let motion = job.validate_except_net()?;
+    let net = crate::prepared::prepare_net(job, &motion)?;
+    run_prepared(job, &motion, net.as_ref(), ctx)
+}
+
+/// Runs a checked job with its motion and prepared net.
+pub(crate) fn run_prepared(
+    job: &JobSpec,
+    motion: &Motion,
+    prepared_net: Option<&PreparedNet>,
+    ctx: &RunContext,
+) -> Result<RunOutput, EngineError> {
     let mut net = None;
-    let elastic = match (job.simple_elastic_curve()?, &job.elastic) {
+    let elastic = match (job.simple_elastic_curve()?, prepared_net) {
         (Some(c), _) => c,
-        (None, ElasticSpec::CableNet(spec)) => {
-            let n = super::net::net_curve(job, spec, &motion, ctx, 0.5)?;
+        (None, Some(prepared)) => {
+            let n = crate::net::net_curve(prepared, motion, job.samples, ctx, 0.5)?;
             let curve = ElasticCurve::Table(n.curve.clone());
             net = Some(n);
             curve
         }
-        (None, _) => {
+        (None, None) => {
             return Err(EngineError::Numerical(
                 "this elastic model has no curve".into(),
             ));
@@ -88,7 +100,7 @@ pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
             d.jump, d.phi
         ));
     }
-    let series = time_series(&model, &motion, job, ctx)?;
+    let series = time_series(&model, motion, job, ctx)?;
     let mut summary = summarize(job, &series, warnings);
     let mut net_tensions = None;
     if let Some(n) = net {
@@ -99,12 +111,12 @@ pub fn run(job: &JobSpec, ctx: &RunContext) -> Result<RunOutput, EngineError> {
     if job.actual_motion {
         ctx.report(Phase::ActualMotion, 0.5);
         let times = series.f64("t").map(<[f64]>::to_vec).unwrap_or_default();
-        let am = actual::simulate(&model, &motion, &times, &Tolerances::default(), ctx.cancel)
+        let am = actual::simulate(&model, motion, &times, &Tolerances::default(), ctx.cancel)
             .map_err(|e| match e {
                 OdeError::Cancelled => EngineError::Cancelled,
                 e => EngineError::Numerical(format!("actual motion: {e}")),
             })?;
-        summary.actual_motion = Some(actual_summary(&am, &motion));
+        summary.actual_motion = Some(actual_summary(&am, motion));
         push_actual(&mut series, &am, &model);
     }
     ctx.report(Phase::TimeSeries, 1.0);

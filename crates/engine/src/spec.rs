@@ -2,32 +2,17 @@
 //! /v1/jobs`). Units are SI unless a field says otherwise; angles in jobs are in degrees
 //! where the field name ends in `_deg`, else radians.
 //!
-//! Parsing goes through [`parse_job`], which rejects unknown fields and wrong types with
-//! the JSON path of the offending field, then [`JobSpec::validate`] checks every value.
+//! Parsing goes through [`JobSpec::from_json`], which rejects unknown fields and wrong
+//! types with the JSON path of the offending field; [`JobSpec::validate`] checks every
+//! value, and [`crate::PreparedJob::new`] checks them and prepares the job's net in one
+//! go. [`parse_job`] is parsing and validation together.
 
 use serde::{Deserialize, Serialize};
 
-use meshdeploy_model::ModelError;
+use crate::JobError;
 use meshdeploy_model::elastic::{ElasticCurve, HermiteCurve, OnsetPolynomial};
 use meshdeploy_model::motion::{Motion, Spline, ThreeStage};
 use meshdeploy_model::truss::TrussParams;
-
-/// An invalid job: the JSON path of the field (`truss.bays`, `motion.table.t[3]`) and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
-#[error("{path}: {message}")]
-pub struct JobError {
-    pub path: String,
-    pub message: String,
-}
-
-impl From<ModelError> for JobError {
-    fn from(e: ModelError) -> Self {
-        Self {
-            path: e.path,
-            message: e.message,
-        }
-    }
-}
 
 /// Kinetic-energy model of the truss.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -228,14 +213,7 @@ pub const MAX_SAMPLES: usize = 10_000_000;
 
 /// Parses and validates a JSON job. Type errors and unknown fields name their JSON path.
 pub fn parse_job(json: &str) -> Result<JobSpec, JobError> {
-    let de = &mut serde_json::Deserializer::from_str(json);
-    let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        JobError {
-            path: if path == "." { String::new() } else { path },
-            message: e.into_inner().to_string(),
-        }
-    })?;
+    let spec = JobSpec::from_json(json)?;
     spec.validate()?;
     Ok(spec)
 }
@@ -248,8 +226,32 @@ fn err(path: impl Into<String>, message: impl Into<String>) -> JobError {
 }
 
 impl JobSpec {
-    /// Checks every value; the error names the field by its JSON path.
+    /// Parses a JSON job without checking its values. Type errors and unknown fields name
+    /// their JSON path (empty for an error of the document as a whole, such as bad syntax).
+    pub fn from_json(json: &str) -> Result<JobSpec, JobError> {
+        let de = &mut serde_json::Deserializer::from_str(json);
+        serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            JobError {
+                path: if path == "." { String::new() } else { path },
+                message: e.into_inner().to_string(),
+            }
+        })
+    }
+
+    /// Checks every value; the error names the field by its JSON path. A cable net is
+    /// checked by preparing it (generating a generated one) and dropping it: to run the job
+    /// as well, [`crate::PreparedJob::new`] checks and keeps it.
     pub fn validate(&self) -> Result<(), JobError> {
+        let motion = self.validate_except_net()?;
+        if let ElasticSpec::CableNet(net) = &self.elastic {
+            super::net::prepare(net, &self.truss, &motion)?;
+        }
+        Ok(())
+    }
+
+    /// Every check but the cable net's; returns the job's motion.
+    pub(crate) fn validate_except_net(&self) -> Result<Motion, JobError> {
         self.truss
             .validate()
             .map_err(|e| JobError::from(e.under("truss")))?;
@@ -290,9 +292,6 @@ impl JobSpec {
         }
         // Motion and elastic curve validate as they are built.
         let motion = self.build_motion()?;
-        if let ElasticSpec::CableNet(net) = &self.elastic {
-            super::net::validate(net, self, &motion)?;
-        }
         if let Some(ElasticCurve::Table(t)) = self.simple_elastic_curve()? {
             let (lo, hi) = motion.angle_range();
             let a = t.angles();
@@ -308,7 +307,7 @@ impl JobSpec {
                 ));
             }
         }
-        Ok(())
+        Ok(motion)
     }
 
     /// The motion of the job (errors under `motion`).

@@ -2,9 +2,11 @@
 //! `proto/meshdeploy/v1/meshdeploy.proto` over [`Service`], plus the standard
 //! `grpc.health.v1` health service (tonic-health) and server reflection in both
 //! `grpc.reflection.v1` and `grpc.reflection.v1alpha` (tonic-reflection), so generic
-//! clients work without the proto file. Service errors map to status codes in one
-//! function ([`status`]): an invalid job is `INVALID_ARGUMENT` with the same text as the
-//! REST problem's `detail`, a full queue `RESOURCE_EXHAUSTED` with `retry-after` metadata.
+//! clients work without the proto file. Service errors become statuses in one function
+//! ([`status`]) from the table of error codes ([`Code`]): an invalid job is
+//! `INVALID_ARGUMENT` with the same text as the REST problem's `detail`, a full queue
+//! `RESOURCE_EXHAUSTED` with `retry-after` metadata. Job statuses and phases convert to
+//! their protobuf enums in one place each (`From` and `TryFrom` below).
 
 use std::pin::Pin;
 use std::sync::Arc;
@@ -12,9 +14,11 @@ use std::sync::Arc;
 use futures::{Stream, StreamExt};
 use tonic::{Request, Response, Status};
 
+use super::codes::Code;
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
 use crate::store::{JobRecord, JobStatus};
+use meshdeploy_engine::Phase;
 use meshdeploy_engine::output::{Column, Series};
 
 /// The generated protobuf types and tonic service of `meshdeploy.v1`.
@@ -29,55 +33,100 @@ pub const FILE_DESCRIPTOR_SET: &[u8] =
 
 use pb::meshdeploy_server::{Meshdeploy, MeshdeployServer};
 
-/// The one mapping of service errors to gRPC.
+/// The one function that builds a gRPC status from the table of error codes
+/// ([`Code`]): the code's gRPC code with the error's text (the REST problem's `detail`),
+/// and `retry-after` metadata for a full queue.
 pub fn status(e: ServiceError) -> Status {
     let text = e.to_string();
+    let code = Code::of(&e);
+    let mut status = Status::new(code.grpc(), text);
     match e {
-        ServiceError::Malformed(_) | ServiceError::Invalid(_) => Status::invalid_argument(text),
         ServiceError::QueueFull {
             retry_after_secs, ..
         } => {
-            let mut s = Status::resource_exhausted(text);
             if let Ok(v) = retry_after_secs.to_string().parse() {
-                s.metadata_mut().insert("retry-after", v);
+                status.metadata_mut().insert("retry-after", v);
             }
-            s
         }
-        ServiceError::NotFound(_) => Status::not_found(text),
-        ServiceError::NoResult(_) => Status::failed_precondition(text),
-        ServiceError::ShuttingDown => Status::unavailable(text),
         ServiceError::Store(_) | ServiceError::Internal(_) => {
-            tracing::error!(error = %text, "internal error");
-            Status::internal(text)
+            tracing::error!(error = %status.message(), "internal error");
+        }
+        _ => {}
+    }
+    status
+}
+
+/// The one conversion of job statuses to protobuf.
+impl From<JobStatus> for pb::JobStatus {
+    fn from(s: JobStatus) -> Self {
+        match s {
+            JobStatus::Queued => Self::Queued,
+            JobStatus::Running => Self::Running,
+            JobStatus::Succeeded => Self::Succeeded,
+            JobStatus::Failed => Self::Failed,
+            JobStatus::Cancelled => Self::Cancelled,
         }
     }
 }
 
-fn status_pb(s: JobStatus) -> pb::JobStatus {
-    match s {
-        JobStatus::Queued => pb::JobStatus::Queued,
-        JobStatus::Running => pb::JobStatus::Running,
-        JobStatus::Succeeded => pb::JobStatus::Succeeded,
-        JobStatus::Failed => pb::JobStatus::Failed,
-        JobStatus::Cancelled => pb::JobStatus::Cancelled,
+/// A protobuf job status as a status; `UNSPECIFIED` is none.
+impl TryFrom<pb::JobStatus> for JobStatus {
+    type Error = pb::JobStatus;
+    fn try_from(s: pb::JobStatus) -> Result<Self, pb::JobStatus> {
+        JobStatus::ALL
+            .into_iter()
+            .find(|&status| pb::JobStatus::from(status) == s)
+            .ok_or(s)
     }
 }
 
-fn phase_pb(p: Option<&str>) -> pb::Phase {
-    match p {
-        Some("net_curve") => pb::Phase::NetCurve,
-        Some("time_series") => pb::Phase::TimeSeries,
-        Some("actual_motion") => pb::Phase::ActualMotion,
-        _ => pb::Phase::Unspecified,
+/// The one conversion of phases to protobuf.
+impl From<Phase> for pb::Phase {
+    fn from(p: Phase) -> Self {
+        match p {
+            Phase::NetCurve => Self::NetCurve,
+            Phase::TimeSeries => Self::TimeSeries,
+            Phase::ActualMotion => Self::ActualMotion,
+        }
     }
+}
+
+/// A protobuf phase as a phase; `UNSPECIFIED` is none.
+impl TryFrom<pb::Phase> for Phase {
+    type Error = pb::Phase;
+    fn try_from(p: pb::Phase) -> Result<Self, pb::Phase> {
+        Phase::ALL
+            .into_iter()
+            .find(|&phase| pb::Phase::from(phase) == p)
+            .ok_or(p)
+    }
+}
+
+/// The name of a protobuf job status code (`"queued"`, ...), `"unknown"` for
+/// `UNSPECIFIED` or a code this version does not know.
+pub fn status_name(code: i32) -> &'static str {
+    pb::JobStatus::try_from(code)
+        .ok()
+        .and_then(|s| JobStatus::try_from(s).ok())
+        .map_or("unknown", JobStatus::as_str)
+}
+
+/// The name of a protobuf phase code (`"net_curve"`, ...), `None` for `UNSPECIFIED` or a
+/// code this version does not know.
+pub fn phase_name(code: i32) -> Option<&'static str> {
+    pb::Phase::try_from(code)
+        .ok()
+        .and_then(|p| Phase::try_from(p).ok())
+        .map(Phase::as_str)
 }
 
 /// A job record as protobuf.
 pub fn job_pb(job: JobRecord) -> pb::Job {
+    let phase = job.phase().map_or(pb::Phase::Unspecified, pb::Phase::from);
     pb::Job {
-        status: status_pb(job.status()) as i32,
+        status: pb::JobStatus::from(job.status()) as i32,
         progress: Some(pb::Progress {
-            phase: phase_pb(job.phase.as_deref()) as i32,
+            phase: phase as i32,
             fraction: job.progress,
         }),
         id: job.id,
@@ -211,16 +260,12 @@ impl Meshdeploy for GrpcApi {
         let r = request.into_inner();
         let filter = match pb::JobStatus::try_from(r.status) {
             Ok(pb::JobStatus::Unspecified) => None,
-            Ok(pb::JobStatus::Queued) => Some(JobStatus::Queued),
-            Ok(pb::JobStatus::Running) => Some(JobStatus::Running),
-            Ok(pb::JobStatus::Succeeded) => Some(JobStatus::Succeeded),
-            Ok(pb::JobStatus::Failed) => Some(JobStatus::Failed),
-            Ok(pb::JobStatus::Cancelled) => Some(JobStatus::Cancelled),
+            Ok(known) => JobStatus::try_from(known).ok(),
             Err(_) => {
-                return Err(Status::invalid_argument(format!(
-                    "status: unknown job status {}",
-                    r.status
-                )));
+                return Err(status(ServiceError::Invalid(crate::service::InvalidJob {
+                    path: "status".into(),
+                    message: format!("unknown job status {}", r.status),
+                })));
             }
         };
         let limit = (r.limit != 0).then_some(r.limit);
@@ -299,4 +344,36 @@ pub async fn routes(
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha);
     Ok((routes, health))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each status and phase converts to the protobuf value whose name is its own name in
+    /// upper case after the enum's prefix, and back.
+    #[test]
+    fn statuses_and_phases_convert_to_protobuf_by_name() {
+        for s in JobStatus::ALL {
+            let p = pb::JobStatus::from(s);
+            assert_eq!(
+                p.as_str_name(),
+                format!("JOB_STATUS_{}", s.as_str().to_uppercase())
+            );
+            assert_eq!(JobStatus::try_from(p), Ok(s));
+            assert_eq!(status_name(p as i32), s.as_str());
+        }
+        for phase in Phase::ALL {
+            let p = pb::Phase::from(phase);
+            assert_eq!(
+                p.as_str_name(),
+                format!("PHASE_{}", phase.as_str().to_uppercase())
+            );
+            assert_eq!(Phase::try_from(p), Ok(phase));
+            assert_eq!(phase_name(p as i32), Some(phase.as_str()));
+        }
+        assert_eq!(status_name(pb::JobStatus::Unspecified as i32), "unknown");
+        assert_eq!(status_name(99), "unknown");
+        assert_eq!(phase_name(pb::Phase::Unspecified as i32), None);
+    }
 }

@@ -1,6 +1,8 @@
 //! The network front ends over [`crate::service`]: REST ([`rest`], axum) and gRPC
-//! ([`grpc`], tonic). Both are thin adapters; each maps the service's errors once.
+//! ([`grpc`], tonic). Both are thin adapters; each builds its errors from the one table of
+//! error codes ([`codes`]).
 
+pub mod codes;
 pub mod grpc;
 pub mod rest;
 pub mod server;

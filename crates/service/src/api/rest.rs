@@ -1,5 +1,5 @@
 //! The REST front end (axum): thin handlers over [`Service`], `application/problem+json`
-//! errors mapped in one place ([`problem`]), OpenAPI generated from the handlers
+//! errors built in one place ([`problem`]) from the table of error codes ([`Code`]), OpenAPI generated from the handlers
 //! (utoipa) at `/openapi.json`, `/healthz`, `/readyz`, Prometheus `/metrics`, a request id
 //! (`x-request-id`, made if absent, echoed back) in every request's tracing span, a request
 //! body limit, and gzip for responses whose client accepts it (large series).
@@ -25,6 +25,7 @@ use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetReques
 use tower_http::trace::TraceLayer;
 use utoipa::{OpenApi, ToSchema};
 
+use super::codes::Code;
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
 use crate::store::{JobRecord, JobStatus};
@@ -161,12 +162,14 @@ pub struct ApiError {
     retry_after: Option<u64>,
 }
 
-fn problem(status: StatusCode, code: &str, title: &str, detail: String) -> ApiError {
+/// The one function that builds a problem from the table of error codes.
+fn problem(code: Code, detail: String) -> ApiError {
+    let status = code.http();
     ApiError {
         status,
         problem: Box::new(Problem {
-            kind: format!("urn:meshdeploy:problem:{code}"),
-            title: title.into(),
+            kind: code.problem_type(),
+            title: code.title().into(),
             status: status.as_u16(),
             detail,
             field: None,
@@ -175,88 +178,41 @@ fn problem(status: StatusCode, code: &str, title: &str, detail: String) -> ApiEr
     }
 }
 
-/// The one mapping of service errors to HTTP.
+/// A service error as a problem: its code's row, plus the field of an invalid job and the
+/// retry hint of a full queue.
 impl From<ServiceError> for ApiError {
     fn from(e: ServiceError) -> Self {
-        let detail = e.to_string();
+        let mut p = problem(Code::of(&e), e.to_string());
         match e {
-            ServiceError::Malformed(_) => problem(
-                StatusCode::BAD_REQUEST,
-                "malformed-json",
-                "Malformed JSON",
-                detail,
-            ),
             ServiceError::Invalid(inv) => {
-                let mut p = problem(
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                    "invalid-job",
-                    "Invalid job",
-                    detail,
-                );
-                p.problem.field = Some(inv.path).filter(|f| !f.is_empty());
-                p
+                p.problem.field = Some(inv.path).filter(|f| !f.is_empty())
             }
             ServiceError::QueueFull {
                 retry_after_secs, ..
-            } => {
-                let mut p = problem(
-                    StatusCode::TOO_MANY_REQUESTS,
-                    "queue-full",
-                    "Queue full",
-                    detail,
-                );
-                p.retry_after = Some(retry_after_secs);
-                p
-            }
-            ServiceError::NotFound(_) => {
-                problem(StatusCode::NOT_FOUND, "not-found", "Not found", detail)
-            }
-            ServiceError::NoResult(_) => {
-                problem(StatusCode::CONFLICT, "no-result", "No result", detail)
-            }
-            ServiceError::ShuttingDown => problem(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "shutting-down",
-                "Shutting down",
-                detail,
-            ),
+            } => p.retry_after = Some(retry_after_secs),
             ServiceError::Store(_) | ServiceError::Internal(_) => {
-                tracing::error!(error = %detail, "internal error");
-                problem(
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    "internal",
-                    "Internal error",
-                    detail,
-                )
+                tracing::error!(error = %p.problem.detail, "internal error");
             }
+            _ => {}
         }
+        p
     }
 }
 
 impl From<BytesRejection> for ApiError {
     fn from(r: BytesRejection) -> Self {
-        let status = r.status();
-        if status == StatusCode::PAYLOAD_TOO_LARGE {
-            problem(
-                status,
-                "body-too-large",
-                "Request body too large",
-                r.body_text(),
-            )
+        let code = if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            Code::BodyTooLarge
         } else {
-            problem(status, "bad-body", "Unreadable request body", r.body_text())
-        }
+            Code::BadBody
+        };
+        problem(code, r.body_text())
     }
 }
 
 impl From<QueryRejection> for ApiError {
     fn from(r: QueryRejection) -> Self {
-        problem(
-            StatusCode::BAD_REQUEST,
-            "bad-query",
-            "Invalid query parameters",
-            r.body_text(),
-        )
+        problem(Code::BadQuery, r.body_text())
     }
 }
 
@@ -350,9 +306,9 @@ pub fn router(svc: Arc<Service>, body_limit: usize) -> Router {
         .fallback(|| async { ApiError::from(ServiceError::NotFound("route".into())) })
         .with_state(state)
         .layer(DefaultBodyLimit::max(body_limit))
-        // gzip where it pays: series and other large bodies. Compressing the small job and
-        // summary documents that dashboards poll only adds latency (measured: p99 at 9,000
-        // requests/s from 100 clients 35-39 ms with it, 7.4 ms without).
+        // gzip where it pays: series and other large bodies. The small job and summary
+        // documents that dashboards poll go uncompressed: compressing them costs more
+        // latency than it saves in transfer.
         .layer(
             CompressionLayer::new().compress_when(
                 SizeAbove::new(COMPRESS_ABOVE)
@@ -484,12 +440,10 @@ async fn list_jobs(
     let Query(q) = q?;
     let status = match q.status.as_deref().filter(|s| !s.is_empty()) {
         None => None,
-        Some(s) => Some(JobStatus::parse(s).ok_or_else(|| {
+        Some(s) => Some(s.parse::<JobStatus>().map_err(|e| {
             ServiceError::Invalid(crate::service::InvalidJob {
                 path: "status".into(),
-                message: format!(
-                    "must be one of queued, running, succeeded, failed, cancelled; got {s:?}"
-                ),
+                message: e.to_string(),
             })
         })?),
     };

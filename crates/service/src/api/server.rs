@@ -38,7 +38,10 @@ pub struct RunningServer {
 }
 
 /// Opens the store (migrating it), starts the workers and both listeners.
-pub async fn start(config: ServerConfig, engine: Arc<dyn Engine>) -> Result<RunningServer, String> {
+pub async fn start<E: Engine>(
+    config: ServerConfig,
+    engine: Arc<E>,
+) -> Result<RunningServer, String> {
     let store = crate::store::connect(&config.database)
         .await
         .map_err(|e| format!("opening the database {}: {e}", config.database))?;

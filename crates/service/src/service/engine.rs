@@ -2,7 +2,11 @@
 //!
 //! The service needs three things of a job: validation (an invalid job never enters the
 //! queue), a parameter hash (the cache key), and a run with progress and cancellation.
-//! [`Engine`] is that seam; [`PhysicsEngine`] implements it with
+//! [`Engine`] is that seam: [`Engine::prepare`] parses and checks the job text once into
+//! the engine's own prepared job ([`Engine::Job`]) with its hash, and [`Engine::run`] runs
+//! that prepared job. The service hands a job prepared at submission to the worker of the
+//! same process that runs it, so a job is prepared once per process.
+//! [`PhysicsEngine`](super::physics::PhysicsEngine) implements the seam with
 //! [`meshdeploy_engine`], the engine of `meshdeploy run`, and tests substitute engines whose
 //! timing they control (to hold a job running, or to run until cancelled).
 //!
@@ -13,20 +17,25 @@
 //! only in key order, number spelling (`1e3` and `1000.0`), label or defaults left out
 //! hash alike; a new model version changes every hash.
 
+use std::any::Any;
 use std::sync::atomic::AtomicBool;
 
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
+use meshdeploy_engine::Phase;
 use meshdeploy_engine::output::Series;
 
-/// A validated job: what the queue stores besides the job text.
+/// A validated job: the engine's prepared job `J`, and what the queue stores besides the
+/// job text.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Prepared {
+pub struct Prepared<J> {
     /// Parameter hash (64 hex digits).
     pub hash: String,
     /// The job's `name`, if it has one.
     pub name: Option<String>,
+    /// The engine's parsed and checked job, which [`Engine::run`] runs.
+    pub job: J,
 }
 
 /// Why a job was rejected at submission: the JSON path of the field and the reason.
@@ -56,21 +65,74 @@ pub enum RunFailure {
     Failed(String),
 }
 
-/// Progress and cancellation for one run. `progress(phase, fraction)` takes the phase
-/// name (`net_curve`, `time_series`, `actual_motion`) and the fraction of the whole job
-/// done, 0..=1; the engine stops with [`RunFailure::Cancelled`] soon after `cancel` is set.
+/// Progress and cancellation for one run. `progress(phase, fraction)` takes the phase and
+/// the fraction of the whole job done, 0..=1; the engine stops with
+/// [`RunFailure::Cancelled`] soon after `cancel` is set.
 pub struct RunHooks<'a> {
-    pub progress: &'a (dyn Fn(&str, f64) + Send + Sync),
+    pub progress: &'a (dyn Fn(Phase, f64) + Send + Sync),
     pub cancel: &'a AtomicBool,
 }
 
-/// The analysis engine as the service sees it. Both calls are synchronous; `run` is
-/// CPU-bound and is only ever called on a worker thread, never on the async runtime.
+/// The analysis engine as the service sees it. Both calls are synchronous; `prepare` runs
+/// at submission (it should be cheap: parsing and checks), `run` is CPU-bound and is only
+/// ever called on a worker thread, never on the async runtime.
 pub trait Engine: Send + Sync + 'static {
-    /// Validates the job JSON of `meshdeploy run` and computes its parameter hash.
-    fn prepare(&self, job_json: &str) -> Result<Prepared, InvalidJob>;
-    /// Runs a job that [`Engine::prepare`] accepted.
-    fn run(&self, job_json: &str, hooks: &RunHooks) -> Result<Computed, RunFailure>;
+    /// The engine's prepared job: parsed, checked, ready to run.
+    type Job: Send + Sync + 'static;
+    /// Parses and validates the job JSON of `meshdeploy run` and computes its parameter
+    /// hash.
+    fn prepare(&self, job_json: &str) -> Result<Prepared<Self::Job>, InvalidJob>;
+    /// Runs a job that [`Engine::prepare`] made.
+    fn run(&self, job: &Self::Job, hooks: &RunHooks) -> Result<Computed, RunFailure>;
+    /// Memory a prepared job holds beyond its JSON text [bytes], roughly: the service keeps
+    /// prepared jobs for its workers up to a budget
+    /// ([`HANDOFF_BYTES`](super::HANDOFF_BYTES)) and prepares again the ones it cannot
+    /// keep. Default 0.
+    fn size_hint(&self, job: &Self::Job) -> usize {
+        let _ = job;
+        0
+    }
+}
+
+/// A prepared job whose type only its engine knows, as the service carries it from
+/// submission to a worker.
+pub(crate) struct AnyJob {
+    job: Box<dyn Any + Send + Sync>,
+    /// The job's JSON text and [`Engine::size_hint`] [bytes].
+    pub size: usize,
+}
+
+/// An [`Engine`] with its job type erased, as the service holds it.
+pub(crate) trait AnyEngine: Send + Sync + 'static {
+    fn prepare(&self, job_json: &str) -> Result<Prepared<AnyJob>, InvalidJob>;
+    fn run(&self, job: &AnyJob, hooks: &RunHooks) -> Result<Computed, RunFailure>;
+}
+
+impl<E: Engine> AnyEngine for E {
+    fn prepare(&self, job_json: &str) -> Result<Prepared<AnyJob>, InvalidJob> {
+        let prepared = Engine::prepare(self, job_json)?;
+        let size = job_json.len() + self.size_hint(&prepared.job);
+        Ok(Prepared {
+            hash: prepared.hash,
+            name: prepared.name,
+            job: AnyJob {
+                job: Box::new(prepared.job),
+                size,
+            },
+        })
+    }
+
+    fn run(&self, job: &AnyJob, hooks: &RunHooks) -> Result<Computed, RunFailure> {
+        // The service holds one engine and runs only jobs that engine prepared, so the
+        // type always matches; a mismatch would be a bug of the service, reported as a
+        // failed job rather than a panic.
+        match job.job.downcast_ref::<E::Job>() {
+            Some(job) => Engine::run(self, job, hooks),
+            None => Err(RunFailure::Failed(
+                "internal error: a job prepared by another engine".into(),
+            )),
+        }
+    }
 }
 
 /// The parameter hash of a normalised job (see the module documentation).

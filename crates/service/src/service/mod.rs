@@ -2,13 +2,15 @@
 //! validation, parameter-hash caching and attachment, the queue limit, the worker pool,
 //! progress, cancellation, per-job time limits, event streams and shutdown.
 //!
-//! - Submission validates the job with the engine (an invalid job never reaches the
-//!   store), hashes it, and hands it to the [`Store`]: a hash with a stored result is a
+//! - Submission prepares the job with the engine (parsed and checked once; an invalid job
+//!   never reaches the store), hashes it, and hands it to the [`Store`]: a hash with a stored result is a
 //!   cache hit (`cached: true`, a job record that is already `succeeded`, nothing
 //!   computed); a hash with a queued or running job attaches to that job (same id); any
-//!   other job is queued, unless `queue_limit` jobs are already queued or running.
-//! - Workers are plain OS threads ([`worker`]); each claims a job from the store, runs the
-//!   engine on its own thread, renews its lease and records progress from a heartbeat
+//!   other job is queued, unless `queue_limit` jobs are already queued or running. The
+//!   prepared job of a queued job is kept for this process's workers ([`HANDOFF_BYTES`]).
+//! - Workers are plain OS threads ([`worker`]); each claims a job from the store, takes its
+//!   prepared job (or prepares the stored job text once, for a job submitted elsewhere or
+//!   before a restart), runs the engine on its own thread, renews its lease and records progress from a heartbeat
 //!   task on the runtime, and stores the result fenced by its lease.
 //! - Cancellation raises the running job's flag at once when it runs in this process, and
 //!   is recorded in the store for a worker elsewhere, which sees it on its next heartbeat.
@@ -22,7 +24,7 @@ mod notify;
 pub mod physics;
 mod worker;
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
@@ -31,6 +33,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tokio::sync::{Notify, broadcast, watch};
 
 use crate::store::{JobRecord, JobStatus, NewJob, Store, StoreError, StoredResult, Submission};
+use engine::{AnyEngine, AnyJob};
 pub use engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks};
 pub use metrics::Metrics;
 
@@ -74,8 +77,8 @@ impl Default for ServiceConfig {
     }
 }
 
-/// Errors of the service, mapped once to HTTP statuses (`api::rest`) and once to gRPC
-/// codes (`api::grpc`).
+/// Errors of the service. Each has a code of the table in `api::codes` (slug, HTTP status,
+/// gRPC code), from which REST's problem documents and gRPC's statuses are built.
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
     /// Not JSON at all (or not UTF-8): HTTP 400.
@@ -121,7 +124,7 @@ pub(crate) struct Running {
     pub cancel: AtomicBool,
     reason: AtomicU8,
     /// Latest progress reported by the engine: (phase, fraction).
-    pub progress: Mutex<Option<(String, f64)>>,
+    pub progress: Mutex<Option<(meshdeploy_engine::Phase, f64)>>,
 }
 
 impl Running {
@@ -156,7 +159,7 @@ impl Running {
 /// The service: cloneable handle over shared state.
 pub struct Service {
     pub(crate) store: Arc<dyn Store>,
-    pub(crate) engine: Arc<dyn Engine>,
+    pub(crate) engine: Arc<dyn AnyEngine>,
     pub(crate) config: ServiceConfig,
     pub metrics: Metrics,
     /// Ids of jobs that changed (status or progress), for event streams.
@@ -171,10 +174,59 @@ pub struct Service {
     /// Finished jobs never change: the last ones read are kept here, so that polling a
     /// finished job does not touch the database.
     finished: Mutex<HashMap<String, JobRecord>>,
+    /// Prepared jobs of queued jobs, by job id, for this process's workers.
+    pub(crate) handoff: Mutex<Handoff>,
 }
 
 /// Most finished jobs kept in memory (the map is emptied when full).
 const FINISHED_MEMO: usize = 10_000;
+
+/// Memory budget of the prepared jobs kept from submission for this process's workers
+/// [bytes], as the engine estimates it ([`Engine::size_hint`] plus the job text): 256 MiB,
+/// some hundreds of jobs with nets of 1e4 elements. Beyond it the oldest are dropped, and
+/// a worker prepares such a job again from its stored text.
+pub const HANDOFF_BYTES: usize = 256 << 20;
+
+/// Prepared jobs by job id, oldest dropped first beyond [`HANDOFF_BYTES`].
+#[derive(Default)]
+pub(crate) struct Handoff {
+    jobs: HashMap<String, (u64, AnyJob)>,
+    by_age: BTreeMap<u64, String>,
+    next: u64,
+    bytes: usize,
+}
+
+impl Handoff {
+    /// Keeps `job` for job `id`, unless it alone is over the budget.
+    fn insert(&mut self, id: String, job: AnyJob) {
+        if job.size > HANDOFF_BYTES {
+            return;
+        }
+        while self.bytes + job.size > HANDOFF_BYTES {
+            let Some((_, oldest)) = self.by_age.pop_first() else {
+                break;
+            };
+            if let Some((_, dropped)) = self.jobs.remove(&oldest) {
+                self.bytes -= dropped.size;
+            }
+        }
+        self.next += 1;
+        self.bytes += job.size;
+        self.by_age.insert(self.next, id.clone());
+        if let Some((age, old)) = self.jobs.insert(id, (self.next, job)) {
+            self.by_age.remove(&age);
+            self.bytes -= old.size;
+        }
+    }
+
+    /// Takes the prepared job of job `id`, if it is kept.
+    pub(crate) fn take(&mut self, id: &str) -> Option<AnyJob> {
+        let (age, job) = self.jobs.remove(id)?;
+        self.by_age.remove(&age);
+        self.bytes -= job.size;
+        Some(job)
+    }
+}
 
 /// A submission's answer.
 #[derive(Debug, Clone)]
@@ -196,11 +248,12 @@ pub fn now_ms() -> i64 {
 impl Service {
     /// Recovers the store (jobs left running by a crash go back to the queue on SQLite)
     /// and starts the worker threads. Must be called within a tokio runtime.
-    pub async fn start(
+    pub async fn start<E: Engine>(
         store: Arc<dyn Store>,
-        engine: Arc<dyn Engine>,
+        engine: Arc<E>,
         config: ServiceConfig,
     ) -> Result<Arc<Self>, ServiceError> {
+        let engine: Arc<dyn AnyEngine> = engine;
         let recovered = store.recover().await?;
         if recovered > 0 {
             tracing::info!(
@@ -220,6 +273,7 @@ impl Service {
             instance: format!("{}-{}", hostname(), uuid::Uuid::new_v4().simple()),
             workers: Mutex::new(Vec::new()),
             finished: Mutex::new(HashMap::new()),
+            handoff: Mutex::new(Handoff::default()),
             config,
         });
         let handle = tokio::runtime::Handle::current();
@@ -301,16 +355,18 @@ impl Service {
         Ok((batch_id, out))
     }
 
-    fn prepare(&self, job_json: &str) -> Result<Prepared, ServiceError> {
+    /// The engine's prepared job. A job the engine refuses is read once more, to tell
+    /// malformed JSON (HTTP 400) from an invalid job (HTTP 422).
+    fn prepare(&self, job_json: &str) -> Result<Prepared<AnyJob>, ServiceError> {
         if !self.accepting() {
             return Err(ServiceError::ShuttingDown);
         }
-        if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(job_json)
-            && (e.is_syntax() || e.is_eof())
-        {
-            return Err(ServiceError::Malformed(e.to_string()));
-        }
-        self.engine.prepare(job_json).map_err(ServiceError::Invalid)
+        self.engine.prepare(job_json).map_err(|invalid| {
+            match serde_json::from_str::<serde::de::IgnoredAny>(job_json) {
+                Err(e) if e.is_syntax() || e.is_eof() => ServiceError::Malformed(e.to_string()),
+                _ => ServiceError::Invalid(invalid),
+            }
+        })
     }
 
     async fn check_queue(&self, adding: i64) -> Result<(), ServiceError> {
@@ -328,7 +384,7 @@ impl Service {
     async fn submit_prepared(
         &self,
         job_json: &str,
-        prepared: Prepared,
+        prepared: Prepared<AnyJob>,
         batch_id: Option<&str>,
     ) -> Result<Submitted, ServiceError> {
         let new = NewJob {
@@ -340,7 +396,14 @@ impl Service {
             timeout_ms: i64::try_from(self.config.job_timeout.as_millis()).unwrap_or(i64::MAX),
         };
         self.metrics.submitted.inc();
-        let submission = self.store.submit(&new, now_ms()).await?;
+        // Kept before the job is in the store, so that a worker claiming it at once finds
+        // it; dropped again unless the job was queued.
+        lock(&self.handoff).insert(new.id.clone(), prepared.job);
+        let submission = self.store.submit(&new, now_ms()).await;
+        if !matches!(submission, Ok(Submission::Queued(_))) {
+            lock(&self.handoff).take(&new.id);
+        }
+        let submission = submission?;
         let (cached, attached) = match &submission {
             Submission::Queued(_) => {
                 self.work.notify_one();
@@ -428,7 +491,9 @@ impl Service {
         if job.status().is_terminal() {
             return Ok(job);
         }
-        self.store.cancel(id, now_ms()).await?;
+        if self.store.cancel(id, now_ms()).await? {
+            lock(&self.handoff).take(id);
+        }
         if let Some(running) = lock(&self.running).get(id) {
             running.stop(StopReason::User);
         }

@@ -1,9 +1,11 @@
 //! [`PhysicsEngine`]: the service's [`Engine`] over [`meshdeploy_engine`], the engine of
 //! `meshdeploy run`, so a job means the same thing on the command line and in the service.
 //!
-//! - Validation is [`parse_job`] (JSON-path errors, then `validate()`); a job whose
-//!   `elastic` names a net file (`{"cable_net": {"file": ...}}`) is refused with its own
-//!   message, since a file path means nothing to a server on another machine.
+//! - Preparation parses the job once ([`JobSpec::from_json`], JSON-path errors) and
+//!   prepares it ([`PreparedJob::new`]: every value checked, a generated net generated);
+//!   a job whose `elastic` names a net file (`{"cable_net": {"file": ...}}`) is refused
+//!   with its own message, since a file path means nothing to a server on another machine,
+//!   and so is a selection of more than [`MAX_HISTORIES`] tension histories.
 //! - The parameter hash is [`parameter_hash`] of `JobSpec::normalized()` and
 //!   [`MODEL_VERSION`].
 //! - The stored summary drops the job's label (`name`): results are shared by every job
@@ -12,9 +14,9 @@
 use serde_json::Value;
 
 use super::engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, parameter_hash};
-use meshdeploy_engine::net::TensionSelection;
+use meshdeploy_engine::spec::ElasticSpec;
 use meshdeploy_engine::{
-    self, EngineError, JobError, MODEL_VERSION, Phase, Progress, RunContext, parse_job,
+    EngineError, JobError, JobSpec, MODEL_VERSION, PreparedJob, Progress, RunContext,
 };
 
 /// The physics engine of `meshdeploy run`.
@@ -29,27 +31,15 @@ fn invalid(e: JobError) -> InvalidJob {
 }
 
 /// Refuses net files: the server cannot read the client's files.
-fn reject_net_file(job_json: &str) -> Result<(), InvalidJob> {
-    let Ok(v) = serde_json::from_str::<Value>(job_json) else {
-        return Ok(()); // parse_job reports the syntax error with its position
-    };
-    if v.pointer("/elastic/cable_net/file").is_some() {
-        return Err(InvalidJob {
+fn reject_net_file(spec: &JobSpec) -> Result<(), InvalidJob> {
+    match &spec.elastic {
+        ElasticSpec::CableNet(net) if net.file.is_some() => Err(InvalidJob {
             path: "elastic.cable_net.file".into(),
             message: "a net file can only be read by `meshdeploy run` on the machine that has \
                       it; the service needs the net inline in the job"
                 .into(),
-        });
-    }
-    Ok(())
-}
-
-/// The phase names of the service and its APIs.
-pub fn phase_name(phase: Phase) -> &'static str {
-    match phase {
-        Phase::NetCurve => "net_curve",
-        Phase::TimeSeries => "time_series",
-        Phase::ActualMotion => "actual_motion",
+        }),
+        _ => Ok(()),
     }
 }
 
@@ -58,56 +48,55 @@ pub fn phase_name(phase: Phase) -> &'static str {
 /// in one stored summary, over the gRPC message limit.) `meshdeploy run` has no limit.
 pub const MAX_HISTORIES: usize = 20_000;
 
+/// Memory of a prepared net per element, for [`Engine::size_hint`] [bytes]: the net file's
+/// element and node, and the compiled net's element, free node and index entries.
+const BYTES_PER_ELEMENT: usize = 400;
+
 /// Refuses a tension selection of more than [`MAX_HISTORIES`] elements.
-fn limit_histories(spec: &meshdeploy_engine::JobSpec) -> Result<(), InvalidJob> {
-    let meshdeploy_engine::spec::ElasticSpec::CableNet(net) = &spec.elastic else {
+fn limit_histories(job: &PreparedJob) -> Result<(), InvalidJob> {
+    let Some(net) = job.net() else {
         return Ok(());
     };
-    // `parse_job` has checked the selection; only `all` and a group need the net counted
-    // (a generated one generated again).
-    let count = match &net.tensions {
-        TensionSelection::None => Some(0),
-        TensionSelection::Ids(ids) => Some(ids.len()),
-        TensionSelection::All | TensionSelection::Group(_) => {
-            meshdeploy_engine::net::selected_elements(net, spec).map_err(invalid)?
-        }
-    };
-    match count {
-        Some(n) if n > MAX_HISTORIES => Err(InvalidJob {
+    let n = net.selected_elements();
+    if n > MAX_HISTORIES {
+        return Err(InvalidJob {
             path: "elastic.cable_net.tensions".into(),
             message: format!(
                 "selects the tension histories of {n} elements; the service returns at most \
                  {MAX_HISTORIES} in a job's summary: select a group or ids, or run the job \
                  with `meshdeploy run`"
             ),
-        }),
-        _ => Ok(()),
+        });
     }
+    Ok(())
 }
 
 impl Engine for PhysicsEngine {
-    fn prepare(&self, job_json: &str) -> Result<Prepared, InvalidJob> {
-        reject_net_file(job_json)?;
-        let spec = parse_job(job_json).map_err(invalid)?;
-        limit_histories(&spec)?;
-        let normalized = serde_json::to_value(spec.normalized()).map_err(|e| InvalidJob {
+    type Job = PreparedJob;
+
+    fn prepare(&self, job_json: &str) -> Result<Prepared<PreparedJob>, InvalidJob> {
+        let spec = JobSpec::from_json(job_json).map_err(invalid)?;
+        reject_net_file(&spec)?;
+        let job = PreparedJob::new(spec).map_err(invalid)?;
+        limit_histories(&job)?;
+        let normalized = serde_json::to_value(job.spec().normalized()).map_err(|e| InvalidJob {
             path: String::new(),
             message: format!("the job cannot be normalised: {e}"),
         })?;
         Ok(Prepared {
             hash: parameter_hash(&normalized, MODEL_VERSION),
-            name: spec.name,
+            name: job.spec().name.clone(),
+            job,
         })
     }
 
-    fn run(&self, job_json: &str, hooks: &RunHooks) -> Result<Computed, RunFailure> {
-        let spec = parse_job(job_json).map_err(|e| RunFailure::Failed(e.to_string()))?;
-        let progress = |p: Progress| (hooks.progress)(phase_name(p.phase), p.fraction);
+    fn run(&self, job: &PreparedJob, hooks: &RunHooks) -> Result<Computed, RunFailure> {
+        let progress = |p: Progress| (hooks.progress)(p.phase, p.fraction);
         let ctx = RunContext {
             progress: &progress,
             cancel: hooks.cancel,
         };
-        match meshdeploy_engine::run(&spec, &ctx) {
+        match job.run(&ctx) {
             Ok(mut out) => {
                 out.summary.name = None;
                 let encoding =
@@ -129,6 +118,11 @@ impl Engine for PhysicsEngine {
             Err(EngineError::Cancelled) => Err(RunFailure::Cancelled),
             Err(e) => Err(RunFailure::Failed(e.to_string())),
         }
+    }
+
+    fn size_hint(&self, job: &PreparedJob) -> usize {
+        job.net()
+            .map_or(0, |net| net.elements() * BYTES_PER_ELEMENT)
     }
 }
 
@@ -176,7 +170,9 @@ mod tests {
             progress: &|_, _| {},
             cancel: &cancel,
         };
-        let with = e.run(&v.to_string(), &hooks).unwrap();
+        let with = e
+            .run(&e.prepare(&v.to_string()).unwrap().job, &hooks)
+            .unwrap();
         let h = &with.summary["net_tensions"];
         let phi = h["phi"].as_array().unwrap();
         let solved = with.summary["cable_net"]["solved_angles"].as_u64().unwrap();
@@ -199,7 +195,9 @@ mod tests {
             e.prepare(&plain.to_string()).unwrap().hash,
             e.prepare(&v.to_string()).unwrap().hash
         );
-        let without = e.run(&v.to_string(), &hooks).unwrap();
+        let without = e
+            .run(&e.prepare(&v.to_string()).unwrap().job, &hooks)
+            .unwrap();
         assert!(without.summary.get("net_tensions").is_none());
     }
 

@@ -1,5 +1,8 @@
 //! One worker: an OS thread that claims jobs from the store and runs the engine on itself,
-//! so CPU-bound work never runs on the async runtime. Store calls are made through the
+//! so CPU-bound work never runs on the async runtime. A claimed job runs from the prepared
+//! job its submission left in this process ([`super::Handoff`]), or is prepared once from
+//! its stored text (submitted by another process, before a restart, or dropped from the
+//! handoff). Store calls are made through the
 //! runtime handle (`block_on` from this non-runtime thread); the lease renewal, progress
 //! writes, cancel checks and the time limit run in a heartbeat task on the runtime.
 
@@ -12,6 +15,7 @@ use tokio::sync::oneshot;
 
 use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, now_ms};
 use crate::store::{Claimed, Ending, Heartbeat, StoredResult};
+use meshdeploy_engine::Phase;
 
 pub(super) fn run(svc: Arc<Service>, rt: Handle, n: usize) {
     let worker = format!("{}/{n}", svc.instance);
@@ -60,6 +64,7 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
         changed();
     };
     changed();
+    let prepared = lock(&svc.handoff).take(&job.id);
     if job.attempts > svc.config.max_attempts {
         finish(
             Ending::Failed,
@@ -121,15 +126,24 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
     let held = hold(svc, &running);
     let started = Instant::now();
     let outcome = if held {
-        let progress = |phase: &str, fraction: f64| {
-            *lock(&running.progress) = Some((phase.to_string(), fraction.clamp(0.0, 1.0)));
+        let progress = |phase: Phase, fraction: f64| {
+            *lock(&running.progress) = Some((phase, fraction.clamp(0.0, 1.0)));
         };
         let hooks = RunHooks {
             progress: &progress,
             cancel: &running.cancel,
         };
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            svc.engine.run(&job.spec, &hooks)
+            let prepared = match prepared {
+                Some(prepared) => prepared,
+                None => {
+                    svc.engine
+                        .prepare(&job.spec)
+                        .map_err(|e| RunFailure::Failed(e.to_string()))?
+                        .job
+                }
+            };
+            svc.engine.run(&prepared, &hooks)
         }))
         .unwrap_or_else(|panic| {
             let what = panic
@@ -240,7 +254,7 @@ async fn heartbeat(
     let deadline = tokio::time::Instant::now() + timeout;
     let mut tick = tokio::time::interval(svc.config.heartbeat);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut last: Option<(String, f64)> = None;
+    let mut last: Option<(Phase, f64)> = None;
     loop {
         tokio::select! {
             _ = &mut done => return,
@@ -251,7 +265,7 @@ async fn heartbeat(
                 return;
             }
             _ = tick.tick() => {
-                let progress = lock(&running.progress).clone();
+                let progress = *lock(&running.progress);
                 let fresh = progress != last;
                 let beat = svc
                     .store

@@ -318,7 +318,7 @@ macro_rules! impl_store {
                     .await?;
                 Ok(rows
                     .into_iter()
-                    .filter_map(|(s, n)| JobStatus::parse(&s).map(|s| (s, n)))
+                    .filter_map(|(s, n)| s.parse::<JobStatus>().ok().map(|s| (s, n)))
                     .collect())
             }
 

@@ -24,40 +24,25 @@ use serde::{Deserialize, Serialize};
 
 pub use backend::{PostgresStore, SqliteStore};
 
-/// Status of a job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum JobStatus {
-    Queued,
-    Running,
-    Succeeded,
-    Failed,
-    Cancelled,
+meshdeploy_engine::named_enum! {
+    /// Status of a job. Its name is the one string form of the status: the `status` column,
+    /// the REST field and query parameter, and SSE event names.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+    pub enum JobStatus {
+        /// Waiting for a worker.
+        Queued => "queued",
+        /// Claimed by a worker and computing.
+        Running => "running",
+        /// Finished with a result.
+        Succeeded => "succeeded",
+        /// Finished without a result; `error` says why.
+        Failed => "failed",
+        /// Cancelled by request.
+        Cancelled => "cancelled",
+    }
 }
 
 impl JobStatus {
-    pub const ALL: [JobStatus; 5] = [
-        Self::Queued,
-        Self::Running,
-        Self::Succeeded,
-        Self::Failed,
-        Self::Cancelled,
-    ];
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Queued => "queued",
-            Self::Running => "running",
-            Self::Succeeded => "succeeded",
-            Self::Failed => "failed",
-            Self::Cancelled => "cancelled",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|v| v.as_str() == s)
-    }
-
     /// Succeeded, failed or cancelled: nothing will change any more.
     pub fn is_terminal(self) -> bool {
         matches!(self, Self::Succeeded | Self::Failed | Self::Cancelled)
@@ -94,6 +79,11 @@ impl JobRecord {
     pub fn status(&self) -> JobStatus {
         self.status.0
     }
+
+    /// The phase of the latest progress report, if any (and if this version knows it).
+    pub fn phase(&self) -> Option<meshdeploy_engine::Phase> {
+        self.phase.as_deref().and_then(|p| p.parse().ok())
+    }
 }
 
 /// The `status` column, decoded from its text.
@@ -103,9 +93,9 @@ pub struct StatusColumn(pub JobStatus);
 impl TryFrom<String> for StatusColumn {
     type Error = String;
     fn try_from(s: String) -> Result<Self, String> {
-        JobStatus::parse(&s)
+        s.parse()
             .map(StatusColumn)
-            .ok_or_else(|| format!("unknown job status {s:?} in the database"))
+            .map_err(|_| format!("unknown job status {s:?} in the database"))
     }
 }
 
