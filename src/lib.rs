@@ -7,10 +7,11 @@
 //! `meshdeploy-service` puts the engine behind a persisted job queue (store, workers,
 //! REST and gRPC). This crate is the `meshdeploy` command line over all three; it
 //! re-exports them under their layer names ([`model`], [`engine`], [`store`], [`service`],
-//! [`api`]) so that one path names each layer.
+//! [`api`], and [`client`] for talking to a running server) so that one path names each
+//! layer.
 
 pub mod cli;
 
 pub use meshdeploy_engine as engine;
 pub use meshdeploy_model as model;
-pub use meshdeploy_service::{api, service, store};
+pub use meshdeploy_service::{api, client, service, store};

@@ -3,8 +3,10 @@
 //! [`store`] keeps jobs and results (one trait; SQLite and PostgreSQL behind it),
 //! [`service`] runs the worker pool, the result cache, progress and cancellation, and
 //! [`api`] puts REST (axum) and gRPC (tonic) in front of it. Nothing here computes physics:
-//! the service reaches the engine through one trait, [`service::Engine`].
+//! the service reaches the engine through one trait, [`service::Engine`]. [`client`] talks
+//! to a running server over both front ends.
 
 pub mod api;
+pub mod client;
 pub mod service;
 pub mod store;
