@@ -9,8 +9,8 @@
 #
 # Needs wrk (`apt-get install -y wrk`). Builds the release binary, starts
 # `meshdeploy serve` on free loopback ports with a temporary SQLite database, measures the
-# idle RSS (VmRSS of /proc/PID/status) after start-up, submits the paper example, waits
-# until it is done, runs wrk against GET /v1/jobs/{id}, measures RSS again, and stops the
+# idle RSS (VmRSS of /proc/PID/status) after start-up, submits the paper example with
+# `meshdeploy submit` (which waits until it is done), runs wrk against GET /v1/jobs/{id}, measures RSS again, and stops the
 # server with SIGTERM.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,13 +26,11 @@ for _ in $(seq 1 100); do grep -q listening "$dir/out" 2> /dev/null && break; sl
 http="$(sed -n 's/.*http=\([^ ]*\).*/\1/p' "$dir/out")"
 sleep 1
 echo "idle RSS after start: $(awk '/VmRSS/ {print $2, $3}' /proc/$pid/status)"
-id="$(curl -sf -X POST "http://$http/v1/jobs" -H 'content-type: application/json' \
-    -d @examples/paper-18-bay.json | sed -n 's/.*"id":"\([^"]*\)".*/\1/p')"
-for _ in $(seq 1 200); do
-    curl -sf "http://$http/v1/jobs/$id" | grep -q '"status":"succeeded"' && break
-    sleep 0.05
-done
-curl -sf "http://$http/v1/jobs/$id" | grep -q '"status":"succeeded"'
+# Submit the example and wait until it is done, through the client of `meshdeploy submit`
+# (one JSON line per job on stdout, with its id; exit 0 once it succeeded).
+id="$(./target/release/meshdeploy submit --server "http://$http" --out "$dir" \
+    examples/paper-18-bay.json 2> /dev/null | sed -n 's/.*"id":"\([^"]*\)".*/\1/p')"
+[ -n "$id" ] || { echo "the example job did not succeed" >&2; exit 1; }
 echo "summary document: $(curl -sf "http://$http/v1/jobs/$id" | wc -c) bytes"
 echo "== wrk: saturated, 100 connections"
 wrk -t2 -c100 -d"${duration}s" --latency "http://$http/v1/jobs/$id"

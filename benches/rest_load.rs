@@ -1,6 +1,6 @@
-//! Latency at a fixed request rate of fetching a finished job's summary, the target of
-//! issue 4 (at least 10,000 requests/s from 100 concurrent clients, p99 under 10 ms), with
-//! an open-loop load generator that does not share a core with the server:
+//! Latency at a fixed request rate of fetching a finished job's summary, against the
+//! service's target (at least 10,000 requests/s from 100 concurrent clients, p99 under
+//! 10 ms), with an open-loop load generator that does not share a core with the server:
 //!
 //!     cargo bench --bench rest_load [-- DURATION_S [RATE [CONNECTIONS]]]
 //!
@@ -28,14 +28,15 @@
 //!
 //! Measure on an otherwise idle machine: a CPU-bound program running beside it (unpinned,
 //! so on one of the two cores) puts its scheduler slices of a few milliseconds into the
-//! tail, of the server and of the generator alike (p99 7-13 ms here; a nice value of -10
-//! for both did not help), and starves the generator at times (p99 over 100 ms).
+//! tail, of the server and of the generator alike, and starves the generator at times.
+//!
+//! The load itself goes out as raw HTTP/1.1 (hyper) on connections this file controls;
+//! the set-up (the finished job) goes through `meshdeploy::client`.
 
-use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::os::unix::process::CommandExt;
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
 use bytes::Bytes;
@@ -43,9 +44,19 @@ use http_body_util::{BodyExt, Empty};
 use hyper::client::conn::http1;
 use hyper::{Request, StatusCode};
 use hyper_util::rt::TokioIo;
-use serde_json::Value;
+use meshdeploy::client::RestClient;
+use meshdeploy::store::JobStatus;
 use tokio::io::unix::AsyncFd;
 use tokio::net::TcpStream;
+
+#[path = "../tests/common/limits.rs"]
+#[allow(dead_code, reason = "the bench uses a part of the test harness")]
+mod limits;
+#[path = "../tests/common/process.rs"]
+#[allow(dead_code, reason = "the bench uses a part of the test harness")]
+mod process;
+
+use process::{Serve, ServerProcess};
 
 const WARMUP: Duration = Duration::from_secs(2);
 /// A request not answered within this is an error.
@@ -134,24 +145,22 @@ fn pin_self(cpu: usize) -> Result<(), String> {
     }
 }
 
+/// The server under load and its database's directory.
 struct Server {
-    child: Child,
-    http: SocketAddr,
+    process: ServerProcess,
     _dir: tempfile::TempDir,
 }
 
 fn start_server(pin: bool) -> Server {
     let dir = tempfile::tempdir().expect("temporary directory");
+    let database = format!("sqlite:{}", dir.path().join("load.db").display());
+    let mut serve = Serve::new(&database);
     // LOAD_SERVER_BIN: another build of the server to compare with.
-    let exe = std::env::var_os("LOAD_SERVER_BIN")
-        .unwrap_or_else(|| env!("CARGO_BIN_EXE_meshdeploy").into());
-    let mut cmd = Command::new(exe);
-    cmd.args(["serve", "--http", "127.0.0.1:0", "--grpc", "127.0.0.1:0"])
-        .arg("--database")
-        .arg(format!("sqlite:{}", dir.path().join("load.db").display()))
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit());
+    if let Some(program) = std::env::var_os("LOAD_SERVER_BIN") {
+        serve = serve.program(program);
+    }
+    let mut cmd = serve.command();
+    cmd.stderr(Stdio::inherit());
     if pin {
         let set = cpu_set(SERVER_CPU);
         // SAFETY: between fork and exec only sched_setaffinity (a plain system call, async-
@@ -164,39 +173,25 @@ fn start_server(pin: bool) -> Server {
             });
         }
     }
-    let mut child = cmd.spawn().expect("starting meshdeploy serve");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().expect("stdout"))
-        .read_line(&mut line)
-        .expect("reading the server's stdout");
-    // "listening http=ADDR grpc=ADDR"
-    let http = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("http="))
-        .unwrap_or_else(|| panic!("no HTTP address in the server's first line {line:?}"))
-        .parse()
-        .expect("HTTP address");
     Server {
-        child,
-        http,
+        process: ServerProcess::start(cmd, None),
         _dir: dir,
     }
 }
 
 impl Server {
-    /// SIGTERM, then waits for the exit.
-    fn stop(&mut self) -> std::io::Result<std::process::ExitStatus> {
-        // SAFETY: kill(2) on our own child's pid.
-        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
-        self.child.wait()
+    fn pid(&self) -> u32 {
+        self.process.child.id()
     }
-}
 
-impl Drop for Server {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.stop();
-        }
+    fn http(&self) -> SocketAddr {
+        self.process.http_addr
+    }
+
+    /// SIGTERM, then waits for the exit.
+    fn stop(&mut self) -> std::process::ExitStatus {
+        self.process.signal(libc::SIGTERM);
+        self.process.wait_exit()
     }
 }
 
@@ -462,7 +457,7 @@ fn percentile(sorted: &[u32], p: f64) -> f64 {
 
 /// One phase: the load on `path`; prints its figures.
 async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
-    let pid = server.child.id();
+    let pid = server.pid();
     let c = a.connections;
     println!(
         "== {what}: GET {path}, {c} connections, {} requests/s, {:.0} s (+{:.0} s warm-up); load average {}",
@@ -474,12 +469,12 @@ async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
     let rss_before = rss_mb(pid);
     let mut senders = Vec::with_capacity(c);
     for _ in 0..c {
-        senders.push(connect(server.http).await.expect("connecting"));
+        senders.push(connect(server.http()).await.expect("connecting"));
     }
     let secs = |d: Duration| d.as_nanos() as u64;
     let start = now_ns() + 50_000_000;
     let plan = std::rc::Rc::new(Plan {
-        addr: server.http,
+        addr: server.http(),
         path: path.to_string(),
         start,
         measure_from: start + secs(WARMUP),
@@ -558,39 +553,26 @@ async fn phase(server: &Server, path: &str, what: &str, a: &Args) {
     );
 }
 
-/// Submits the paper example and waits until it succeeded; its id and summary size.
+/// Submits the paper example and waits (at most 30 s) until it succeeded; its id and the
+/// size of its summary document.
 async fn finished_job(http: SocketAddr) -> (String, usize) {
-    let client = reqwest::Client::new();
-    let base = format!("http://{http}");
+    let client = RestClient::new(&format!("http://{http}")).expect("the server's address");
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper-18-bay.json");
     let job = std::fs::read_to_string(path).expect("examples/paper-18-bay.json");
-    let res = client
-        .post(format!("{base}/v1/jobs"))
-        .header("content-type", "application/json")
-        .body(job)
-        .send()
+    let id = client.submit(&job).await.expect("POST /v1/jobs").id;
+    let wait = client.wait_until(&id, |j| j.status.is_terminal());
+    let done = tokio::time::timeout(Duration::from_secs(30), wait)
         .await
-        .expect("POST /v1/jobs");
-    assert_eq!(res.status().as_u16(), 202, "submission accepted");
-    let v: Value = res.json().await.expect("submission answer");
-    let id = v["id"].as_str().expect("job id").to_string();
-    for _ in 0..600 {
-        let body = client
-            .get(format!("{base}/v1/jobs/{id}"))
-            .send()
-            .await
-            .expect("GET /v1/jobs/{id}")
-            .bytes()
-            .await
-            .expect("job document");
-        let v: Value = serde_json::from_slice(&body).expect("job JSON");
-        match v["status"].as_str() {
-            Some("succeeded") => return (id, body.len()),
-            Some("queued" | "running") => tokio::time::sleep(Duration::from_millis(50)).await,
-            other => panic!("job {id} ended {other:?}: {v}"),
-        }
-    }
-    panic!("job {id} not done after 30 s");
+        .unwrap_or_else(|_| panic!("job {id} not done after 30 s"))
+        .expect("GET /v1/jobs/{id}");
+    assert_eq!(done.status, JobStatus::Succeeded, "job {id}: {done:?}");
+    // The size of the document the load fetches, as the server sends it.
+    let mut sender = connect(http).await.expect("connecting");
+    let (status, size) = get(&mut sender, &http.to_string(), &format!("/v1/jobs/{id}"))
+        .await
+        .expect("GET /v1/jobs/{id}");
+    assert_eq!(status, StatusCode::OK);
+    (id, size)
 }
 
 fn main() {
@@ -603,14 +585,14 @@ fn main() {
         }
     };
     let mut server = start_server(pin);
-    let pid = server.child.id();
+    let pid = server.pid();
     if pin && let Err(why) = pin_self(GENERATOR_CPU) {
         println!("could not pin the generator to CPU {GENERATOR_CPU}: {why}");
     }
     let me = std::process::id();
     println!(
         "server pid {pid} at http://{} on CPUs {} ({} threads); generator on CPUs {}",
-        server.http,
+        server.http(),
         proc_status(pid, "Cpus_allowed_list:"),
         proc_status(pid, "Threads:"),
         proc_status(me, "Cpus_allowed_list:"),
@@ -621,14 +603,11 @@ fn main() {
         .build()
         .expect("runtime");
     rt.block_on(async {
-        let (id, size) = finished_job(server.http).await;
+        let (id, size) = finished_job(server.http()).await;
         println!("finished job {id}: summary document {size} bytes");
         phase(&server, &format!("/v1/jobs/{id}"), "job summary", &a).await;
         phase(&server, "/healthz", "floor", &a).await;
     });
     drop(rt);
-    match server.stop() {
-        Ok(status) => println!("server stopped: {status}"),
-        Err(e) => println!("waiting for the server: {e}"),
-    }
+    println!("server stopped: {}", server.stop());
 }

@@ -11,64 +11,36 @@
 //!   `meshdeploy serve` processes (one worker each) sharing the database, all submitted at
 //!   once and timed until all are done; criterion reports jobs per second.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use meshdeploy::engine::{self, RunContext, parse_job};
-use meshdeploy::store::{NewJob, PostgresStore, Store, StoredResult};
+use meshdeploy::store::{JobStatus, NewJob, PostgresStore, Store, StoredResult};
 use serde_json::Value;
 
-const EXE: &str = env!("CARGO_BIN_EXE_meshdeploy");
+#[path = "../tests/common/limits.rs"]
+#[allow(dead_code, reason = "the bench uses a part of the test harness")]
+mod limits;
+#[path = "../tests/common/process.rs"]
+#[allow(dead_code, reason = "the bench uses a part of the test harness")]
+mod process;
+
+use process::{Serve, ServerProcess};
 
 fn database() -> String {
     std::env::var("MESHDEPLOY_TEST_DATABASE_URL")
         .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/test".to_string())
 }
 
-struct Instance {
-    child: Child,
-    http: String,
-}
-
-impl Drop for Instance {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn serve(url: &str) -> Instance {
-    let mut child = Command::new(EXE)
-        .args(["serve", "--http", "127.0.0.1:0", "--grpc", "127.0.0.1:0"])
-        .args([
-            "--workers",
-            "1",
-            "--queue-limit",
-            "100000",
-            "--database",
-            url,
-        ])
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+/// One `meshdeploy serve` with one worker and a queue limit no batch reaches.
+fn serve(url: &str) -> ServerProcess {
+    Serve::new(url)
+        .workers(1)
+        .option("--queue-limit", 100_000)
+        .log(Path::new("/dev/null"), "error")
         .spawn()
-        .expect("meshdeploy serve");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().expect("stdout"))
-        .read_line(&mut line)
-        .expect("listening line");
-    let http = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("http="))
-        .expect("http address")
-        .to_string();
-    Instance {
-        child,
-        http: format!("http://{http}"),
-    }
 }
 
 fn paper(unique: u64) -> String {
@@ -161,7 +133,6 @@ fn bench(c: &mut Criterion) {
 
     let sep = if url.contains('?') { '&' } else { '?' };
     let instance_url = format!("{url}{sep}options=-c%20search_path%3D{schema}");
-    let client = reqwest::Client::new();
     let mut g = c.benchmark_group("throughput");
     const BATCH: u64 = 60;
     g.throughput(Throughput::Elements(BATCH));
@@ -169,7 +140,7 @@ fn bench(c: &mut Criterion) {
     g.measurement_time(Duration::from_secs(20));
     let unique = AtomicU64::new(1);
     for count in 1..=3 {
-        let instances: Vec<Instance> = (0..count).map(|_| serve(&instance_url)).collect();
+        let instances: Vec<ServerProcess> = (0..count).map(|_| serve(&instance_url)).collect();
         g.bench_function(format!("{count}_instances"), |b| {
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
@@ -179,39 +150,24 @@ fn bench(c: &mut Criterion) {
                         // All submitted at once, as a sweep script would.
                         let submissions = (0..BATCH).map(|k| {
                             let i = k as usize % instances.len();
-                            let url = format!("{}/v1/jobs", instances[i].http);
                             let job = paper(unique.fetch_add(1, Ordering::Relaxed));
-                            let client = client.clone();
+                            let client = instances[i].rest.clone();
                             async move {
-                                let v: Value = client
-                                    .post(url)
-                                    .body(job)
-                                    .send()
-                                    .await
-                                    .expect("submit")
-                                    .json()
-                                    .await
-                                    .expect("answer");
-                                (i, v["id"].as_str().expect("id").to_string())
+                                let job = client.submit(&job).await.expect("submit");
+                                (i, job.id)
                             }
                         });
                         let ids = futures::future::join_all(submissions).await;
                         for (i, id) in ids {
-                            loop {
-                                let j: Value = client
-                                    .get(format!("{}/v1/jobs/{id}", instances[i].http))
-                                    .send()
-                                    .await
-                                    .expect("get")
-                                    .json()
-                                    .await
-                                    .expect("job");
-                                if j["status"] == "succeeded" {
-                                    break;
-                                }
-                                assert_ne!(j["status"], "failed", "{j}");
-                                tokio::time::sleep(Duration::from_millis(2)).await;
-                            }
+                            let rest = instances[i]
+                                .rest
+                                .clone()
+                                .with_poll_interval(Duration::from_millis(2));
+                            let job = rest
+                                .wait_until(&id, |j| j.status.is_terminal())
+                                .await
+                                .expect("get");
+                            assert_eq!(job.status, JobStatus::Succeeded, "{job:?}");
                         }
                     });
                     total += start.elapsed();

@@ -15,8 +15,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use meshdeploy::api::server::{ServerConfig, start};
+use meshdeploy::client::{Event, RestClient};
 use meshdeploy::service::ServiceConfig;
 use meshdeploy::service::physics::PhysicsEngine;
+use meshdeploy::store::JobStatus;
 use serde_json::Value;
 
 fn bench(c: &mut Criterion) {
@@ -38,35 +40,24 @@ fn bench(c: &mut Criterion) {
             Arc::new(PhysicsEngine),
         ))
         .expect("server");
-    let base = server.http_url();
-    let client = reqwest::Client::new();
+    let client = RestClient::new(&server.http_url()).expect("the server's address is a URL");
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper-18-bay.json");
     let paper: Value =
         serde_json::from_str(&std::fs::read_to_string(path).expect("example")).expect("json");
     let n = AtomicU64::new(0);
 
     let submit_and_wait = |job: String| {
-        let (client, base) = (client.clone(), base.clone());
+        let client = client.clone();
         async move {
-            let res = client
-                .post(format!("{base}/v1/jobs"))
-                .body(job)
-                .send()
-                .await
-                .expect("submit");
-            let v: Value = res.json().await.expect("answer");
-            assert_eq!(v["cached"], false, "a cold job");
-            let id = v["id"].as_str().expect("id").to_string();
-            let body = client
-                .get(format!("{base}/v1/jobs/{id}/events"))
-                .send()
-                .await
-                .expect("events")
-                .text()
-                .await
-                .expect("stream");
-            assert!(body.contains("event: done"), "{body}");
-            id
+            let submitted = client.submit(&job).await.expect("submit");
+            assert!(!submitted.cached, "a cold job");
+            let mut events = client.events(&submitted.id, None).await.expect("events");
+            let mut done = false;
+            while let Some(event) = events.next().await {
+                done |= matches!(event.expect("an event"), Event::Done(_));
+            }
+            assert!(done, "the stream ends with `done`");
+            submitted.id
         }
     };
 
@@ -86,15 +77,8 @@ fn bench(c: &mut Criterion) {
     c.bench_function("get_job_summary", |b| {
         b.iter(|| {
             rt.block_on(async {
-                let v: Value = client
-                    .get(format!("{base}/v1/jobs/{id}"))
-                    .send()
-                    .await
-                    .expect("get")
-                    .json()
-                    .await
-                    .expect("json");
-                assert_eq!(v["status"], "succeeded");
+                let job = client.job(&id).await.expect("get");
+                assert_eq!(job.status, JobStatus::Succeeded);
             })
         })
     });

@@ -1,5 +1,6 @@
 //! The `meshdeploy run` command: outputs, and every bad input gets its one-line error
-//! naming the field, exit status 2 and no output.
+//! naming the field, exit status 2 and no output. The server commands (`submit`, `jobs`)
+//! without a server: bad input is exit status 2, an unreachable server 3.
 
 use std::process::Command;
 
@@ -230,4 +231,72 @@ fn json_csv_and_plot_outputs() {
     assert_eq!(lines.count(), 201);
     let svg = std::fs::read_to_string(&svg).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("Driving cable force"));
+}
+
+/// Runs `meshdeploy ARGS`; returns (status, stdout, stderr).
+fn run_args(args: &[&str]) -> (i32, String, String) {
+    let o = bin().args(args).output().unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
+}
+
+#[test]
+fn the_server_commands_tell_bad_input_from_an_unreachable_server() {
+    // Port 9 (discard) on loopback: nothing listens there.
+    let job = tmp("submit.json");
+    std::fs::write(&job, example().to_string()).unwrap();
+    let job = job.to_str().unwrap();
+    let cases: [(&[&str], i32, &str); 5] = [
+        (
+            &[
+                "jobs",
+                "--server",
+                "http://127.0.0.1:9",
+                "list",
+                "--status",
+                "exploded",
+            ],
+            2,
+            "--status must be one of queued, running, succeeded, failed, cancelled",
+        ),
+        (
+            &["jobs", "--server", "not a url", "get", "x"],
+            2,
+            "invalid server URL",
+        ),
+        (
+            &["jobs", "--server", "http://127.0.0.1:9", "get", "x"],
+            3,
+            "cannot reach the server",
+        ),
+        (
+            &["submit", "--quiet", "--server", "http://127.0.0.1:9", job],
+            3,
+            "cannot reach the server",
+        ),
+        (
+            &[
+                "submit",
+                "--quiet",
+                "--server",
+                "http://127.0.0.1:9",
+                "/nonexistent/job.json",
+            ],
+            2,
+            "/nonexistent/job.json",
+        ),
+    ];
+    for (args, code, message) in cases {
+        let (status, stdout, stderr) = run_args(args);
+        assert_eq!(status, code, "{args:?}: {stderr}");
+        assert!(stdout.is_empty(), "{args:?}: printed {stdout}");
+        assert!(stderr.starts_with("error: "), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains(message),
+            "{args:?}: {stderr} lacks {message}"
+        );
+    }
 }

@@ -9,230 +9,57 @@
 //! are skipped with a message, except under CI (`CI` set), where that is an error.
 
 use std::collections::{HashMap, HashSet};
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
-use meshdeploy::engine::{self, RunContext, parse_job};
-use meshdeploy::store::PostgresStore;
+use meshdeploy::client::Event;
+use meshdeploy::store::JobStatus;
 use serde_json::Value;
 
-mod service_common;
-use service_common::{metric_value, paper_job, sse_events};
+mod common;
+use common::limits::WAIT_LIMIT;
+use common::postgres::TestDatabase;
+use common::process::{Serve, ServerProcess};
+use common::{metric, paper_job, reference_series, wait_job, wait_status};
 
-const EXE: &str = env!("CARGO_BIN_EXE_meshdeploy");
-
-/// A schema of its own on the test database.
-struct Db {
-    url: String,
-    schema: String,
+/// One `meshdeploy serve` process on the test's schema, named `name` (its log is
+/// `DIR/NAME.log`, with the service's debug lines), with `workers` worker threads and a
+/// lease of `lease_s` seconds.
+fn serve(db: &TestDatabase, dir: &Path, name: &str, workers: usize, lease_s: f64) -> Serve {
+    Serve::new(&db.server_url())
+        .workers(workers)
+        .lease(lease_s)
+        .log(&dir.join(format!("{name}.log")), "meshdeploy=debug,warn")
 }
 
-impl Db {
-    async fn new() -> Option<Db> {
-        let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
-            assert!(
-                std::env::var_os("CI").is_none(),
-                "MESHDEPLOY_TEST_DATABASE_URL must be set under CI"
-            );
-            eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: scale-out test skipped");
-            return None;
-        };
-        let schema = format!("meshdeploy_scale_{}", uuid::Uuid::new_v4().simple());
-        // Create and migrate the schema once, before the instances start.
-        PostgresStore::connect(&url, Some(&schema)).await.unwrap();
-        Some(Db { url, schema })
-    }
-
-    /// The URL the instances use: every connection on this schema.
-    fn instance_url(&self) -> String {
-        let sep = if self.url.contains('?') { '&' } else { '?' };
-        format!(
-            "{}{sep}options=-c%20search_path%3D{}",
-            self.url, self.schema
-        )
-    }
-
-    async fn drop(self) {
-        PostgresStore::drop_schema(&self.url, &self.schema)
-            .await
-            .unwrap();
-    }
-}
-
-/// One `meshdeploy serve` process; killed when dropped (also when a test fails).
-struct Instance {
-    child: Child,
-    http: String,
-    log: PathBuf,
-}
-
-impl Drop for Instance {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-struct Options<'a> {
-    workers: usize,
-    lease_s: f64,
-    hold: Option<&'a Path>,
-}
-
-impl<'a> Options<'a> {
-    /// `workers` worker threads, a lease of `lease_s` seconds, no hold.
-    fn new(workers: usize, lease_s: f64) -> Self {
-        Options {
-            workers,
-            lease_s,
-            hold: None,
-        }
-    }
-    /// Claimed jobs wait, marked running, until `hold` exists (the server's test hook).
-    fn held(self, hold: &'a Path) -> Self {
-        Options {
-            hold: Some(hold),
-            ..self
-        }
-    }
-}
-
-fn serve(db: &Db, dir: &Path, name: &str, o: &Options) -> Instance {
-    let log = dir.join(format!("{name}.log"));
-    let mut cmd = Command::new(EXE);
-    cmd.args(["serve", "--http", "127.0.0.1:0", "--grpc", "127.0.0.1:0"])
-        .arg("--workers")
-        .arg(o.workers.to_string())
-        .arg("--lease")
-        .arg(o.lease_s.to_string())
-        .arg("--database")
-        .arg(db.instance_url())
-        .env("RUST_LOG", "meshdeploy=debug,warn")
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&log).unwrap());
-    match o.hold {
-        Some(h) => cmd.env("MESHDEPLOY_HOLD_FILE", h),
-        None => cmd.env_remove("MESHDEPLOY_HOLD_FILE"),
-    };
-    let mut child = cmd.spawn().unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let http = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("http="))
-        .unwrap_or_else(|| {
-            panic!(
-                "{name}: no address in {line:?}; log: {}",
-                std::fs::read_to_string(&log).unwrap_or_default()
-            )
-        })
-        .to_string();
-    Instance {
-        child,
-        http: format!("http://{http}"),
-        log,
-    }
-}
-
-async fn submit(c: &reqwest::Client, i: &Instance, job: &str) -> Value {
-    let r = c
-        .post(format!("{}/v1/jobs", i.http))
-        .body(job.to_string())
-        .send()
-        .await
-        .unwrap();
-    let status = r.status().as_u16();
-    let v: Value = r.json().await.unwrap();
-    assert!(status == 202 || status == 200, "{status}: {v}");
-    v
-}
-
-async fn job(c: &reqwest::Client, i: &Instance, id: &str) -> Value {
-    c.get(format!("{}/v1/jobs/{id}", i.http))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap()
-}
-
-async fn wait_status(c: &reqwest::Client, i: &Instance, id: &str, status: &str) -> Value {
-    let start = Instant::now();
-    loop {
-        let j = job(c, i, id).await;
-        if j["status"] == status {
-            return j;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "job {id} never became {status}: {j}"
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-}
-
-async fn metric(c: &reqwest::Client, i: &Instance, name: &str) -> f64 {
-    let text = c
-        .get(format!("{}/metrics", i.http))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
-    metric_value(&text, name).unwrap_or(0.0)
-}
-
-fn reference_series(job: &str) -> Value {
-    let out = engine::run(&parse_job(job).unwrap(), &RunContext::silent()).unwrap();
-    serde_json::to_value(&out.series).unwrap()
-}
-
-async fn series(c: &reqwest::Client, i: &Instance, id: &str) -> Value {
-    c.get(format!("{}/v1/jobs/{id}/series", i.http))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap()
+async fn submit(i: &ServerProcess, job: &str) -> String {
+    i.rest.submit(job).await.expect("submission accepted").id
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn three_instances_compute_every_distinct_job_exactly_once() {
-    let Some(db) = Db::new().await else { return };
+    let Some(db) = TestDatabase::create().await else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
-    let o = Options::new(1, 10.0);
-    let instances: Vec<Instance> = ["a", "b", "c"]
+    let instances: Vec<ServerProcess> = ["a", "b", "c"]
         .iter()
-        .map(|n| serve(&db, dir.path(), n, &o))
+        .map(|n| serve(&db, dir.path(), n, 1, 10.0).spawn())
         .collect();
-    let c = reqwest::Client::new();
     // 50 distinct jobs, each submitted 4 times, all 200 at once and spread over the three
     // instances so that identical ones race each other on different instances.
     let distinct: Vec<String> = (0..50).map(|k| paper_job(2001 + k)).collect();
     let mut tasks = Vec::new();
     for copy in 0..4 {
         for (k, job) in distinct.iter().enumerate() {
-            let c = c.clone();
-            let url = instances[(k + copy) % 3].http.clone();
+            let client = instances[(k + copy) % 3].rest.clone();
             let job = job.clone();
             tasks.push(tokio::spawn(async move {
-                let r = c
-                    .post(format!("{url}/v1/jobs"))
-                    .body(job)
-                    .send()
+                let submitted = client
+                    .submit(&job)
                     .await
-                    .unwrap();
-                let status = r.status().as_u16();
-                let v: Value = r.json().await.unwrap();
-                assert!(status == 202 || status == 200, "{status}: {v}");
-                (k, v)
+                    .unwrap_or_else(|e| panic!("job {k}: {e}"));
+                (k, submitted)
             }));
         }
     }
@@ -243,18 +70,13 @@ async fn three_instances_compute_every_distinct_job_exactly_once() {
     assert_eq!(submissions.len(), 200);
     // Every submission gets its result; identical jobs get identical ones.
     let mut by_job: HashMap<usize, HashSet<String>> = HashMap::new();
-    let mut summaries: HashMap<usize, Value> = HashMap::new();
-    for (n, (k, v)) in submissions.iter().enumerate() {
-        let id = v["id"].as_str().unwrap();
-        let done = wait_status(&c, &instances[n % 3], id, "succeeded").await;
-        by_job
-            .entry(*k)
-            .or_default()
-            .insert(done["hash"].as_str().unwrap().to_string());
-        let s = summaries
-            .entry(*k)
-            .or_insert_with(|| done["summary"].clone());
-        assert_eq!(*s, done["summary"], "job {k}: same parameters, same result");
+    let mut summaries: HashMap<usize, Option<Value>> = HashMap::new();
+    for (n, (k, submitted)) in submissions.iter().enumerate() {
+        let done = wait_status(&instances[n % 3].rest, &submitted.id, JobStatus::Succeeded).await;
+        by_job.entry(*k).or_default().insert(done.hash.clone());
+        let s = summaries.entry(*k).or_insert_with(|| done.summary.clone());
+        assert!(s.is_some(), "job {k} has a summary");
+        assert_eq!(*s, done.summary, "job {k}: same parameters, same result");
     }
     assert!(by_job.values().all(|h| h.len() == 1), "one hash per job");
     let hashes: HashSet<_> = by_job.values().flatten().collect();
@@ -262,17 +84,14 @@ async fn three_instances_compute_every_distinct_job_exactly_once() {
     // Computed exactly once each, across the three instances.
     let mut computed = 0.0;
     for i in &instances {
-        computed += metric(&c, i, "meshdeploy_jobs_computed_total").await;
+        computed += metric(&i.rest, "meshdeploy_jobs_computed_total").await;
     }
     assert_eq!(computed, 50.0, "each distinct job computed once");
     // The numbers are the engine's.
     for k in [0, 17, 49] {
-        let id = submissions.iter().find(|(j, _)| *j == k).unwrap().1["id"]
-            .as_str()
-            .unwrap()
-            .to_string();
+        let id = &submissions.iter().find(|(j, _)| *j == k).unwrap().1.id;
         assert_eq!(
-            series(&c, &instances[k % 3], &id).await,
+            instances[k % 3].rest.series(id).await.unwrap(),
             reference_series(&distinct[k])
         );
     }
@@ -282,82 +101,73 @@ async fn three_instances_compute_every_distinct_job_exactly_once() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_instances_job_finishes_on_another_after_its_lease() {
-    let Some(db) = Db::new().await else { return };
+    let Some(db) = TestDatabase::create().await else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("go");
-    let c = reqwest::Client::new();
     // A claims the job and holds it "running" (test hook) until it is killed.
-    let mut a = serve(&db, dir.path(), "a", &Options::new(1, 1.0).held(&hold));
+    let mut a = serve(&db, dir.path(), "a", 1, 1.0).held(&hold).spawn();
     let text = paper_job(3001);
-    let id = submit(&c, &a, &text).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let running = wait_status(&c, &a, &id, "running").await;
-    assert_eq!(running["attempts"], 1);
-    let o = Options::new(1, 1.0);
-    let b = serve(&db, dir.path(), "b", &o);
-    let cc = serve(&db, dir.path(), "c", &o);
+    let id = submit(&a, &text).await;
+    let running = wait_status(&a.rest, &id, JobStatus::Running).await;
+    assert_eq!(running.attempts, 1);
+    let b = serve(&db, dir.path(), "b", 1, 1.0).spawn();
+    let cc = serve(&db, dir.path(), "c", 1, 1.0).spawn();
     // Still A's while A renews its lease.
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    assert_eq!(job(&c, &b, &id).await["status"], "running");
-    a.child.kill().unwrap(); // SIGKILL
-    a.child.wait().unwrap();
+    assert_eq!(b.rest.job(&id).await.unwrap().status, JobStatus::Running);
+    a.kill(); // SIGKILL
     let killed = Instant::now();
-    let done = wait_status(&c, &b, &id, "succeeded").await;
+    let done = wait_status(&b.rest, &id, JobStatus::Succeeded).await;
     assert!(killed.elapsed() < Duration::from_secs(15));
-    assert_eq!(done["attempts"], 2, "the killed run counts as an attempt");
-    let computed = metric(&c, &b, "meshdeploy_jobs_computed_total").await
-        + metric(&c, &cc, "meshdeploy_jobs_computed_total").await;
+    assert_eq!(done.attempts, 2, "the killed run counts as an attempt");
+    let computed = metric(&b.rest, "meshdeploy_jobs_computed_total").await
+        + metric(&cc.rest, "meshdeploy_jobs_computed_total").await;
     assert_eq!(computed, 1.0);
-    assert_eq!(series(&c, &cc, &id).await, reference_series(&text));
+    assert_eq!(cc.rest.series(&id).await.unwrap(), reference_series(&text));
     drop((b, cc));
     db.drop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_worker_cannot_overwrite_the_new_owners_result() {
-    let Some(db) = Db::new().await else { return };
+    let Some(db) = TestDatabase::create().await else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("go");
-    let c = reqwest::Client::new();
-    let a = serve(&db, dir.path(), "a", &Options::new(1, 1.0).held(&hold));
+    let a = serve(&db, dir.path(), "a", 1, 1.0).held(&hold).spawn();
     let text = paper_job(4001);
-    let id = submit(&c, &a, &text).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    wait_status(&c, &a, &id, "running").await;
+    let id = submit(&a, &text).await;
+    wait_status(&a.rest, &id, JobStatus::Running).await;
     // Pause A (its worker holds the job) past its lease.
-    let pid = a.child.id() as i32;
-    // SAFETY: plain signal to our own child process.
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGSTOP) }, 0);
-    let b = serve(&db, dir.path(), "b", &Options::new(1, 1.0));
-    let taken = wait_status(&c, &b, &id, "succeeded").await;
-    assert_eq!(taken["attempts"], 2);
-    let result_b = series(&c, &b, &id).await;
+    a.signal(libc::SIGSTOP);
+    let b = serve(&db, dir.path(), "b", 1, 1.0).spawn();
+    let taken = wait_status(&b.rest, &id, JobStatus::Succeeded).await;
+    assert_eq!(taken.attempts, 2);
+    let result_b = b.rest.series(&id).await.unwrap();
     // Resume A with its hold released: its worker goes on computing the job it lost.
     std::fs::write(&hold, b"").unwrap();
-    // SAFETY: as above.
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGCONT) }, 0);
+    a.signal(libc::SIGCONT);
     // Give A time to finish its stale run and try to record it.
     let start = Instant::now();
     loop {
-        let log = std::fs::read_to_string(&a.log).unwrap_or_default();
+        let log = a.log();
         if log.contains("lease lost") || log.contains("lease was lost") {
             break;
         }
         assert!(
-            start.elapsed() < Duration::from_secs(20),
+            start.elapsed() < WAIT_LIMIT,
             "A never noticed it lost the lease; log:\n{log}"
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     tokio::time::sleep(Duration::from_millis(500)).await;
     // The record is B's, to the letter: status, attempts, times, result.
-    let after = job(&c, &b, &id).await;
+    let after = b.rest.job(&id).await.unwrap();
     assert_eq!(after, taken, "the stalled worker changed the job record");
-    assert_eq!(series(&c, &a, &id).await, result_b);
+    assert_eq!(a.rest.series(&id).await.unwrap(), result_b);
     assert_eq!(result_b, reference_series(&text));
     drop((a, b));
     db.drop().await;
@@ -365,48 +175,36 @@ async fn a_stalled_worker_cannot_overwrite_the_new_owners_result() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_of_one_instance_streams_a_job_computed_on_another() {
-    let Some(db) = Db::new().await else { return };
+    let Some(db) = TestDatabase::create().await else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
-    let c = reqwest::Client::new();
     // A computes nothing (no workers); B computes.
-    let a = serve(&db, dir.path(), "a", &Options::new(0, 10.0));
-    let b = serve(&db, dir.path(), "b", &Options::new(1, 10.0));
+    let a = serve(&db, dir.path(), "a", 0, 10.0).spawn();
+    let b = serve(&db, dir.path(), "b", 1, 10.0).spawn();
     let text = paper_job(5001);
-    let id = submit(&c, &a, &text).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let body = c
-        .get(format!("{}/v1/jobs/{id}/events?chunk_rows=700", a.http))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
-    let events = sse_events(&body);
-    assert_eq!(events.last().unwrap().0, "done", "{body}");
+    let id = submit(&a, &text).await;
+    let mut events = a.rest.events(&id, Some(700)).await.unwrap();
+    let mut names = Vec::new();
     let mut t = Vec::new();
-    let mut next = 0usize;
-    for (event, data) in &events {
-        if event == "series" {
-            let chunk: Value = serde_json::from_str(data).unwrap();
-            assert_eq!(chunk["offset"].as_u64().unwrap() as usize, next, "in order");
-            let rows = chunk["series"]["t"].as_array().unwrap();
-            next += rows.len();
-            t.extend(rows.iter().map(|v| v.as_f64().unwrap()));
+    while let Some(event) = events.next().await {
+        let event = event.unwrap();
+        names.push(event.name());
+        if let Event::Series(chunk) = event {
+            assert_eq!(chunk.offset, t.len(), "in order");
+            assert!(chunk.rows <= 700);
+            t.extend_from_slice(chunk.series.f64("t").unwrap());
         }
     }
+    assert_eq!(names.last(), Some(&"done"), "{names:?}");
     let want = reference_series(&text);
-    let want_t: Vec<f64> = want["t"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    assert_eq!(t, want_t, "every sample exactly once, in order");
-    assert_eq!(metric(&c, &a, "meshdeploy_jobs_computed_total").await, 0.0);
-    assert_eq!(metric(&c, &b, "meshdeploy_jobs_computed_total").await, 1.0);
+    assert_eq!(
+        t,
+        want.f64("t").unwrap(),
+        "every sample exactly once, in order"
+    );
+    assert_eq!(metric(&a.rest, "meshdeploy_jobs_computed_total").await, 0.0);
+    assert_eq!(metric(&b.rest, "meshdeploy_jobs_computed_total").await, 1.0);
     drop((a, b));
     db.drop().await;
 }
@@ -414,10 +212,10 @@ async fn a_client_of_one_instance_streams_a_job_computed_on_another() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_database_announces_new_work_and_job_changes() {
     use meshdeploy::store::{NewJob, Store};
-    let Some(db) = Db::new().await else { return };
-    let store = PostgresStore::connect(&db.url, Some(&db.schema))
-        .await
-        .unwrap();
+    let Some(db) = TestDatabase::create().await else {
+        return;
+    };
+    let store = db.store().await;
     let pool = store.notify_pool().expect("PostgreSQL listens");
     let tag: String = sqlx::query_scalar("SELECT left(md5($1), 16)")
         .bind(&db.schema)
@@ -487,43 +285,32 @@ async fn the_database_announces_new_work_and_job_changes() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_that_kills_its_worker_every_time_fails_instead_of_looping() {
-    let Some(db) = Db::new().await else { return };
+    let Some(db) = TestDatabase::create().await else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let hold = dir.path().join("never");
-    let c = reqwest::Client::new();
-    let held = Options::new(1, 1.0).held(&hold);
     let mut id = String::new();
     // Three instances in turn take the job and die with it (SIGKILL while it runs).
     for attempt in 1..=3 {
-        let mut a = serve(&db, dir.path(), &format!("a{attempt}"), &held);
+        let name = format!("a{attempt}");
+        let mut a = serve(&db, dir.path(), &name, 1, 1.0).held(&hold).spawn();
         if attempt == 1 {
-            id = submit(&c, &a, &paper_job(6001)).await["id"]
-                .as_str()
-                .unwrap()
-                .to_string();
+            id = submit(&a, &paper_job(6001)).await;
         }
-        let start = Instant::now();
-        loop {
-            let j = job(&c, &a, &id).await;
-            if j["status"] == "running" && j["attempts"] == attempt {
-                break;
-            }
-            assert!(
-                start.elapsed() < Duration::from_secs(30),
-                "attempt {attempt}: {j}"
-            );
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-        a.child.kill().unwrap();
-        a.child.wait().unwrap();
+        wait_job(&a.rest, &id, |j| {
+            j.status == JobStatus::Running && j.attempts == attempt
+        })
+        .await;
+        a.kill();
     }
     // The fourth claim gives up with the reason.
-    let b = serve(&db, dir.path(), "b", &Options::new(1, 1.0));
-    let failed = wait_status(&c, &b, &id, "failed").await;
-    assert_eq!(failed["attempts"], 4);
-    let error = failed["error"].as_str().unwrap();
+    let b = serve(&db, dir.path(), "b", 1, 1.0).spawn();
+    let failed = wait_status(&b.rest, &id, JobStatus::Failed).await;
+    assert_eq!(failed.attempts, 4);
+    let error = failed.error.unwrap();
     assert!(error.contains("abandoned after 3 attempts"), "{error}");
-    assert_eq!(metric(&c, &b, "meshdeploy_jobs_computed_total").await, 0.0);
+    assert_eq!(metric(&b.rest, "meshdeploy_jobs_computed_total").await, 0.0);
     drop(b);
     db.drop().await;
 }

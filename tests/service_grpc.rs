@@ -2,25 +2,23 @@
 //! and in order, errors carry the same text as REST, garbage protobuf is refused while the
 //! server keeps serving, and health and reflection (v1, v1alpha) answer generic clients.
 
-mod service_common;
+mod common;
 
 use bytes::{Buf, BufMut};
+use common::limits::WAIT_LIMIT;
+use common::*;
 use meshdeploy::api::grpc::pb;
-use meshdeploy::api::grpc::pb::meshdeploy_client::MeshdeployClient;
+use meshdeploy::client::{ClientError, GrpcClient, GrpcEvents, SeriesBuilder};
+use meshdeploy::store::JobStatus;
 use prost::Message;
-use service_common::*;
 use tonic::Code;
 use tonic::codec::{Codec, DecodeBuf, Decoder, EncodeBuf, Encoder};
 use tonic::transport::Channel;
 
-async fn client(s: &TestServer) -> MeshdeployClient<Channel> {
-    MeshdeployClient::connect(s.grpc.clone()).await.unwrap()
-}
-
 /// Collects a stream: (statuses seen, rows of t, rows of x, rows of even, final job).
 /// `running` is told when the stream delivers its first `Running` status.
 async fn collect(
-    mut stream: tonic::Streaming<pb::JobEvent>,
+    mut stream: GrpcEvents,
     mut running: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> (
     Vec<i32>,
@@ -28,12 +26,13 @@ async fn collect(
     Vec<f64>,
     Vec<bool>,
     Option<pb::Job>,
-    Option<tonic::Status>,
+    Option<ClientError>,
 ) {
     let (mut statuses, mut t, mut x, mut even, mut done) = (vec![], vec![], vec![], vec![], None);
+    let mut series = SeriesBuilder::default();
     loop {
-        match stream.message().await {
-            Ok(Some(ev)) => match ev.event.unwrap() {
+        match stream.next().await {
+            Ok(Some(event)) => match event {
                 pb::job_event::Event::Status(j) => {
                     if j.status == pb::JobStatus::Running as i32
                         && let Some(tx) = running.take()
@@ -45,6 +44,7 @@ async fn collect(
                 pb::job_event::Event::Chunk(c) => {
                     assert_eq!(c.offset as usize, t.len(), "contiguous chunks");
                     assert_eq!(c.columns.len(), 3);
+                    series.append(c.clone()).unwrap();
                     for col in c.columns {
                         match (col.name.as_str(), col.values.unwrap()) {
                             ("t", pb::column::Values::F64(v)) => t.extend(v.values),
@@ -56,8 +56,17 @@ async fn collect(
                 }
                 pb::job_event::Event::Done(j) => done = Some(j),
             },
-            Ok(None) => return (statuses, t, x, even, done, None),
-            Err(s) => return (statuses, t, x, even, done, Some(s)),
+            end => {
+                // The client's assembly of the chunks agrees with the columns read here.
+                let series = series.finish();
+                assert_eq!(series.len(), t.len());
+                if !t.is_empty() {
+                    assert_eq!(series.f64("t").unwrap(), t);
+                    assert_eq!(series.f64("x").unwrap(), x);
+                }
+                let error = end.err();
+                return (statuses, t, x, even, done, error);
+            }
         }
     }
 }
@@ -65,41 +74,32 @@ async fn collect(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn analyze_and_stream_series_deliver_every_sample_once_in_order() {
     let s = start_test_server(|_| {}).await;
-    let mut c = client(&s).await;
+    let c = s.grpc_client().await;
     let n = 2345;
     // Analyze: submit and stream in one call; the gate holds the job so progress shows.
-    let stream = c
-        .analyze(pb::AnalyzeRequest {
-            job_json: job("gate", n, 0.5),
-            chunk_rows: 300,
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let stream = c.analyze(&job("gate", n, 0.5), 300).await.unwrap();
     let (seen_running, running) = tokio::sync::oneshot::channel();
     let reader = tokio::spawn(collect(stream, Some(seen_running)));
     let id = loop {
         let page = c
-            .list_jobs(pb::ListJobsRequest {
+            .list(pb::ListJobsRequest {
                 status: pb::JobStatus::Running as i32,
                 limit: 10,
                 cursor: String::new(),
             })
             .await
-            .unwrap()
-            .into_inner();
+            .unwrap();
         if let Some(j) = page.jobs.first() {
             break j.id.clone();
         }
         tokio::time::sleep(std::time::Duration::from_millis(10)).await;
     };
     // The stream reports the job's state when it is polled, not every transition: the gate
-    // stays shut until the stream has shown the job running. (Opening it as soon as the job
-    // list showed it running let a loaded machine's stream first look after the job had
-    // finished, with no Running status in it.)
-    tokio::time::timeout(std::time::Duration::from_secs(60), running)
+    // stays shut until the stream has shown the job running, so that the stream cannot
+    // first look after the job has finished.
+    tokio::time::timeout(WAIT_LIMIT, running)
         .await
-        .expect("the stream showed the job running within 60 s")
+        .expect("the stream showed the job running within the wait limit")
         .expect("the reader is alive");
     s.engine.open_gate();
     let (statuses, t, x, even, done, error) = reader.await.unwrap();
@@ -118,14 +118,7 @@ async fn analyze_and_stream_series_deliver_every_sample_once_in_order() {
     assert_eq!(summary["samples"], n);
 
     // StreamSeries of the finished job: the same rows; the default chunk is 500 rows.
-    let stream = c
-        .stream_series(pb::StreamSeriesRequest {
-            id: id.clone(),
-            chunk_rows: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let stream = c.stream_series(&id, 0).await.unwrap();
     let (_, t2, x2, _, done2, error) = collect(stream, None).await;
     assert!(error.is_none());
     assert_eq!(t2, t);
@@ -133,15 +126,10 @@ async fn analyze_and_stream_series_deliver_every_sample_once_in_order() {
     assert_eq!(done2.unwrap().hash, done.hash);
 
     // A second identical submission is a cache hit, over gRPC too.
-    let again = c
-        .submit_job(pb::SubmitJobRequest {
-            job_json: job("gate", n, 0.5),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let again = c.submit(&job("gate", n, 0.5)).await.unwrap();
     assert!(again.cached);
     assert_eq!(again.status, pb::JobStatus::Succeeded as i32);
+    assert_eq!(c.job(&again.id).await.unwrap().hash, done.hash);
     assert_eq!(s.metric("meshdeploy_jobs_computed_total").await, 1.0);
     assert_eq!(s.metric("meshdeploy_cache_hits_total").await, 1.0);
     s.stop().await;
@@ -154,88 +142,55 @@ async fn errors_map_to_codes_with_the_rest_text() {
         c.service.queue_limit = 1;
     })
     .await;
-    let mut c = client(&s).await;
+    let c = s.grpc_client().await;
     let bad = serde_json::json!({"mode": "quick", "samples": 0}).to_string();
-    let status = c
-        .submit_job(pb::SubmitJobRequest {
-            job_json: bad.clone(),
-        })
-        .await
-        .unwrap_err();
-    assert_eq!(status.code(), Code::InvalidArgument);
-    let (_, problem) = s.post("/v1/jobs", bad).await;
-    assert_eq!(status.message(), problem["detail"].as_str().unwrap());
-    assert_eq!(status.message(), "samples: must be in 1..=1000000, got 0");
-
-    let status = c
-        .submit_batch(pb::SubmitBatchRequest {
-            jobs_json: vec![job("quick", 1, 1.0), "{".into()],
-        })
-        .await
-        .unwrap_err();
-    assert_eq!(status.code(), Code::InvalidArgument);
-    assert!(
-        status.message().starts_with("malformed JSON: jobs[1]: "),
-        "{}",
-        status.message()
-    );
-
-    let status = c
-        .get_job(pb::GetJobRequest { id: "nope".into() })
-        .await
-        .unwrap_err();
+    let status = c.submit(&bad).await.unwrap_err();
+    assert_eq!(status.grpc_code(), Some(Code::InvalidArgument));
+    let problem = s.rest.submit(&bad).await.unwrap_err();
+    assert_eq!(status.detail(), problem.detail());
     assert_eq!(
-        (status.code(), status.message()),
-        (Code::NotFound, "job nope not found")
+        status.detail(),
+        Some("samples: must be in 1..=1000000, got 0")
     );
+
     let status = c
-        .stream_series(pb::StreamSeriesRequest {
-            id: "nope".into(),
-            chunk_rows: 0,
-        })
+        .submit_batch(vec![job("quick", 1, 1.0), "{".into()])
         .await
         .unwrap_err();
-    assert_eq!(status.code(), Code::NotFound);
+    assert_eq!(status.grpc_code(), Some(Code::InvalidArgument));
+    let message = status.detail().unwrap();
+    assert!(
+        message.starts_with("malformed JSON: jobs[1]: "),
+        "{message}"
+    );
+
+    let status = c.job("nope").await.unwrap_err();
+    assert_eq!(
+        (status.grpc_code(), status.detail()),
+        (Some(Code::NotFound), Some("job nope not found"))
+    );
+    let status = c.stream_series("nope", 0).await.err().unwrap();
+    assert_eq!(status.grpc_code(), Some(Code::NotFound));
 
     // Queue full: one spinning job fills the limit of 1.
-    let spin = c
-        .submit_job(pb::SubmitJobRequest {
-            job_json: job("spin", 1, 1.0),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let status = c
-        .submit_job(pb::SubmitJobRequest {
-            job_json: job("quick", 2, 1.0),
-        })
-        .await
-        .unwrap_err();
-    assert_eq!(status.code(), Code::ResourceExhausted);
-    assert_eq!(status.metadata().get("retry-after").unwrap(), "5");
+    let spin = c.submit(&job("spin", 1, 1.0)).await.unwrap();
+    let status = c.submit(&job("quick", 2, 1.0)).await.unwrap_err();
+    match status {
+        ClientError::Grpc {
+            code, retry_after, ..
+        } => assert_eq!((code, retry_after), (Code::ResourceExhausted, Some(5))),
+        other => panic!("{other:?}"),
+    }
 
     // Cancel over gRPC; the stream of a cancelled job ends with CANCELLED.
-    s.wait_status(&spin.id, "running").await;
-    let cancelled = c
-        .cancel_job(pb::CancelJobRequest {
-            id: spin.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    s.wait_status(&spin.id, JobStatus::Running).await;
+    let cancelled = c.cancel(&spin.id).await.unwrap();
     assert_eq!(cancelled.id, spin.id);
-    let stream = c
-        .stream_series(pb::StreamSeriesRequest {
-            id: spin.id.clone(),
-            chunk_rows: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let stream = c.stream_series(&spin.id, 0).await.unwrap();
     let (statuses, t, _, _, done, error) = collect(stream, None).await;
     assert!(t.is_empty() && done.is_none());
     assert_eq!(*statuses.last().unwrap(), pb::JobStatus::Cancelled as i32);
-    assert_eq!(error.unwrap().code(), Code::Cancelled);
+    assert_eq!(error.unwrap().grpc_code(), Some(Code::Cancelled));
     s.stop().await;
 }
 
@@ -322,29 +277,24 @@ async fn garbage_protobuf_is_refused_and_the_server_keeps_serving() {
         .unwrap_err();
     assert_eq!(status.code(), Code::InvalidArgument);
     // A message over the server's limit (64 KiB in the tests) is refused.
-    let mut typed = MeshdeployClient::new(channel.clone());
-    let big = typed
-        .submit_job(pb::SubmitJobRequest {
-            job_json: " ".repeat(70 * 1024),
-        })
-        .await
-        .unwrap_err();
-    assert_eq!(big.code(), Code::OutOfRange, "{big:?}");
+    let typed = GrpcClient::new(channel.clone());
+    let big = typed.submit(&" ".repeat(70 * 1024)).await.unwrap_err();
+    assert_eq!(big.grpc_code(), Some(Code::OutOfRange), "{big:?}");
     // A batch: one id each, in order, and a batch id to follow them.
     let batch = typed
-        .submit_batch(pb::SubmitBatchRequest {
-            jobs_json: vec![job("quick", 2, 1.0), job("quick", 3, 1.0)],
-        })
+        .submit_batch(vec![job("quick", 2, 1.0), job("quick", 3, 1.0)])
         .await
-        .unwrap()
-        .into_inner();
+        .unwrap();
     assert_eq!(batch.jobs.len(), 2);
     assert!(batch.jobs.iter().all(|j| j.batch_id == batch.batch_id));
     for (j, n) in batch.jobs.iter().zip([2, 3]) {
-        assert_eq!(s.wait_status(&j.id, "succeeded").await["samples"], n);
+        assert_eq!(
+            s.wait_status(&j.id, JobStatus::Succeeded).await.samples,
+            Some(n)
+        );
     }
-    let (_, b) = s.get(&format!("/v1/batches/{}", batch.batch_id)).await;
-    assert_eq!(b["jobs"][1]["id"].as_str(), Some(batch.jobs[1].id.as_str()));
+    let b = s.rest.batch(&batch.batch_id).await.unwrap();
+    assert_eq!(b.jobs[1].id, batch.jobs[1].id);
     // The same channel still serves a good request.
     let mut grpc = tonic::client::Grpc::new(channel);
     grpc.ready().await.unwrap();
@@ -357,7 +307,10 @@ async fn garbage_protobuf_is_refused_and_the_server_keeps_serving() {
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(s.wait_status(&job.id, "succeeded").await["samples"], 6);
+    assert_eq!(
+        s.wait_status(&job.id, JobStatus::Succeeded).await.samples,
+        Some(6)
+    );
     s.stop().await;
 }
 

@@ -2,16 +2,16 @@
 //! paper's 18-bay example give the numbers of `meshdeploy run`, and physics-level bad
 //! input (odd bays, non-finite numbers, net files) is refused by field.
 
-mod service_common;
+mod common;
 
 use std::process::Command;
 use std::sync::Arc;
 
+use common::{paper_job, test_config};
 use meshdeploy::api::grpc::pb;
 use meshdeploy::api::server::{RunningServer, start};
 use meshdeploy::service::physics::PhysicsEngine;
 use serde_json::Value;
-use service_common::{paper_job, test_config};
 
 const EXE: &str = env!("CARGO_BIN_EXE_meshdeploy");
 
@@ -148,13 +148,11 @@ async fn rest_and_grpc_round_trips_match_meshdeploy_run() {
         .await
         .unwrap()
         .into_inner();
-    let mut columns: Vec<(String, meshdeploy::engine::output::Column)> = Vec::new();
+    let mut columns = meshdeploy::client::SeriesBuilder::default();
     let mut done = None;
     while let Some(ev) = stream.message().await.unwrap() {
         match ev.event.unwrap() {
-            pb::job_event::Event::Chunk(chunk) => {
-                meshdeploy::cli::submit::append_chunk(&mut columns, chunk).unwrap()
-            }
+            pb::job_event::Event::Chunk(chunk) => columns.append(chunk).unwrap(),
             pb::job_event::Event::Done(job) => done = Some(job),
             pb::job_event::Event::Status(_) => {}
         }
@@ -163,10 +161,7 @@ async fn rest_and_grpc_round_trips_match_meshdeploy_run() {
     assert!(!done.cached);
     let summary: Value = serde_json::from_str(&done.summary_json).unwrap();
     assert_eq!(summary, without_name(reference["summary"].clone()));
-    let mut series = meshdeploy::engine::output::Series::new();
-    for (n, c) in columns {
-        series.push(n, c);
-    }
+    let series = columns.finish();
     assert_eq!(series.len(), 333);
     let d = max_rel_diff(
         &serde_json::to_value(&series).unwrap(),

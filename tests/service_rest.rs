@@ -2,24 +2,26 @@
 //! engine: caching and attachment proved by the metrics, SSE order, cancellation, queue
 //! limit, time limit, bad input, listing, batches, and the operational endpoints.
 
-mod service_common;
+mod common;
 
 use std::collections::HashSet;
 
+use common::*;
+use meshdeploy::client::{Event, ListQuery, SeriesFormat};
+use meshdeploy::store::JobStatus;
 use serde_json::{Value, json};
-use service_common::*;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn second_identical_submission_is_a_cache_hit_without_computation() {
     let s = start_test_server(|_| {}).await;
     let first = s.submit(&job("quick", 20, 2.0)).await;
-    assert_eq!(first["cached"], false);
-    assert_eq!(first["attached"], false);
-    let id = first["id"].as_str().unwrap();
-    let done = s.wait_status(id, "succeeded").await;
-    assert_eq!(done["samples"], 20);
+    assert!(!first.cached);
+    assert_eq!(first.attached, Some(false));
+    let id = &first.id;
+    let done = s.wait_status(id, JobStatus::Succeeded).await;
+    assert_eq!(done.samples, Some(20));
     // peak_x = 2 * (0.1 * 19)^2 = 7.22
-    assert!((done["summary"]["peak_x"].as_f64().unwrap() - 7.22).abs() < 1e-12);
+    assert!((done.summary.unwrap()["peak_x"].as_f64().unwrap() - 7.22).abs() < 1e-12);
     assert_eq!(s.metric("meshdeploy_jobs_computed_total").await, 1.0);
     assert_eq!(s.metric("meshdeploy_cache_hits_total").await, 0.0);
 
@@ -27,28 +29,26 @@ async fn second_identical_submission_is_a_cache_hit_without_computation() {
     let again = s
         .submit(r#"{"scale": 2e0, "samples": 20, "mode": "quick", "name": "other label"}"#)
         .await;
-    assert_eq!(again["cached"], true);
-    assert_eq!(again["status"], "succeeded");
-    assert_eq!(again["hash"], first["hash"]);
-    assert_ne!(again["id"], first["id"]);
+    assert!(again.cached);
+    assert_eq!(again.status, JobStatus::Succeeded);
+    assert_eq!(again.hash, first.hash);
+    assert_ne!(again.id, first.id);
     assert_eq!(s.metric("meshdeploy_jobs_computed_total").await, 1.0);
     assert_eq!(s.metric("meshdeploy_cache_hits_total").await, 1.0);
     assert_eq!(s.engine.runs(), 1);
 
     // The result is stored by hash.
-    let (code, result) = s
-        .get(&format!("/v1/results/{}", first["hash"].as_str().unwrap()))
-        .await;
-    assert_eq!(code, 200);
-    assert_eq!(result["samples"], 20);
+    let result = s.rest.result(&first.hash).await.unwrap();
+    assert_eq!(result.hash, first.hash);
+    assert_eq!(result.samples, 20);
     assert_eq!(
-        result["series"]["x"][19].as_f64().unwrap(),
+        result.series.f64("x").unwrap()[19],
         2.0 * (0.1f64 * 19.0).powi(2)
     );
     // A different scale is a different job.
     let other = s.submit(&job("quick", 20, 2.5)).await;
-    assert_eq!(other["cached"], false);
-    assert_ne!(other["hash"], first["hash"]);
+    assert!(!other.cached);
+    assert_ne!(other.hash, first.hash);
     s.stop().await;
 }
 
@@ -56,33 +56,25 @@ async fn second_identical_submission_is_a_cache_hit_without_computation() {
 async fn concurrent_identical_submissions_compute_once() {
     let s = start_test_server(|_| {}).await;
     let body = job("gate", 50, 1.0);
-    let first = s.submit(&body).await;
-    let id = first["id"].as_str().unwrap().to_string();
-    s.wait_status(&id, "running").await;
+    let id = s.submit(&body).await.id;
+    s.wait_status(&id, JobStatus::Running).await;
     let mut handles = Vec::new();
     for _ in 0..8 {
-        let client = s.client.clone();
-        let url = format!("{}/v1/jobs", s.http);
+        let client = s.rest.clone();
         let body = body.clone();
-        handles.push(tokio::spawn(async move {
-            let res = client.post(url).body(body).send().await.unwrap();
-            assert_eq!(res.status().as_u16(), 202);
-            res.json::<Value>().await.unwrap()
-        }));
+        handles.push(tokio::spawn(
+            async move { client.submit(&body).await.unwrap() },
+        ));
     }
     for h in handles {
         let answer = h.await.unwrap();
-        assert_eq!(
-            answer["id"].as_str().unwrap(),
-            id,
-            "attached to the running job"
-        );
-        assert_eq!(answer["attached"], true);
-        assert_eq!(answer["cached"], false);
+        assert_eq!(answer.id, id, "attached to the running job");
+        assert_eq!(answer.attached, Some(true));
+        assert!(!answer.cached);
     }
     assert_eq!(s.metric("meshdeploy_jobs_attached_total").await, 8.0);
     s.engine.open_gate();
-    s.wait_status(&id, "succeeded").await;
+    s.wait_status(&id, JobStatus::Succeeded).await;
     assert_eq!(s.metric("meshdeploy_jobs_computed_total").await, 1.0);
     assert_eq!(s.engine.runs(), 1);
     s.stop().await;
@@ -92,62 +84,42 @@ async fn concurrent_identical_submissions_compute_once() {
 async fn sse_delivers_every_sample_once_in_order() {
     let s = start_test_server(|_| {}).await;
     let n = 1234;
-    let submitted = s.submit(&job("gate", n, 3.0)).await;
-    let id = submitted["id"].as_str().unwrap().to_string();
+    let id = s.submit(&job("gate", n, 3.0)).await.id;
     // Subscribe before the job can finish, so progress events precede the chunks: the
-    // gate holds the job until the stream's first event (its status) has arrived. (Opening
-    // it once the job ran, with the request still in flight, let the job finish before the
-    // subscription, and the stream then held no progress event.)
-    let url = format!("{}/v1/jobs/{id}/events?chunk_rows=100", s.http);
-    let mut res = s.client.get(url).send().await.unwrap();
-    let mut bytes = res.chunk().await.unwrap().expect("a first event").to_vec();
-    s.wait_status(&id, "running").await;
+    // gate holds the job until the stream's first event (its status) has arrived, so the
+    // job cannot finish before the subscription.
+    let mut events = s.rest.events(&id, Some(100)).await.unwrap();
+    let first = events.next().await.expect("a first event").unwrap();
+    s.wait_status(&id, JobStatus::Running).await;
     s.engine.open_gate();
-    while let Some(chunk) = res.chunk().await.unwrap() {
-        bytes.extend_from_slice(&chunk);
+    let mut kinds = vec![first.name()];
+    let mut t = Vec::new();
+    let mut x = Vec::new();
+    let mut even = Vec::new();
+    let mut done = None;
+    while let Some(event) = events.next().await {
+        let event = event.unwrap();
+        kinds.push(event.name());
+        match event {
+            Event::Series(chunk) => {
+                assert_eq!(chunk.offset, t.len(), "contiguous chunks");
+                assert!(chunk.rows <= 100);
+                assert_eq!(chunk.series.len(), chunk.rows);
+                t.extend_from_slice(chunk.series.f64("t").unwrap());
+                x.extend_from_slice(chunk.series.f64("x").unwrap());
+                match chunk.series.column("even") {
+                    Some(meshdeploy::engine::output::Column::Bool(v)) => even.extend_from_slice(v),
+                    other => panic!("even: {other:?}"),
+                }
+            }
+            Event::Done(job) => done = Some(job),
+            _ => {}
+        }
     }
-    let body = String::from_utf8(bytes).unwrap();
-    let events = sse_events(&body);
-    let kinds: Vec<&str> = events.iter().map(|(e, _)| e.as_str()).collect();
     assert!(kinds.contains(&"progress"), "{kinds:?}");
     assert_eq!(*kinds.last().unwrap(), "done");
     let first_series = kinds.iter().position(|k| *k == "series").unwrap();
     assert!(kinds[..first_series].iter().all(|k| *k == "progress"));
-    let mut t = Vec::new();
-    let mut x = Vec::new();
-    let mut even = Vec::new();
-    for (event, data) in &events {
-        if event == "series" {
-            let chunk: Value = serde_json::from_str(data).unwrap();
-            assert_eq!(
-                chunk["offset"].as_u64().unwrap() as usize,
-                t.len(),
-                "contiguous chunks"
-            );
-            assert!(chunk["rows"].as_u64().unwrap() <= 100);
-            t.extend(
-                chunk["series"]["t"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.as_f64().unwrap()),
-            );
-            x.extend(
-                chunk["series"]["x"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.as_f64().unwrap()),
-            );
-            even.extend(
-                chunk["series"]["even"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.as_bool().unwrap()),
-            );
-        }
-    }
     let expected = expected_series(n, 3.0);
     assert_eq!(t.len(), n);
     assert_eq!(
@@ -157,20 +129,22 @@ async fn sse_delivers_every_sample_once_in_order() {
     );
     assert_eq!(x, expected.f64("x").unwrap());
     assert_eq!(even.iter().filter(|b| **b).count(), n.div_ceil(2));
-    let done: Value = serde_json::from_str(&events.last().unwrap().1).unwrap();
-    assert_eq!(done["status"], "succeeded");
-    assert_eq!(done["summary"]["samples"], n);
+    let done = done.unwrap();
+    assert_eq!(done.status, JobStatus::Succeeded);
+    assert_eq!(done.summary.unwrap()["samples"], n);
 
     // The series endpoint in its three formats agrees with the stream.
-    let (code, ct, json_text) = s.get_text(&format!("/v1/jobs/{id}/series")).await;
+    let (code, ct, _) = s.get_text(&format!("/v1/jobs/{id}/series")).await;
     assert_eq!((code, ct.as_str()), (200, "application/json"));
-    let v: Value = serde_json::from_str(&json_text).unwrap();
-    assert_eq!(v["t"].as_array().unwrap().len(), n);
-    assert_eq!(v["x"][n - 1].as_f64().unwrap(), x[n - 1]);
-    let (_, ct, csv) = s
+    let series = s.rest.series(&id).await.unwrap();
+    assert_eq!(series.len(), n);
+    assert_eq!(series.f64("t").unwrap(), t);
+    assert_eq!(series.f64("x").unwrap()[n - 1], x[n - 1]);
+    let (_, ct, _) = s
         .get_text(&format!("/v1/jobs/{id}/series?format=csv"))
         .await;
     assert_eq!(ct, "text/csv");
+    let csv = s.rest.series_text(&id, SeriesFormat::Csv).await.unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines[0], "t,x,even");
     assert_eq!(lines.len(), n + 1);
@@ -178,14 +152,17 @@ async fn sse_delivers_every_sample_once_in_order() {
     assert_eq!(row[0].parse::<f64>().unwrap(), t[10]);
     assert_eq!(row[1].parse::<f64>().unwrap(), x[10]);
     assert_eq!(row[2], "true");
+    // NDJSON, asked for by the query and by the Accept header alike.
     let res = s
-        .client
+        .raw
         .get(format!("{}/v1/jobs/{id}/series", s.http))
         .header("accept", "application/x-ndjson")
         .send()
         .await
         .unwrap();
-    let nd = res.text().await.unwrap();
+    let by_accept = res.text().await.unwrap();
+    let nd = s.rest.series_text(&id, SeriesFormat::Ndjson).await.unwrap();
+    assert_eq!(nd, by_accept);
     let rows: Vec<Value> = nd
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -199,13 +176,10 @@ async fn sse_delivers_every_sample_once_in_order() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn large_series_is_gzipped_when_asked() {
     let s = start_test_server(|_| {}).await;
-    let id = s.submit(&job("quick", 5000, 1.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    s.wait_status(&id, "succeeded").await;
+    let id = s.submit(&job("quick", 5000, 1.0)).await.id;
+    s.wait_status(&id, JobStatus::Succeeded).await;
     let res = s
-        .client
+        .raw
         .get(format!("{}/v1/jobs/{id}/series", s.http))
         .header("accept-encoding", "gzip")
         .send()
@@ -225,47 +199,30 @@ async fn large_series_is_gzipped_when_asked() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cancellation_of_running_and_queued_jobs() {
     let s = start_test_server(|c| c.service.workers = 1).await;
-    let running = s.submit(&job("spin", 10, 1.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let running = s.submit(&job("spin", 10, 1.0)).await.id;
     // The engine's progress report reaches the store through the heartbeat.
     let progress = s
-        .wait_job(&running, |j| j["progress"]["phase"] == "time_series")
+        .wait_job(&running, |j| {
+            j.progress.phase.as_deref() == Some("time_series")
+        })
         .await;
-    assert_eq!(progress["status"], "running");
-    assert_eq!(progress["progress"]["fraction"], 0.5);
-    let queued = s.submit(&job("quick", 10, 9.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    assert_eq!(
-        s.get(&format!("/v1/jobs/{queued}")).await.1["status"],
-        "queued"
-    );
+    assert_eq!(progress.status, JobStatus::Running);
+    assert_eq!(progress.progress.fraction, 0.5);
+    let queued = s.submit(&job("quick", 10, 9.0)).await.id;
+    assert_eq!(s.rest.job(&queued).await.unwrap().status, JobStatus::Queued);
 
-    let res = s
-        .client
-        .delete(format!("{}/v1/jobs/{queued}", s.http))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(res.status().as_u16(), 202);
-    let body: Value = res.json().await.unwrap();
+    // DELETE answers 202 (a success) with the job.
+    let body = s.rest.cancel(&queued).await.unwrap();
     assert_eq!(
-        body["status"], "cancelled",
+        body.status,
+        JobStatus::Cancelled,
         "a queued job is cancelled at once"
     );
 
-    let res = s
-        .client
-        .delete(format!("{}/v1/jobs/{running}", s.http))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(res.status().as_u16(), 202);
-    let done = s.wait_status(&running, "cancelled").await;
-    assert_eq!(done["error"], "cancelled by request");
+    let requested = s.rest.cancel(&running).await.unwrap();
+    assert_eq!(requested.id, running);
+    let done = s.wait_status(&running, JobStatus::Cancelled).await;
+    assert_eq!(done.error.as_deref(), Some("cancelled by request"));
     assert_eq!(
         s.engine
             .cancels_seen
@@ -276,12 +233,21 @@ async fn cancellation_of_running_and_queued_jobs() {
     assert_eq!(s.engine.runs(), 1);
     assert_eq!(s.metric("meshdeploy_jobs{status=\"cancelled\"}").await, 2.0);
     // The events of a cancelled job end with a `cancelled` event.
-    let (_, _, body) = s.get_text(&format!("/v1/jobs/{running}/events")).await;
-    let events = sse_events(&body);
-    assert_eq!(events.last().unwrap().0, "cancelled");
+    let mut events = s.rest.events(&running, None).await.unwrap();
+    let mut last = None;
+    while let Some(event) = events.next().await {
+        last = Some(event.unwrap());
+    }
+    match last {
+        Some(Event::Ended(job)) => assert_eq!(job.status, JobStatus::Cancelled),
+        other => panic!("the events ended with {other:?}"),
+    }
     // The series of a cancelled job is a 409 problem.
     let (code, ct, _) = s.get_text(&format!("/v1/jobs/{running}/series")).await;
     assert_eq!((code, ct.as_str()), (409, "application/problem+json"));
+    let e = s.rest.series(&running).await.unwrap_err();
+    let p = e.problem().expect("a problem");
+    assert_eq!((p.status, p.code()), (409, Some("no-result")));
     s.stop().await;
 }
 
@@ -292,14 +258,19 @@ async fn full_queue_is_refused_with_retry_hint() {
         c.service.queue_limit = 2;
     })
     .await;
-    let a = s.submit(&job("gate", 5, 1.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    s.wait_status(&a, "running").await;
+    let a = s.submit(&job("gate", 5, 1.0)).await.id;
+    s.wait_status(&a, JobStatus::Running).await;
     s.submit(&job("gate", 5, 2.0)).await;
+    // The client's view of the refusal: the problem and the retry hint.
+    let e = s.rest.submit(&job("gate", 5, 3.0)).await.unwrap_err();
+    let p = e.problem().expect("a problem");
+    assert_eq!(
+        (p.status, p.code(), p.retry_after),
+        (429, Some("queue-full"), Some(5))
+    );
+    // The wire: status, headers and body.
     let res = s
-        .client
+        .raw
         .post(format!("{}/v1/jobs", s.http))
         .body(job("gate", 5, 3.0))
         .send()
@@ -313,17 +284,16 @@ async fn full_queue_is_refused_with_retry_hint() {
     assert_eq!(p["type"], "urn:meshdeploy:problem:queue-full");
     // An identical job attaches and a cached one answers even with the queue full.
     let attached = s.submit(&job("gate", 5, 1.0)).await;
-    assert_eq!(attached["id"].as_str().unwrap(), a);
+    assert_eq!(attached.id, a);
     // A batch of two does not fit either.
-    let (code, _) = s
-        .post(
-            "/v1/batches",
-            format!("[{}, {}]", job("quick", 1, 1.0), job("quick", 2, 1.0)),
-        )
-        .await;
-    assert_eq!(code, 429);
+    let e = s
+        .rest
+        .submit_batch(&[job("quick", 1, 1.0), job("quick", 2, 1.0)])
+        .await
+        .unwrap_err();
+    assert_eq!(e.problem().map(|p| p.status), Some(429));
     s.engine.open_gate();
-    s.wait_status(&a, "succeeded").await;
+    s.wait_status(&a, JobStatus::Succeeded).await;
     s.stop().await;
 }
 
@@ -331,12 +301,12 @@ async fn full_queue_is_refused_with_retry_hint() {
 async fn per_job_time_limit_fails_the_job() {
     let s =
         start_test_server(|c| c.service.job_timeout = std::time::Duration::from_millis(300)).await;
-    let id = s.submit(&job("spin", 3, 1.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let done = s.wait_status(&id, "failed").await;
-    assert_eq!(done["error"], "exceeded the time limit of 0.300 s");
+    let id = s.submit(&job("spin", 3, 1.0)).await.id;
+    let done = s.wait_status(&id, JobStatus::Failed).await;
+    assert_eq!(
+        done.error.as_deref(),
+        Some("exceeded the time limit of 0.300 s")
+    );
     assert_eq!(
         s.engine
             .cancels_seen
@@ -349,13 +319,10 @@ async fn per_job_time_limit_fails_the_job() {
         1.0
     );
     // An engine failure is a failed job with the engine's message.
-    let id = s.submit(&job("fail", 3, 1.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = s.submit(&job("fail", 3, 1.0)).await.id;
     assert_eq!(
-        s.wait_status(&id, "failed").await["error"],
-        "deliberate failure"
+        s.wait_status(&id, JobStatus::Failed).await.error.as_deref(),
+        Some("deliberate failure")
     );
     s.stop().await;
 }
@@ -399,7 +366,7 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
     ];
     for (body, status, kind, field) in cases {
         let res = s
-            .client
+            .raw
             .post(format!("{}/v1/jobs", s.http))
             .body(body.clone())
             .send()
@@ -422,10 +389,18 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
                 "{p}"
             );
         }
+        // The client's error carries the same problem.
+        if status != 413 {
+            let e = s.rest.submit(&body).await.unwrap_err();
+            let problem = e.problem().expect("a problem");
+            assert_eq!((problem.status, problem.code()), (status, Some(kind)));
+            assert_eq!(problem.detail, p["detail"].as_str().unwrap());
+            assert_eq!(problem.field.as_deref(), p["field"].as_str());
+        }
     }
     // Invalid UTF-8.
     let res = s
-        .client
+        .raw
         .post(format!("{}/v1/jobs", s.http))
         .body(vec![0xff, 0xfe, b'{'])
         .send()
@@ -433,24 +408,17 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
         .unwrap();
     assert_eq!(res.status().as_u16(), 400);
     // A batch names the failing job and queues nothing.
-    let (code, p) = s
-        .post(
-            "/v1/batches",
-            format!(
-                "[{}, {}]",
-                job("quick", 1, 1.0),
-                json!({"mode": "quick", "samples": -1})
-            ),
-        )
-        .await;
-    assert_eq!(code, 422);
-    assert!(
-        p["detail"]
-            .as_str()
-            .unwrap()
-            .starts_with("jobs[1].samples: "),
-        "{p}"
-    );
+    let e = s
+        .rest
+        .submit_batch(&[
+            job("quick", 1, 1.0),
+            json!({"mode": "quick", "samples": -1}).to_string(),
+        ])
+        .await
+        .unwrap_err();
+    let p = e.problem().expect("a problem");
+    assert_eq!(p.status, 422);
+    assert!(p.detail.starts_with("jobs[1].samples: "), "{p:?}");
     assert_eq!(s.metric("meshdeploy_jobs_submitted_total").await, 0.0);
     // Unknown ids and routes.
     for path in [
@@ -465,6 +433,11 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
         assert_eq!(code, 404, "{path}");
         assert_eq!(p["type"], "urn:meshdeploy:problem:not-found");
     }
+    let e = s.rest.job("no-such-job").await.unwrap_err();
+    assert_eq!(
+        e.problem().map(|p| (p.status, p.detail.as_str())),
+        Some((404, "job no-such-job not found"))
+    );
     let (code, p) = s.get("/v1/jobs?status=exploded").await;
     assert_eq!((code, p["field"].as_str()), (422, Some("status")));
     for path in ["/v1/jobs?limit=-1", "/v1/jobs/x/events?chunk_rows=many"] {
@@ -480,11 +453,11 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
     let (code, p) = s.get("/v1/jobs?cursor=xyz").await;
     assert_eq!((code, p["field"].as_str()), (422, Some("cursor")));
     // Still serving.
-    let id = s.submit(&job("quick", 4, 1.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    assert_eq!(s.wait_status(&id, "succeeded").await["samples"], 4);
+    let id = s.submit(&job("quick", 4, 1.0)).await.id;
+    assert_eq!(
+        s.wait_status(&id, JobStatus::Succeeded).await.samples,
+        Some(4)
+    );
     s.stop().await;
 }
 
@@ -494,6 +467,7 @@ async fn batches_listing_and_cursor_pages() {
     let jobs: Vec<Value> = (1..=5)
         .map(|k| serde_json::from_str(&job("quick", k, 1.0)).unwrap())
         .collect();
+    // The object form `{"jobs": [...]}` on the wire (the client sends the array form).
     let (code, batch) = s
         .post("/v1/batches", json!({"jobs": jobs}).to_string())
         .await;
@@ -507,35 +481,25 @@ async fn batches_listing_and_cursor_pages() {
         .collect();
     assert_eq!(ids.len(), 5);
     for id in &ids {
-        s.wait_status(id, "succeeded").await;
+        s.wait_status(id, JobStatus::Succeeded).await;
     }
-    let (_, b) = s.get(&format!("/v1/batches/{batch_id}")).await;
-    let samples: Vec<i64> = b["jobs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|j| j["samples"].as_i64().unwrap())
-        .collect();
-    assert_eq!(samples, vec![1, 2, 3, 4, 5], "batch order kept");
+    let b = s.rest.batch(&batch_id).await.unwrap();
+    assert_eq!(b.batch_id, batch_id);
+    let samples: Vec<Option<i64>> = b.jobs.iter().map(|j| j.samples).collect();
+    assert_eq!(samples, [1, 2, 3, 4, 5].map(Some), "batch order kept");
     // Pages of 2, newest first, covering all 5 exactly once.
     let mut seen = Vec::new();
-    let mut cursor = String::new();
+    let mut query = ListQuery {
+        status: Some(JobStatus::Succeeded),
+        limit: Some(2),
+        cursor: None,
+    };
     loop {
-        let (code, page) = s
-            .get(&format!(
-                "/v1/jobs?limit=2&status=succeeded&cursor={cursor}"
-            ))
-            .await;
-        assert_eq!(code, 200);
-        seen.extend(
-            page["jobs"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|j| j["id"].as_str().unwrap().to_string()),
-        );
-        match page["next_cursor"].as_str() {
-            Some(c) => cursor = c.to_string(),
+        let page = s.rest.list(&query).await.unwrap();
+        assert!(page.jobs.len() <= 2);
+        seen.extend(page.jobs.into_iter().map(|j| j.id));
+        match page.next_cursor {
+            Some(c) => query.cursor = Some(c),
             None => break,
         }
     }
@@ -543,8 +507,24 @@ async fn batches_listing_and_cursor_pages() {
     expected.reverse();
     assert_eq!(seen, expected);
     assert_eq!(seen.iter().collect::<HashSet<_>>().len(), 5);
-    let (_, page) = s.get("/v1/jobs?status=queued").await;
-    assert_eq!(page["jobs"].as_array().unwrap().len(), 0);
+    let queued = ListQuery {
+        status: Some(JobStatus::Queued),
+        ..ListQuery::default()
+    };
+    assert_eq!(s.rest.list(&queued).await.unwrap().jobs.len(), 0);
+    // The array form through the client: one job each, in order, under one batch id.
+    let batch = s
+        .rest
+        .submit_batch(&[job("quick", 6, 1.0), job("quick", 7, 1.0)])
+        .await
+        .unwrap();
+    assert_eq!(batch.jobs.len(), 2);
+    assert!(
+        batch
+            .jobs
+            .iter()
+            .all(|j| j.batch_id.as_deref() == Some(batch.batch_id.as_str()))
+    );
     s.stop().await;
 }
 
@@ -572,7 +552,7 @@ async fn operational_endpoints() {
     assert!(doc["components"]["schemas"]["Problem"].is_object());
     // Request ids: made when absent, echoed when given.
     let res = s
-        .client
+        .raw
         .get(format!("{}/healthz", s.http))
         .header("x-request-id", "abc-123")
         .send()
@@ -580,7 +560,7 @@ async fn operational_endpoints() {
         .unwrap();
     assert_eq!(res.headers()["x-request-id"], "abc-123");
     let res = s
-        .client
+        .raw
         .get(format!("{}/healthz", s.http))
         .send()
         .await
@@ -601,60 +581,46 @@ async fn operational_endpoints() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_server_on_postgresql_caches_attaches_and_cancels() {
-    use meshdeploy::store::PostgresStore;
-    // In CI (`CI` set) the database is required: never skip silently there.
-    let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must set MESHDEPLOY_TEST_DATABASE_URL (see .ci/run)"
-        );
-        eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: PostgreSQL server test skipped");
+    use meshdeploy::store::Store;
+    // A schema of this test's own, created and migrated, then named in the server's URL.
+    let Some(db) = postgres::TestDatabase::create().await else {
         return;
     };
-    // A schema of this test's own, created and migrated, then named in the server's URL.
-    let schema = format!("meshdeploy_test_{}", uuid::Uuid::new_v4().simple());
-    PostgresStore::connect(&url, Some(&schema)).await.unwrap();
-    let sep = if url.contains('?') { '&' } else { '?' };
-    let database = format!("{url}{sep}options[search_path]={schema}");
+    let database = db.server_url();
     let s = start_test_server(|c| c.database = database.clone()).await;
-    let first = s.submit(&job("gate", 30, 4.0)).await;
-    let id = first["id"].as_str().unwrap().to_string();
-    s.wait_status(&id, "running").await;
+    let id = s.submit(&job("gate", 30, 4.0)).await.id;
+    s.wait_status(&id, JobStatus::Running).await;
     let attached = s.submit(&job("gate", 30, 4.0)).await;
     assert_eq!(
-        (attached["id"].as_str(), attached["attached"].as_bool()),
-        (Some(id.as_str()), Some(true))
+        (attached.id.as_str(), attached.attached),
+        (id.as_str(), Some(true))
     );
     s.engine.open_gate();
-    assert_eq!(s.wait_status(&id, "succeeded").await["samples"], 30);
+    assert_eq!(
+        s.wait_status(&id, JobStatus::Succeeded).await.samples,
+        Some(30)
+    );
     let hit = s.submit(&job("gate", 30, 4.0)).await;
-    assert_eq!(hit["cached"], true);
+    assert!(hit.cached);
     assert_eq!(s.metric("meshdeploy_jobs_computed_total").await, 1.0);
     assert_eq!(s.metric("meshdeploy_cache_hits_total").await, 1.0);
     assert_eq!(s.metric("meshdeploy_jobs{status=\"succeeded\"}").await, 2.0);
-    let spin = s.submit(&job("spin", 2, 1.0)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    s.wait_status(&spin, "running").await;
-    s.client
-        .delete(format!("{}/v1/jobs/{spin}", s.http))
-        .send()
-        .await
-        .unwrap();
+    let spin = s.submit(&job("spin", 2, 1.0)).await.id;
+    s.wait_status(&spin, JobStatus::Running).await;
+    s.rest.cancel(&spin).await.unwrap();
     assert_eq!(
-        s.wait_status(&spin, "cancelled").await["error"],
-        "cancelled by request"
+        s.wait_status(&spin, JobStatus::Cancelled)
+            .await
+            .error
+            .as_deref(),
+        Some("cancelled by request")
     );
-    let (_, series) = s.get(&format!("/v1/jobs/{id}/series")).await;
-    assert_eq!(
-        series["x"][29].as_f64().unwrap(),
-        4.0 * (0.1f64 * 29.0).powi(2)
-    );
+    let series = s.rest.series(&id).await.unwrap();
+    assert_eq!(series.f64("x").unwrap()[29], 4.0 * (0.1f64 * 29.0).powi(2));
     s.stop().await;
     // The jobs were in the test's schema, not in the default one.
-    let store = PostgresStore::connect(&url, Some(&schema)).await.unwrap();
-    use meshdeploy::store::Store;
+    let store = db.store().await;
     assert_eq!(store.list_jobs(None, None, 100).await.unwrap().len(), 3);
-    PostgresStore::drop_schema(&url, &schema).await.unwrap();
+    drop(store);
+    db.drop().await;
 }

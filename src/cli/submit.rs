@@ -7,7 +7,8 @@
 //! `cached`, `output`, `error`) unless `--quiet`; progress bars go to stderr when it is a
 //! terminal. Exit status: 0 when every job succeeded; 1 when any job was rejected,
 //! failed or was cancelled (each named on stderr); 2 for a bad command line or an
-//! unreadable job file; 3 when the server cannot be reached or answers nonsense.
+//! unreadable job file; 3 when the server cannot be reached or answers nonsense. Both
+//! commands talk to the server through [`meshdeploy_service::client`].
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -17,8 +18,11 @@ use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::{Value, json};
 
-use meshdeploy_engine::output::{Column, Series};
 use meshdeploy_service::api::grpc::pb;
+use meshdeploy_service::client::{
+    ClientError, GrpcClient, Job, ListQuery, RestClient, SeriesBuilder, SeriesFormat,
+};
+use meshdeploy_service::store::JobStatus;
 
 /// Output format of `submit`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -89,12 +93,23 @@ pub enum JobsAction {
 const EXIT_JOB_FAILED: u8 = 1;
 const EXIT_USAGE: u8 = 2;
 const EXIT_SERVER: u8 = 3;
+/// Interval between two polls of a submitted job's state over REST.
+const POLL: Duration = Duration::from_millis(100);
 
 /// A failure of the whole command, with its exit status.
 struct Fatal(u8, String);
 
 fn server_error(e: impl std::fmt::Display) -> Fatal {
     Fatal(EXIT_SERVER, format!("server: {e}"))
+}
+
+/// A failure of a request: with exit status 1 when the server refused it (its problem or
+/// status says why), 3 when no usable answer came.
+fn request_error(e: ClientError) -> Fatal {
+    match e {
+        ClientError::Problem(_) | ClientError::Grpc { .. } => Fatal(EXIT_JOB_FAILED, e.to_string()),
+        other => server_error(other),
+    }
 }
 
 /// One job of the batch and how it ended.
@@ -265,74 +280,57 @@ async fn run_rest(
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let client = reqwest::Client::new();
-    let base = args.server.trim_end_matches('/');
-    let res = client
-        .post(format!("{base}/v1/jobs"))
-        .header("content-type", "application/json")
-        .body(text)
-        .send()
-        .await
-        .map_err(server_error)?;
-    let code = res.status();
-    let body: Value = res.json().await.map_err(server_error)?;
-    if !code.is_success() {
-        let detail = body["detail"].as_str().unwrap_or("rejected").to_string();
-        return Ok(Outcome::rejected(file, format!("{code}: {detail}")));
-    }
-    let id = body["id"].as_str().unwrap_or_default().to_string();
-    let mut job = body;
-    loop {
-        let status = job["status"].as_str().unwrap_or("unknown").to_string();
+    let client = RestClient::new(&args.server)
+        .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?
+        .with_poll_interval(POLL);
+    let submitted = match client.submit(&text).await {
+        Ok(job) => job,
+        Err(ClientError::Problem(p)) => {
+            return Ok(Outcome::rejected(file, ClientError::Problem(p).to_string()));
+        }
+        Err(e) => return Err(server_error(e)),
+    };
+    let show = |job: &Job| {
         show_progress(
             bar,
-            &status,
-            job["progress"]["phase"].as_str(),
-            job["progress"]["fraction"].as_f64().unwrap_or(0.0),
+            job.status.as_str(),
+            job.progress.phase.as_deref(),
+            job.progress.fraction,
         );
-        if matches!(status.as_str(), "succeeded" | "failed" | "cancelled") {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-        job = client
-            .get(format!("{base}/v1/jobs/{id}"))
-            .send()
+        job.status.is_terminal()
+    };
+    let cached = submitted.cached;
+    let job = if show(&submitted) && submitted.summary.is_some() {
+        submitted
+    } else if submitted.status.is_terminal() {
+        // Submission answers of cached jobs may leave the summary out; the job has it.
+        client.job(&submitted.id).await.map_err(server_error)?
+    } else {
+        client
+            .wait_until(&submitted.id, show)
             .await
             .map_err(server_error)?
-            .json()
-            .await
-            .map_err(server_error)?;
-    }
+    };
     let mut outcome = Outcome {
         file: file.to_path_buf(),
-        id: Some(id.clone()),
-        hash: job["hash"].as_str().map(str::to_string),
-        status: job["status"].as_str().unwrap_or("unknown").to_string(),
-        cached: job["cached"].as_bool().unwrap_or(false),
+        id: Some(job.id.clone()),
+        hash: Some(job.hash.clone()),
+        status: job.status.as_str().to_string(),
+        cached: cached || job.cached,
         output: None,
-        error: job["error"].as_str().map(str::to_string),
+        error: job.error.clone(),
     };
-    if outcome.status == "succeeded" {
+    if job.status == JobStatus::Succeeded {
         let path = output_path(args, file);
-        let format = match args.format {
-            Format::Json => "json",
-            Format::Csv => "csv",
-        };
-        let series = client
-            .get(format!("{base}/v1/jobs/{id}/series?format={format}"))
-            .send()
-            .await
-            .map_err(server_error)?
-            .error_for_status()
-            .map_err(server_error)?
-            .bytes()
-            .await
-            .map_err(server_error)?;
         let bytes = match args.format {
-            Format::Csv => series.to_vec(),
+            Format::Csv => client
+                .series_text(&job.id, SeriesFormat::Csv)
+                .await
+                .map_err(server_error)?
+                .into_bytes(),
             Format::Json => {
-                let series: Value = serde_json::from_slice(&series).map_err(server_error)?;
-                let doc = json!({"summary": job["summary"], "series": series});
+                let series = client.series(&job.id).await.map_err(server_error)?;
+                let doc = json!({"summary": job.summary, "series": series});
                 let mut b = serde_json::to_vec(&doc).map_err(server_error)?;
                 b.push(b'\n');
                 b
@@ -342,40 +340,6 @@ async fn run_rest(
         outcome.output = Some(path);
     }
     Ok(outcome)
-}
-
-/// Appends a gRPC chunk to the series being assembled.
-pub fn append_chunk(
-    series: &mut Vec<(String, Column)>,
-    chunk: pb::SeriesChunk,
-) -> Result<(), String> {
-    let have = series.first().map_or(0, |(_, c)| c.len());
-    if chunk.offset as usize != have {
-        return Err(format!(
-            "chunk at offset {} after {have} rows",
-            chunk.offset
-        ));
-    }
-    for (i, col) in chunk.columns.into_iter().enumerate() {
-        let values = col
-            .values
-            .ok_or_else(|| format!("column {} without values", col.name))?;
-        if series.len() <= i {
-            series.push((
-                col.name.clone(),
-                match values {
-                    pb::column::Values::F64(_) => Column::F64(Vec::new()),
-                    pb::column::Values::Bool(_) => Column::Bool(Vec::new()),
-                },
-            ));
-        }
-        match (&mut series[i].1, values) {
-            (Column::F64(v), pb::column::Values::F64(more)) => v.extend(more.values),
-            (Column::Bool(v), pb::column::Values::Bool(more)) => v.extend(more.values),
-            _ => return Err(format!("column {} changed type", col.name)),
-        }
-    }
-    Ok(())
 }
 
 fn status_name(code: i32) -> &'static str {
@@ -404,54 +368,51 @@ async fn run_grpc(
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let mut client = pb::meshdeploy_client::MeshdeployClient::connect(args.server.clone())
+    let client = GrpcClient::connect(&args.server)
         .await
-        .map_err(server_error)?
-        .max_decoding_message_size(64 * 1024 * 1024);
-    let stream = client
-        .analyze(pb::AnalyzeRequest {
-            job_json: text,
-            chunk_rows: 0,
-        })
-        .await;
-    let mut stream = match stream {
-        Ok(s) => s.into_inner(),
-        Err(s)
-            if s.code() == tonic::Code::InvalidArgument
-                || s.code() == tonic::Code::ResourceExhausted =>
+        .map_err(server_error)?;
+    let mut events = match client.analyze(&text, 0).await {
+        Ok(events) => events,
+        Err(e)
+            if matches!(
+                e.grpc_code(),
+                Some(tonic::Code::InvalidArgument | tonic::Code::ResourceExhausted)
+            ) =>
         {
-            return Ok(Outcome::rejected(
-                file,
-                format!("{:?}: {}", s.code(), s.message()),
-            ));
+            return Ok(Outcome::rejected(file, e.to_string()));
         }
-        Err(s) => return Err(server_error(s)),
+        Err(e) => return Err(server_error(e)),
     };
-    let mut columns = Vec::new();
+    let mut series = SeriesBuilder::default();
     let mut last: Option<pb::Job> = None;
     let mut done: Option<pb::Job> = None;
     loop {
-        match stream.message().await {
-            Ok(Some(event)) => match event.event {
-                Some(pb::job_event::Event::Status(job)) => {
-                    let p = job.progress.unwrap_or_default();
-                    show_progress(
-                        bar,
-                        status_name(job.status),
-                        phase_name(p.phase),
-                        p.fraction,
-                    );
-                    last = Some(job);
-                }
-                Some(pb::job_event::Event::Chunk(chunk)) => {
-                    append_chunk(&mut columns, chunk).map_err(server_error)?;
-                }
-                Some(pb::job_event::Event::Done(job)) => done = Some(job),
-                None => {}
-            },
+        match events.next().await {
+            Ok(Some(pb::job_event::Event::Status(job))) => {
+                let p = job.progress.unwrap_or_default();
+                show_progress(
+                    bar,
+                    status_name(job.status),
+                    phase_name(p.phase),
+                    p.fraction,
+                );
+                last = Some(job);
+            }
+            Ok(Some(pb::job_event::Event::Chunk(chunk))) => {
+                series.append(chunk).map_err(server_error)?;
+            }
+            Ok(Some(pb::job_event::Event::Done(job))) => done = Some(job),
             Ok(None) => break,
-            Err(s) if matches!(s.code(), tonic::Code::Aborted | tonic::Code::Cancelled) => break,
-            Err(s) => return Err(server_error(s)),
+            // A failed or cancelled job: its last status event says how it ended.
+            Err(e)
+                if matches!(
+                    e.grpc_code(),
+                    Some(tonic::Code::Aborted | tonic::Code::Cancelled)
+                ) =>
+            {
+                break;
+            }
+            Err(e) => return Err(server_error(e)),
         }
     }
     let job = done
@@ -468,10 +429,7 @@ async fn run_grpc(
         error: Some(job.error.clone()).filter(|e| !e.is_empty()),
     };
     if let Some(job) = done {
-        let mut series = Series::new();
-        for (name, column) in columns {
-            series.push(name, column);
-        }
+        let series = series.finish();
         let path = output_path(args, file);
         let bytes = match args.format {
             Format::Csv => {
@@ -496,45 +454,46 @@ async fn run_grpc(
 }
 
 async fn jobs_command(args: &JobsArgs) -> Result<ExitCode, Fatal> {
-    let client = reqwest::Client::new();
-    let base = args.server.trim_end_matches('/');
-    let request = match &args.action {
+    let client = RestClient::new(&args.server).map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?;
+    let printed = match &args.action {
         JobsAction::List {
             status,
             limit,
             cursor,
         } => {
-            let mut query = vec![("limit", limit.to_string())];
-            if let Some(s) = status {
-                query.push(("status", s.clone()));
-            }
-            if let Some(c) = cursor {
-                query.push(("cursor", c.clone()));
-            }
-            client.get(format!("{base}/v1/jobs")).query(&query)
+            let status = match status.as_deref().filter(|s| !s.is_empty()) {
+                None => None,
+                Some(s) => Some(JobStatus::parse(s).ok_or_else(|| {
+                    Fatal(
+                        EXIT_USAGE,
+                        format!(
+                            "--status must be one of queued, running, succeeded, failed, cancelled; got {s:?}"
+                        ),
+                    )
+                })?),
+            };
+            let query = ListQuery {
+                status,
+                limit: Some(*limit),
+                cursor: cursor.clone(),
+            };
+            client.list(&query).await.map(|page| {
+                for job in &page.jobs {
+                    println!("{}", json!(job));
+                }
+                if let Some(next) = page.next_cursor {
+                    println!("{}", json!({ "next_cursor": next }));
+                }
+            })
         }
-        JobsAction::Get { id } => client.get(format!("{base}/v1/jobs/{id}")),
-        JobsAction::Cancel { id } => client.delete(format!("{base}/v1/jobs/{id}")),
+        JobsAction::Get { id } => client.job(id).await.map(|job| println!("{}", json!(job))),
+        JobsAction::Cancel { id } => client
+            .cancel(id)
+            .await
+            .map(|job| println!("{}", json!(job))),
     };
-    let res = request.send().await.map_err(server_error)?;
-    let code = res.status();
-    let body: Value = res.json().await.map_err(server_error)?;
-    if !code.is_success() {
-        eprintln!(
-            "error: {code}: {}",
-            body["detail"].as_str().unwrap_or("request failed")
-        );
-        return Ok(ExitCode::from(EXIT_JOB_FAILED));
+    match printed {
+        Ok(()) => Ok(ExitCode::SUCCESS),
+        Err(e) => Err(request_error(e)),
     }
-    if let JobsAction::List { .. } = args.action {
-        for job in body["jobs"].as_array().into_iter().flatten() {
-            println!("{job}");
-        }
-        if let Some(next) = body["next_cursor"].as_str() {
-            println!("{}", json!({ "next_cursor": next }));
-        }
-    } else {
-        println!("{body}");
-    }
-    Ok(ExitCode::SUCCESS)
 }

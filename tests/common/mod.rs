@@ -1,23 +1,35 @@
-//! Shared by the service integration tests: a test engine whose timing the tests control,
-//! and a real server (HTTP and gRPC on ephemeral ports, a temporary SQLite database)
-//! started through the library, talked to over the network.
+//! The harness of the service tests: a test engine whose timing the tests control; a real
+//! server started in-process through the library ([`start_test_server`]: HTTP and gRPC on
+//! ephemeral ports, a temporary SQLite database) or as a `meshdeploy serve` process
+//! ([`process`]); the PostgreSQL fixture ([`postgres`]); waiting for a job's state
+//! ([`wait_job`], [`wait_status`]) within the one set of time limits ([`limits`]). The
+//! tests talk to the servers over the network through `meshdeploy::client`, and through
+//! raw HTTP or gRPC only where they send what a client would not.
 #![allow(
     dead_code,
     reason = "each test crate uses a different part of this module"
 )]
+
+pub mod limits;
+pub mod postgres;
+pub mod process;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use meshdeploy::api::server::{RunningServer, ServerConfig, start};
+use meshdeploy::client::{GrpcClient, Job, RestClient};
 use meshdeploy::engine::output::{Column, Series};
 use meshdeploy::service::engine::parameter_hash;
 use meshdeploy::service::{
     Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, ServiceConfig,
 };
+use meshdeploy::store::JobStatus;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
+
+use limits::{POLL, WAIT_LIMIT};
 
 /// The test engine's job: `mode` is `quick` (compute at once), `gate` (wait until the
 /// test opens the gate), `spin` (run until cancelled) or `fail`.
@@ -141,13 +153,41 @@ pub fn job(mode: &str, samples: usize, scale: f64) -> String {
     json!({"mode": mode, "samples": samples, "scale": scale}).to_string()
 }
 
-/// A running test server.
+/// Polls the job until `pred` holds, for at most [`WAIT_LIMIT`]; panics with its last
+/// state when it never does.
+pub async fn wait_job(client: &RestClient, id: &str, pred: impl Fn(&Job) -> bool) -> Job {
+    match tokio::time::timeout(WAIT_LIMIT, client.wait_until(id, pred)).await {
+        Ok(Ok(job)) => job,
+        Ok(Err(e)) => panic!("job {id}: {e}"),
+        Err(_) => panic!(
+            "job {id} never reached the awaited state within {WAIT_LIMIT:?}; last: {:?}",
+            client.job(id).await
+        ),
+    }
+}
+
+/// Polls the job until it has `status` (see [`wait_job`]).
+pub async fn wait_status(client: &RestClient, id: &str, status: JobStatus) -> Job {
+    wait_job(client, id, |j| j.status == status).await
+}
+
+/// A counter or gauge of the server's /metrics (`name` with its labels, as in the
+/// exposition); panics when the server does not export it.
+pub async fn metric(client: &RestClient, name: &str) -> f64 {
+    let text = client.metrics().await.expect("GET /metrics");
+    metric_value(&text, name).unwrap_or_else(|| panic!("no metric {name} in\n{text}"))
+}
+
+/// A running in-process test server.
 pub struct TestServer {
     pub server: Option<RunningServer>,
     pub engine: Arc<TestEngine>,
     pub http: String,
     pub grpc: String,
-    pub client: reqwest::Client,
+    /// The REST client of the normal paths, polling every [`POLL`].
+    pub rest: RestClient,
+    /// Plain HTTP, for requests a client would not send (and headers it does not set).
+    pub raw: reqwest::Client,
     pub dir: tempfile::TempDir,
 }
 
@@ -172,20 +212,26 @@ pub async fn start_test_server(tweak: impl FnOnce(&mut ServerConfig)) -> TestSer
     tweak(&mut config);
     let engine = Arc::new(TestEngine::default());
     let server = start(config, engine.clone()).await.unwrap();
+    let raw = reqwest::Client::new();
+    let http = server.http_url();
     TestServer {
-        http: server.http_url(),
+        rest: RestClient::with_http(&http, raw.clone())
+            .unwrap()
+            .with_poll_interval(POLL),
+        http,
         grpc: server.grpc_url(),
         server: Some(server),
         engine,
-        client: reqwest::Client::new(),
+        raw,
         dir,
     }
 }
 
 impl TestServer {
+    /// A raw POST: the status and the body as JSON (null when it is not JSON).
     pub async fn post(&self, path: &str, body: impl Into<reqwest::Body>) -> (u16, Value) {
         let res = self
-            .client
+            .raw
             .post(format!("{}{path}", self.http))
             .header("content-type", "application/json")
             .body(body)
@@ -196,9 +242,10 @@ impl TestServer {
         (code, res.json().await.unwrap_or(Value::Null))
     }
 
+    /// A raw GET: the status and the body as JSON (null when it is not JSON).
     pub async fn get(&self, path: &str) -> (u16, Value) {
         let res = self
-            .client
+            .raw
             .get(format!("{}{path}", self.http))
             .send()
             .await
@@ -207,9 +254,10 @@ impl TestServer {
         (code, res.json().await.unwrap_or(Value::Null))
     }
 
+    /// A raw GET: the status, the content type and the body's text.
     pub async fn get_text(&self, path: &str) -> (u16, String, String) {
         let res = self
-            .client
+            .raw
             .get(format!("{}{path}", self.http))
             .send()
             .await
@@ -223,37 +271,32 @@ impl TestServer {
         (code, ct, res.text().await.unwrap())
     }
 
-    /// Submits a job and returns the answer (asserting 202).
-    pub async fn submit(&self, job: &str) -> Value {
-        let (code, body) = self.post("/v1/jobs", job.to_string()).await;
-        assert_eq!(code, 202, "{body}");
-        body
+    /// A gRPC client of this server.
+    pub async fn grpc_client(&self) -> GrpcClient {
+        GrpcClient::connect(&self.grpc).await.unwrap()
     }
 
-    /// Polls the job until `pred` holds (at most 20 s, then panics with the last state).
-    pub async fn wait_job(&self, id: &str, pred: impl Fn(&Value) -> bool) -> Value {
-        let mut last = Value::Null;
-        for _ in 0..1000 {
-            let (code, body) = self.get(&format!("/v1/jobs/{id}")).await;
-            assert_eq!(code, 200, "{body}");
-            if pred(&body) {
-                return body;
-            }
-            last = body;
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-        panic!("job {id} never reached the awaited state; last: {last}");
+    /// Submits a job over REST; panics when the server refuses it.
+    pub async fn submit(&self, job: &str) -> Job {
+        self.rest
+            .submit(job)
+            .await
+            .unwrap_or_else(|e| panic!("submitting {job}: {e}"))
     }
 
-    pub async fn wait_status(&self, id: &str, status: &str) -> Value {
-        self.wait_job(id, |j| j["status"] == status).await
+    /// Polls the job until `pred` holds (see [`wait_job`]).
+    pub async fn wait_job(&self, id: &str, pred: impl Fn(&Job) -> bool) -> Job {
+        wait_job(&self.rest, id, pred).await
     }
 
-    /// A counter or gauge from /metrics (`name` with its labels, as in the exposition).
+    /// Polls the job until it has `status` (see [`wait_job`]).
+    pub async fn wait_status(&self, id: &str, status: JobStatus) -> Job {
+        wait_status(&self.rest, id, status).await
+    }
+
+    /// A counter or gauge from /metrics (see [`metric`]).
     pub async fn metric(&self, name: &str) -> f64 {
-        let (code, _, text) = self.get_text("/metrics").await;
-        assert_eq!(code, 200);
-        metric_value(&text, name).unwrap_or_else(|| panic!("no metric {name} in\n{text}"))
+        metric(&self.rest, name).await
     }
 
     pub async fn stop(mut self) {
@@ -263,34 +306,12 @@ impl TestServer {
     }
 }
 
+/// The value of `name` (with its labels) in a Prometheus text exposition.
 pub fn metric_value(text: &str, name: &str) -> Option<f64> {
     text.lines()
         .filter(|l| !l.starts_with('#'))
         .find_map(|l| l.strip_prefix(name).and_then(|rest| rest.strip_prefix(' ')))
         .and_then(|v| v.trim().parse().ok())
-}
-
-/// Splits an SSE body into (event, data) pairs.
-pub fn sse_events(body: &str) -> Vec<(String, String)> {
-    let mut out = Vec::new();
-    for block in body.split("\n\n") {
-        let mut event = String::from("message");
-        let mut data = String::new();
-        for line in block.lines() {
-            if let Some(e) = line.strip_prefix("event:") {
-                event = e.trim().to_string();
-            } else if let Some(d) = line.strip_prefix("data:") {
-                if !data.is_empty() {
-                    data.push('\n');
-                }
-                data.push_str(d.strip_prefix(' ').unwrap_or(d));
-            }
-        }
-        if !data.is_empty() {
-            out.push((event, data));
-        }
-    }
-    out
 }
 
 /// The paper's 18-bay example with fewer samples (where the physics is not the point).
@@ -299,4 +320,13 @@ pub fn paper_job(samples: usize) -> String {
     let mut v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     v["samples"] = Value::from(samples);
     v.to_string()
+}
+
+/// The series the engine computes for `job` in this process: what every server must
+/// answer for it.
+pub fn reference_series(job: &str) -> Series {
+    let job = meshdeploy::engine::parse_job(job).expect("a valid job");
+    meshdeploy::engine::run(&job, &meshdeploy::engine::RunContext::silent())
+        .expect("the engine runs the job")
+        .series
 }
