@@ -49,10 +49,10 @@ use meshdeploy::store::JobStatus;
 use tokio::io::unix::AsyncFd;
 use tokio::net::TcpStream;
 
-#[path = "../tests/common/limits.rs"]
+#[path = "../tests/service/common/limits.rs"]
 #[allow(dead_code, reason = "the bench uses a part of the test harness")]
 mod limits;
-#[path = "../tests/common/process.rs"]
+#[path = "../tests/service/common/process.rs"]
 #[allow(dead_code, reason = "the bench uses a part of the test harness")]
 mod process;
 

@@ -20,10 +20,10 @@ use meshdeploy::engine::{self, RunContext, parse_job};
 use meshdeploy::store::{JobStatus, NewJob, PostgresStore, Store, StoredResult};
 use serde_json::Value;
 
-#[path = "../tests/common/limits.rs"]
+#[path = "../tests/service/common/limits.rs"]
 #[allow(dead_code, reason = "the bench uses a part of the test harness")]
 mod limits;
-#[path = "../tests/common/process.rs"]
+#[path = "../tests/service/common/process.rs"]
 #[allow(dead_code, reason = "the bench uses a part of the test harness")]
 mod process;
 

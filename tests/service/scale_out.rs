@@ -16,11 +16,10 @@ use meshdeploy::client::Event;
 use meshdeploy::store::JobStatus;
 use serde_json::Value;
 
-mod common;
-use common::limits::WAIT_LIMIT;
-use common::postgres::TestDatabase;
-use common::process::{Serve, ServerProcess};
-use common::{metric, paper_job, reference_series, wait_job, wait_status};
+use crate::common::limits::WAIT_LIMIT;
+use crate::common::postgres::TestDatabase;
+use crate::common::process::{Serve, ServerProcess};
+use crate::common::{metric, paper_job, reference_series, wait_job, wait_status};
 
 /// One `meshdeploy serve` process on the test's schema, named `name` (its log is
 /// `DIR/NAME.log`, with the service's debug lines), with `workers` worker threads and a

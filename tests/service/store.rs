@@ -6,20 +6,23 @@ use std::collections::HashSet;
 use std::sync::Arc;
 
 use meshdeploy::store::{
-    Ending, Heartbeat, JobStatus, NewJob, PostgresStore, SqliteStore, Store, StoredResult,
-    Submission,
+    Ending, Heartbeat, JobStatus, NewJob, SqliteStore, Store, StoredResult, Submission,
 };
 
+use crate::common::postgres::TestDatabase;
+
+/// A store under test and what it lives in: a temporary SQLite file or a PostgreSQL schema
+/// of its own (the common fixture), dropped at the end.
 struct Db {
     store: Arc<dyn Store>,
     _dir: Option<tempfile::TempDir>,
-    schema: Option<(String, String)>,
+    postgres: Option<TestDatabase>,
 }
 
 impl Db {
     async fn cleanup(self) {
-        if let Some((url, schema)) = self.schema {
-            PostgresStore::drop_schema(&url, &schema).await.unwrap();
+        if let Some(db) = self.postgres {
+            db.drop().await;
         }
     }
 }
@@ -32,26 +35,16 @@ async fn sqlite() -> Db {
     Db {
         store: Arc::new(store),
         _dir: Some(dir),
-        schema: None,
+        postgres: None,
     }
 }
 
 async fn postgres() -> Option<Db> {
-    // In CI (`CI` set) the database is required: never skip silently there.
-    let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must set MESHDEPLOY_TEST_DATABASE_URL (see .ci/run)"
-        );
-        eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: PostgreSQL store test skipped");
-        return None;
-    };
-    let schema = format!("meshdeploy_test_{}", uuid::Uuid::new_v4().simple());
-    let store = PostgresStore::connect(&url, Some(&schema)).await.unwrap();
+    let db = TestDatabase::create().await?;
     Some(Db {
-        store: Arc::new(store),
+        store: Arc::new(db.store().await),
         _dir: None,
-        schema: Some((url, schema)),
+        postgres: Some(db),
     })
 }
 

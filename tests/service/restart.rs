@@ -4,12 +4,10 @@
 //! queue and exits 0. A job is held "running" deterministically by the server's test hook
 //! (`MESHDEPLOY_HOLD_FILE`: claimed jobs wait until that file exists).
 
-mod common;
-
 use std::path::Path;
 
-use common::process::{Serve, ServerProcess};
-use common::{paper_job, reference_series, wait_status};
+use crate::common::process::{Serve, ServerProcess};
+use crate::common::{paper_job, reference_series, wait_status};
 use meshdeploy::store::JobStatus;
 
 /// A one-worker server on the test's SQLite database, its log in a file of its own.

@@ -2,11 +2,9 @@
 //! engine: caching and attachment proved by the metrics, SSE order, cancellation, queue
 //! limit, time limit, bad input, listing, batches, and the operational endpoints.
 
-mod common;
-
 use std::collections::HashSet;
 
-use common::*;
+use crate::common::*;
 use meshdeploy::client::{Event, ListQuery, SeriesFormat};
 use meshdeploy::store::JobStatus;
 use serde_json::{Value, json};

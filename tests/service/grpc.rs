@@ -2,11 +2,9 @@
 //! and in order, errors carry the same text as REST, garbage protobuf is refused while the
 //! server keeps serving, and health and reflection (v1, v1alpha) answer generic clients.
 
-mod common;
-
+use crate::common::limits::WAIT_LIMIT;
+use crate::common::*;
 use bytes::{Buf, BufMut};
-use common::limits::WAIT_LIMIT;
-use common::*;
 use meshdeploy::api::grpc::pb;
 use meshdeploy::client::{ClientError, GrpcClient, GrpcEvents, SeriesBuilder};
 use meshdeploy::store::JobStatus;

@@ -1,14 +1,14 @@
 //! The physics core against independent computations: kinetic energy from finite
 //! differences of node positions, Eq. 26, energy balances, closed-form free motion.
 
-use meshdeploy::engine::{self, RunContext, parse_job};
-use meshdeploy::model::actual;
-use meshdeploy::model::dynamics::Dynamics;
-use meshdeploy::model::elastic::{ElasticCurve, HermiteCurve};
-use meshdeploy::model::gravity::Gravity;
-use meshdeploy::model::inertia::{Inertia, Kinetics};
-use meshdeploy::model::ode::{Stop, Tolerances};
-use meshdeploy::model::truss::{Body, BodyKind, Truss, TrussParams};
+use meshdeploy_engine::{self as engine, RunContext, parse_job};
+use meshdeploy_model::actual;
+use meshdeploy_model::dynamics::Dynamics;
+use meshdeploy_model::elastic::{ElasticCurve, HermiteCurve};
+use meshdeploy_model::gravity::Gravity;
+use meshdeploy_model::inertia::{Inertia, Kinetics};
+use meshdeploy_model::ode::{Stop, Tolerances};
+use meshdeploy_model::truss::{Body, BodyKind, Truss, TrussParams};
 use nalgebra::Vector3;
 
 fn truss(n: usize) -> Truss {
@@ -101,7 +101,7 @@ fn the_diagonal_shortening_is_not_counted_as_rotation() {
     // length; the correct angular speed uses only the perpendicular part. With only
     // diagonal mass the difference is m3/12 (dL/dphi)^2 per diagonal.
     let mut p = TrussParams::paper_18_bay();
-    p.masses = meshdeploy::model::truss::Masses {
+    p.masses = meshdeploy_model::truss::Masses {
         batten: 0.0,
         longeron: 0.0,
         diagonal: 1.0,
@@ -178,7 +178,7 @@ fn gravity_in_any_direction_is_the_centroid_potential() {
 }
 
 fn example(name: &str) -> engine::JobSpec {
-    let path = format!("{}/examples/{name}", env!("CARGO_MANIFEST_DIR"));
+    let path = format!("{}/../../examples/{name}", env!("CARGO_MANIFEST_DIR"));
     parse_job(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
@@ -302,7 +302,7 @@ fn free_motion_without_damping_conserves_energy() {
     // Gravity pulls the truss into the net and it oscillates; T + E stays put to the
     // integrator's tolerance, and the drift falls with the tolerance.
     let smooth = ElasticCurve::Polynomial(
-        meshdeploy::model::elastic::OnsetPolynomial::new(vec![0.0, 0.0, 0.0, 0.0, 40.0], -10.0)
+        meshdeploy_model::elastic::OnsetPolynomial::new(vec![0.0, 0.0, 0.0, 0.0, 40.0], -10.0)
             .unwrap(),
     );
     // A smooth potential holds T + E to a few rtol; a C1 Hermite table (whose E'' jumps
@@ -372,7 +372,7 @@ fn a_cancelled_run_stops() {
         &Tolerances::default(),
         &cancel,
     );
-    assert_eq!(r.unwrap_err(), meshdeploy::model::ode::OdeError::Cancelled);
+    assert_eq!(r.unwrap_err(), meshdeploy_model::ode::OdeError::Cancelled);
 }
 
 #[test]

@@ -2,12 +2,10 @@
 //! paper's 18-bay example give the numbers of `meshdeploy run`, and physics-level bad
 //! input (odd bays, non-finite numbers, net files) is refused by field.
 
-mod common;
-
 use std::process::Command;
 use std::sync::{Arc, Mutex};
 
-use common::{paper_job, test_config};
+use crate::common::{paper_job, test_config};
 use meshdeploy::api::grpc::pb;
 use meshdeploy::api::server::{RunningServer, start};
 use meshdeploy::engine::{NetCounts, PreparedJob};

@@ -1,0 +1,16 @@
+//! The service end to end, as one test binary (one link of the service for all of them):
+//! the store's queue semantics on SQLite and PostgreSQL, the REST and gRPC APIs against a
+//! real server with the test engine, the real engine through every front end, durability
+//! across restarts of the binary, and several instances scaling out on PostgreSQL.
+//!
+//! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
+//! `physics::`, `restart::`, `scale_out::`) one subject.
+
+mod common;
+
+mod grpc;
+mod physics;
+mod rest;
+mod restart;
+mod scale_out;
+mod store;
