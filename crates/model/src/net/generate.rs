@@ -8,10 +8,10 @@
 //! For finer nets (`bays < 6 (R+1)`) each rim lattice node is replaced by the nearest
 //! batten end in angle, so several edges of ring `R` fan into one batten end (duplicates
 //! merged); a rim node halfway between two batten ends goes to the odd-numbered one, so
-//! that the rim nodes of each fan are symmetric about its batten (always rounding up gave
-//! one-sided fans, and every net with twice as many rim nodes as bays, 12 bays with 3 rings
-//! say, form-found to a compressed front element). A ring count with `6 (R+1) < bays` cannot
-//! serve every batten end and is rejected.
+//! that the rim nodes of each fan are symmetric about its batten (one-sided fans leave a
+//! net with twice as many rim nodes as bays, 12 bays with 3 rings say, with a compressed
+//! front element after form finding). A ring count with `6 (R+1) < bays` cannot serve
+//! every batten end and is rejected.
 //!
 //! Geometry (the truss frame at `phi = 90 deg`: tops at `y = R1`, bottoms at `y = 0`, on a
 //! circle of radius `rho_rim = R2 / (2 sin(pi/n))` about the ring centre `c`, the mean of the
@@ -31,11 +31,17 @@
 //! Target tensions for form finding: `front_tension` on front elements, `rear_tension` on
 //! rear elements (default `front_tension D_f / D_r`, which balances the ties of two
 //! uniformly tensioned nets of the same lattice), ties free.
+//!
+//! The generator in steps: [`GenerateSpec`] validated into the design's depths and
+//! tensions; the lattice of rings `0..=R+1` and its rim's assignment to battens; the
+//! plan layout that blends the lattice into circles; the nodes (batten ends, front and rear
+//! free nodes); the elements (front and rear lattices, ties).
 
-use std::collections::{HashMap, HashSet};
+mod lattice;
 
 use serde::{Deserialize, Serialize};
 
+use self::lattice::{Hex, Lattice, LatticeEnd, Rim, hex_ring};
 use super::file::{Attach, NetElement, NetFile, NetNode, NetTruss};
 use crate::ModelError;
 use crate::truss::{End, Truss};
@@ -75,7 +81,16 @@ fn default_front_tension() -> f64 {
 }
 
 impl GenerateSpec {
-    /// The paper's topology for `bays` bays (`rings = bays/6 - 1`), F = 1.5 m, k = 15 N/mm.
+    /// The paper's topology for `bays` bays (`rings = bays/6 - 1`, at least 1), F = 1.5 m,
+    /// k = 15 N/mm, the default tensions and rear depth.
+    ///
+    /// ```
+    /// use meshdeploy_model::net::GenerateSpec;
+    ///
+    /// let spec = GenerateSpec::paper(18);
+    /// assert_eq!((spec.rings, spec.focal_length, spec.stiffness), (2, 1.5, 15_000.0));
+    /// assert_eq!(GenerateSpec::paper(12).rings, 1);
+    /// ```
     pub fn paper(bays: usize) -> Self {
         Self {
             rings: (bays / 6).saturating_sub(1).max(1),
@@ -102,7 +117,20 @@ pub struct Paraboloid {
 }
 
 impl Paraboloid {
-    /// The front paraboloid of focal length `f` on a truss.
+    /// The front paraboloid of focal length `f` [m] on a truss: its rim on the batten
+    /// tops, its vertex `rho_rim^2/(4f)` below them on the ring axis.
+    ///
+    /// ```
+    /// use meshdeploy_model::net::{NetTruss, Paraboloid};
+    ///
+    /// let truss = NetTruss { bays: 18, batten_length: 1.6, longeron_length: 0.8335 }.truss()?;
+    /// let surface = Paraboloid::front(&truss, 1.5);
+    /// let [x, z] = surface.centre;
+    /// let depth = surface.rim_radius.powi(2) / (4.0 * 1.5);
+    /// assert!((surface.height(x, z) - (1.6 - depth)).abs() < 1e-12);
+    /// assert!((surface.height(x + surface.rim_radius, z) - 1.6).abs() < 1e-12);
+    /// # Ok::<(), meshdeploy_model::ModelError>(())
+    /// ```
     pub fn front(truss: &Truss, f: f64) -> Self {
         let (c, rho) = centre_and_radius(truss);
         Self {
@@ -119,312 +147,414 @@ impl Paraboloid {
     }
 }
 
-/// Ring centre (mean of the `B_j` at 90 deg) in `(x, z)` and the rim radius.
+/// Ring centre `c` (the mean of the `B_j` at 90 deg) in `(x, z)` [m] and the rim radius
+/// `rho_rim = R2 / (2 sin(pi/n))` [m].
 fn centre_and_radius(truss: &Truss) -> ([f64; 2], f64) {
-    let n = truss.bays();
+    let bays = truss.bays();
     let phi = std::f64::consts::FRAC_PI_2;
-    let (mut cx, mut cz) = (0.0, 0.0);
-    for j in 1..=n {
-        let b = truss.node_position(j, End::Bottom, phi);
-        cx += b.x;
-        cz += b.z;
+    let (mut sum_x, mut sum_z) = (0.0, 0.0);
+    for j in 1..=bays {
+        let bottom = truss.node_position(j, End::Bottom, phi);
+        sum_x += bottom.x;
+        sum_z += bottom.z;
     }
-    let rho = truss.r2() / (2.0 * (std::f64::consts::PI / n as f64).sin());
-    ([cx / n as f64, cz / n as f64], rho)
-}
-
-/// Axial hex directions; ring walks start at `k * DIRS[4]`.
-const DIRS: [(i64, i64); 6] = [(1, 0), (1, -1), (0, -1), (-1, 0), (-1, 1), (0, 1)];
-
-fn hex_ring(k: i64) -> Vec<(i64, i64)> {
-    if k == 0 {
-        return vec![(0, 0)];
-    }
-    let mut out = Vec::with_capacity(6 * k as usize);
-    let mut h = (DIRS[4].0 * k, DIRS[4].1 * k);
-    for d in DIRS {
-        for _ in 0..k {
-            out.push(h);
-            h = (h.0 + d.0, h.1 + d.1);
-        }
-    }
-    out
-}
-
-/// An end of a lattice edge: a free node (index) or the batten end of a rim node (batten).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-enum LatticeEnd {
-    Free(usize),
-    Rim(usize),
-}
-
-fn hex_distance(h: (i64, i64)) -> i64 {
-    (h.0.abs() + h.1.abs() + (h.0 + h.1).abs()) / 2
+    let rim_radius = truss.r2() / (2.0 * (std::f64::consts::PI / bays as f64).sin());
+    ([sum_x / bays as f64, sum_z / bays as f64], rim_radius)
 }
 
 /// Builds a generated net for a truss geometry: node positions, elements with groups and
-/// target tensions, no rest lengths (form finding computes them). Error paths are relative
-/// to the generate object (`rings`, `focal_length`, ...).
+/// target tensions, no rest lengths (form finding computes them, see
+/// [`super::generate_form_found`]). Error paths are relative to the generate object
+/// (`rings`, `focal_length`, ...), or `truss...` for the geometry.
+///
+/// Node ids: the batten tops `A_j` are `1..=n`, the bottoms `B_j` `n+1..=2n`, then the
+/// free front nodes and the free rear nodes, both in lattice order (ring by ring from the
+/// centre). Element ids: the front lattice, the rear lattice (same edges, same order),
+/// then one tie per front node.
+///
+/// # Example
+///
+/// The paper's 18-bay topology (2 rings) has 72 front, 72 rear and 19 tie elements, and
+/// every free front node lies on the paraboloid:
+///
+/// ```
+/// use meshdeploy_model::net::{GenerateSpec, NetTruss, Paraboloid, generate};
+///
+/// let geometry = NetTruss { bays: 18, batten_length: 1.6, longeron_length: 0.8335 };
+/// let file = generate(&geometry, &GenerateSpec::paper(18))?;
+/// let count = |group: &str| file.elements.iter().filter(|e| e.group == group).count();
+/// assert_eq!((count("front"), count("rear"), count("tie")), (72, 72, 19));
+/// assert_eq!(file.nodes.len(), 2 * 18 + 2 * 19);
+///
+/// let surface = Paraboloid::front(&geometry.truss()?, 1.5);
+/// let front_nodes = &file.nodes[2 * 18..2 * 18 + 19];
+/// for node in front_nodes {
+///     let [x, y, z] = node.position.expect("free nodes have positions");
+///     assert!((y - surface.height(x, z)).abs() < 1e-12);
+/// }
+/// # Ok::<(), meshdeploy_model::ModelError>(())
+/// ```
 pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelError> {
     let truss = geom.truss().map_err(|e| e.under("truss"))?;
-    let n = geom.bays;
-    let r = spec.rings;
-    if r == 0 {
-        return Err(ModelError::new("rings", "must be at least 1"));
-    }
-    if r > MAX_RINGS {
-        return Err(ModelError::new(
-            "rings",
-            format!(
-                "must be at most {MAX_RINGS} (about {:.1e} elements), got {r}",
-                (21 * MAX_RINGS * MAX_RINGS) as f64
-            ),
-        ));
-    }
-    if 6 * (r + 1) < n {
-        return Err(ModelError::new(
-            "rings",
-            format!(
-                "{r} rings give {} rim positions, fewer than the {n} batten ends to serve; \
-                 use at least {} rings for {n} bays",
-                6 * (r + 1),
-                n.div_ceil(6) - 1
-            ),
-        ));
-    }
-    let pos = |name: &str, v: f64, unit: &str| -> Result<f64, ModelError> {
-        if v.is_finite() && v > 0.0 {
-            Ok(v)
-        } else {
-            Err(ModelError::new(
-                name,
-                format!("must be a finite value > 0 {unit}, got {v}"),
-            ))
-        }
+    check_rings(spec.rings, geom.bays)?;
+    let design = Design::new(&truss, spec)?;
+    let lattice = Lattice::new(spec.rings);
+    let layout = PlanLayout::new(&truss, &design, spec.rings);
+    let ids = NodeIds {
+        bays: geom.bays,
+        free: lattice.free_nodes().len(),
     };
-    let f = pos("focal_length", spec.focal_length, "m")?;
-    let k = pos("stiffness", spec.stiffness, "N/m")?;
-    let t_front = pos("front_tension", spec.front_tension, "N")?;
-    let (centre, rho_rim) = centre_and_radius(&truss);
-    let r1 = truss.r1();
-    let d_front = rho_rim * rho_rim / (4.0 * f);
-    if d_front >= r1 {
-        return Err(ModelError::new(
-            "focal_length",
-            format!(
-                "the front net would be {d_front:.4} m deep, not less than the batten length \
-                 {r1} m; use a focal length above {:.4} m",
-                rho_rim * rho_rim / (4.0 * r1)
-            ),
-        ));
-    }
-    let d_rear = match spec.rear_depth {
-        Some(d) => pos("rear_depth", d, "m")?,
-        None => (0.5 * d_front).min(0.5 * (r1 - d_front)),
-    };
-    let gap = r1 - d_front - d_rear;
-    if gap <= 1e-3 * r1 {
-        return Err(ModelError::new(
-            "rear_depth",
-            format!(
-                "front ({d_front:.4} m deep) and rear ({d_rear:.4} m deep) nets would touch: \
-                 they leave {gap:.4} m at the centre of a {r1} m deep truss; use a rear depth \
-                 below {:.4} m",
-                r1 - d_front - 1e-3 * r1
-            ),
-        ));
-    }
-    let t_rear = match spec.rear_tension {
-        Some(t) => pos("rear_tension", t, "N")?,
-        None => t_front * d_front / d_rear,
-    };
-
-    // Batten angles about the centre and the sense s in which the index grows.
-    let angle = |j: usize| {
-        let b = truss.node_position(j, End::Bottom, std::f64::consts::FRAC_PI_2);
-        (b.z - centre[1]).atan2(b.x - centre[0])
-    };
-    let alpha1 = angle(1);
-    let step = (angle(2) - alpha1).sin(); // sign of the turn from batten 1 to 2
-    let s = if step >= 0.0 { 1.0 } else { -1.0 };
-    let tau = std::f64::consts::TAU;
-
-    // Lattice nodes of rings 0..=R+1 with (ring, index).
-    let mut lattice: HashMap<(i64, i64), (usize, usize)> = HashMap::new();
-    let mut free_order: Vec<(usize, usize)> = Vec::new();
-    for ring in 0..=(r + 1) {
-        for (i, h) in hex_ring(ring as i64).into_iter().enumerate() {
-            lattice.insert(h, (ring, i));
-            if ring <= r {
-                free_order.push((ring, i));
-            }
-        }
-    }
-    let free_index: HashMap<(usize, usize), usize> = free_order
-        .iter()
-        .enumerate()
-        .map(|(i, &ri)| (ri, i))
-        .collect();
-    let rim = 6 * (r + 1);
-    // Batten of rim lattice node i (nearest in angle, halfway to the odd-numbered one;
-    // exact in the paper's family).
-    let batten_of = |i: usize| -> usize {
-        let (q, rem) = (i * n / rim, i * n % rim);
-        let nearest = match (2 * rem).cmp(&rim) {
-            std::cmp::Ordering::Less => q,
-            std::cmp::Ordering::Greater => q + 1,
-            std::cmp::Ordering::Equal => q + q % 2,
-        };
-        nearest % n + 1
-    };
-
-    // Plan position of lattice node (ring, index): the regular triangular lattice (edge
-    // rho_rim/(R+1)) blended into the circular rings, weight (ring/(R+1))^p, so the inside
-    // is near-regular (near-uniform tension) and ring R+1 falls on the battens.
-    let edge = rho_rim / (r + 1) as f64;
-    // The blend exponent grows with the ring count so that the transition from hexagon to
-    // circle stays within the outer rings (large nets form-find to all-positive tensions).
-    let blend = 3.0 + r as f64 / 10.0;
-    let corner0 = hex_ring(1)[0];
-    let cart = |h: (i64, i64)| (h.0 as f64 + 0.5 * h.1 as f64, h.1 as f64 * 0.75f64.sqrt());
-    let (c0x, c0y) = cart(corner0);
-    let theta0 = c0y.atan2(c0x);
-    let (c1x, c1y) = cart(hex_ring(1)[1]);
-    let walk = if c0x * c1y - c0y * c1x >= 0.0 {
-        1.0
-    } else {
-        -1.0
-    };
-    let rings: Vec<Vec<(i64, i64)>> = (0..=r + 1).map(|k| hex_ring(k as i64)).collect();
-    let plan = |ring: usize, idx: usize| -> (f64, f64) {
-        if ring == 0 {
-            return (centre[0], centre[1]);
-        }
-        let (hx, hy) = cart(rings[ring][idx]);
-        let rho_h = edge * (hx * hx + hy * hy).sqrt();
-        let a_h = alpha1 + s * walk * (hy.atan2(hx) - theta0);
-        let rho_c = edge * ring as f64;
-        let a_c = alpha1 + s * tau * idx as f64 / (6 * ring) as f64;
-        let w = (ring as f64 / (r + 1) as f64).powf(blend);
-        let (xh, zh) = (rho_h * a_h.cos(), rho_h * a_h.sin());
-        let (xc, zc) = (rho_c * a_c.cos(), rho_c * a_c.sin());
-        (
-            centre[0] + (1.0 - w) * xh + w * xc,
-            centre[1] + (1.0 - w) * zh + w * zc,
-        )
-    };
-
-    let mut nodes = Vec::new();
-    for j in 1..=n {
-        nodes.push(NetNode {
-            id: j as u64,
-            position: None,
-            attach: Some(Attach {
-                batten: j,
-                end: End::Top,
-            }),
-        });
-    }
-    for j in 1..=n {
-        nodes.push(NetNode {
-            id: (n + j) as u64,
-            position: None,
-            attach: Some(Attach {
-                batten: j,
-                end: End::Bottom,
-            }),
-        });
-    }
-    let nfree = free_order.len();
-    let front_id = |i: usize| (2 * n + 1 + i) as u64;
-    let rear_id = |i: usize| (2 * n + 1 + nfree + i) as u64;
-    let mut front_nodes = Vec::with_capacity(nfree);
-    let mut rear_nodes = Vec::with_capacity(nfree);
-    for (i, &(ring, idx)) in free_order.iter().enumerate() {
-        let (x, z) = plan(ring, idx);
-        let rho = ((x - centre[0]).powi(2) + (z - centre[1]).powi(2)).sqrt();
-        let shape = 1.0 - (rho / rho_rim).powi(2);
-        front_nodes.push(NetNode {
-            id: front_id(i),
-            position: Some([x, r1 - d_front * shape, z]),
-            attach: None,
-        });
-        rear_nodes.push(NetNode {
-            id: rear_id(i),
-            position: Some([x, d_rear * shape, z]),
-            attach: None,
-        });
-    }
-    nodes.extend(front_nodes);
-    nodes.extend(rear_nodes);
-
-    // Lattice edges, each once (three of the six directions), none between two rim nodes.
-    let lattice_end = |ring: usize, i: usize| -> LatticeEnd {
-        if ring == r + 1 {
-            LatticeEnd::Rim(batten_of(i))
-        } else {
-            LatticeEnd::Free(free_index[&(ring, i)])
-        }
-    };
-    let mut edges: Vec<(LatticeEnd, LatticeEnd)> = Vec::new();
-    let mut seen: HashSet<(LatticeEnd, LatticeEnd)> = HashSet::new();
-    for ring in 0..=(r + 1) {
-        for h in hex_ring(ring as i64) {
-            for d in &DIRS[0..3] {
-                let g = (h.0 + d.0, h.1 + d.1);
-                if hex_distance(g) > (r + 1) as i64 {
-                    continue;
-                }
-                let (ra, ia) = lattice[&h];
-                let (rb, ib) = lattice[&g];
-                if ra == r + 1 && rb == r + 1 {
-                    continue;
-                }
-                let (ea, eb) = (lattice_end(ra, ia), lattice_end(rb, ib));
-                // Rim ends merged onto one batten end make duplicates: keep one.
-                if seen.insert((ea.min(eb), ea.max(eb))) {
-                    edges.push((ea, eb));
-                }
-            }
-        }
-    }
-    let mut elements = Vec::new();
-    let mut next_id = 1u64;
-    for (group, tension) in [("front", t_front), ("rear", t_rear)] {
-        let map = |e: LatticeEnd| -> u64 {
-            match (e, group == "front") {
-                (LatticeEnd::Rim(j), true) => j as u64,
-                (LatticeEnd::Rim(j), false) => (n + j) as u64,
-                (LatticeEnd::Free(i), true) => front_id(i),
-                (LatticeEnd::Free(i), false) => rear_id(i),
-            }
-        };
-        for &(a, b) in &edges {
-            elements.push(NetElement {
-                id: next_id,
-                nodes: [map(a), map(b)],
-                rest_length: None,
-                stiffness: k,
-                group: group.to_string(),
-                target_tension: Some(tension),
-            });
-            next_id += 1;
-        }
-    }
-    for i in 0..nfree {
-        elements.push(NetElement {
-            id: next_id,
-            nodes: [front_id(i), rear_id(i)],
-            rest_length: None,
-            stiffness: k,
-            group: "tie".to_string(),
-            target_tension: None,
-        });
-        next_id += 1;
-    }
+    let mut nodes = batten_end_nodes(geom.bays);
+    nodes.extend(free_nodes(&lattice, &layout, &design, &ids));
+    let edges = lattice.edges(&Rim::new(spec.rings, geom.bays));
+    let elements = elements(&edges, &ids, &design);
     Ok(NetFile {
         truss: Some(*geom),
         nodes,
         elements,
     })
+}
+
+/// Checks the ring count: `1..=MAX_RINGS`, and enough rim nodes (`6 (R+1)`) to give every
+/// one of the `bays` batten ends one.
+fn check_rings(rings: usize, bays: usize) -> Result<(), ModelError> {
+    if rings == 0 {
+        return Err(ModelError::new("rings", "must be at least 1"));
+    }
+    if rings > MAX_RINGS {
+        return Err(ModelError::new(
+            "rings",
+            format!(
+                "must be at most {MAX_RINGS} (about {:.1e} elements), got {rings}",
+                (21 * MAX_RINGS * MAX_RINGS) as f64
+            ),
+        ));
+    }
+    if 6 * (rings + 1) < bays {
+        return Err(ModelError::new(
+            "rings",
+            format!(
+                "{rings} rings give {} rim positions, fewer than the {bays} batten ends to \
+                 serve; use at least {} rings for {bays} bays",
+                6 * (rings + 1),
+                bays.div_ceil(6) - 1
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `value` if it is finite and positive, else an error at `name` that states the `unit`.
+fn positive(name: &str, value: f64, unit: &str) -> Result<f64, ModelError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(ModelError::new(
+            name,
+            format!("must be a finite value > 0 {unit}, got {value}"),
+        ))
+    }
+}
+
+/// The validated dimensions and tensions of a generated net.
+#[derive(Debug, Clone, Copy)]
+struct Design {
+    /// Ring centre `c` in `(x, z)` [m].
+    centre: [f64; 2],
+    /// Rim radius `rho_rim` [m].
+    rim_radius: f64,
+    /// Batten length R1 [m]: the height of the front rim.
+    batten_length: f64,
+    /// Depth of the front paraboloid `D_f = rho_rim^2/(4F)` [m], `< R1`.
+    front_depth: f64,
+    /// Depth of the rear paraboloid `D_r` [m], `< R1 - D_f`.
+    rear_depth: f64,
+    /// Spring constant of every element k [N/m].
+    stiffness: f64,
+    /// Target tension of the front elements [N].
+    front_tension: f64,
+    /// Target tension of the rear elements [N].
+    rear_tension: f64,
+}
+
+impl Design {
+    /// Validates `spec` on `truss` (the ring count is checked before) and fills in the
+    /// defaults of the rear depth and tension.
+    fn new(truss: &Truss, spec: &GenerateSpec) -> Result<Self, ModelError> {
+        let focal_length = positive("focal_length", spec.focal_length, "m")?;
+        let stiffness = positive("stiffness", spec.stiffness, "N/m")?;
+        let front_tension = positive("front_tension", spec.front_tension, "N")?;
+        let (centre, rim_radius) = centre_and_radius(truss);
+        let batten_length = truss.r1();
+        let front_depth = front_depth(rim_radius, batten_length, focal_length)?;
+        let rear_depth = rear_depth(spec.rear_depth, front_depth, batten_length)?;
+        let rear_tension = match spec.rear_tension {
+            Some(t) => positive("rear_tension", t, "N")?,
+            None => front_tension * front_depth / rear_depth,
+        };
+        Ok(Self {
+            centre,
+            rim_radius,
+            batten_length,
+            front_depth,
+            rear_depth,
+            stiffness,
+            front_tension,
+            rear_tension,
+        })
+    }
+}
+
+/// The front depth `D_f = rho_rim^2/(4F)` [m], which must be less than the batten length
+/// `r1` for the front net to stay inside the truss.
+fn front_depth(rim_radius: f64, r1: f64, focal_length: f64) -> Result<f64, ModelError> {
+    let depth = rim_radius * rim_radius / (4.0 * focal_length);
+    if depth >= r1 {
+        return Err(ModelError::new(
+            "focal_length",
+            format!(
+                "the front net would be {depth:.4} m deep, not less than the batten length \
+                 {r1} m; use a focal length above {:.4} m",
+                rim_radius * rim_radius / (4.0 * r1)
+            ),
+        ));
+    }
+    Ok(depth)
+}
+
+/// The rear depth `D_r` [m]: `given`, or `min(D_f/2, (R1 - D_f)/2)`; the nets must leave
+/// more than `1e-3 R1` between them at the centre (the shortest tie).
+fn rear_depth(given: Option<f64>, front_depth: f64, r1: f64) -> Result<f64, ModelError> {
+    let depth = match given {
+        Some(d) => positive("rear_depth", d, "m")?,
+        None => (0.5 * front_depth).min(0.5 * (r1 - front_depth)),
+    };
+    let gap = r1 - front_depth - depth;
+    if gap <= 1e-3 * r1 {
+        return Err(ModelError::new(
+            "rear_depth",
+            format!(
+                "front ({front_depth:.4} m deep) and rear ({depth:.4} m deep) nets would \
+                 touch: they leave {gap:.4} m at the centre of a {r1} m deep truss; use a rear \
+                 depth below {:.4} m",
+                r1 - front_depth - 1e-3 * r1
+            ),
+        ));
+    }
+    Ok(depth)
+}
+
+/// Cartesian coordinates of an axial lattice node for a unit edge, in the lattice's frame.
+fn cartesian(hex: Hex) -> (f64, f64) {
+    (
+        hex.0 as f64 + 0.5 * hex.1 as f64,
+        hex.1 as f64 * 0.75f64.sqrt(),
+    )
+}
+
+/// The plan `(x, z)` of the lattice nodes: node `i` of ring `k` is the blend
+/// `(1 - w) p_hex + w p_circle`, `w = (k/(R+1))^p`, of its place in the regular triangular
+/// lattice and of its place on the circle of radius `rho_rim k/(R+1)` at angle
+/// `alpha_1 + s 2 pi i/(6k)`. The inside is near-regular (near-uniform tensions) and ring
+/// `R+1` falls on the battens.
+#[derive(Debug, Clone, Copy)]
+struct PlanLayout {
+    /// Ring centre `c` in `(x, z)` [m].
+    centre: [f64; 2],
+    /// Angle `alpha_1` of batten 1 about the centre [rad].
+    batten_angle: f64,
+    /// Sense `s` in which the batten index grows about the centre, +1 or -1.
+    sense: f64,
+    /// Sense of the lattice's ring walk in its own frame, +1 or -1.
+    walk_sense: f64,
+    /// Angle of the first node of ring 1 in the lattice's frame [rad]: where the walk,
+    /// turned onto batten 1, starts.
+    walk_start: f64,
+    /// Lattice edge `rho_rim/(R+1)` [m].
+    edge: f64,
+    /// Blend exponent `p = 3 + R/10` [-]: it grows with the ring count so that the
+    /// transition from hexagon to circle stays within the outer rings, where it keeps the
+    /// form-found tensions of large nets positive.
+    blend: f64,
+    /// The rim ring `R+1`.
+    rim_ring: usize,
+}
+
+impl PlanLayout {
+    fn new(truss: &Truss, design: &Design, rings: usize) -> Self {
+        let centre = design.centre;
+        let angle = |j: usize| {
+            let bottom = truss.node_position(j, End::Bottom, std::f64::consts::FRAC_PI_2);
+            (bottom.z - centre[1]).atan2(bottom.x - centre[0])
+        };
+        let batten_angle = angle(1);
+        // The sign of the turn from batten 1 to batten 2.
+        let turn = (angle(2) - batten_angle).sin();
+        let first_ring = hex_ring(1);
+        let (first_x, first_y) = cartesian(first_ring[0]);
+        let (second_x, second_y) = cartesian(first_ring[1]);
+        Self {
+            centre,
+            batten_angle,
+            sense: if turn >= 0.0 { 1.0 } else { -1.0 },
+            walk_sense: if first_x * second_y - first_y * second_x >= 0.0 {
+                1.0
+            } else {
+                -1.0
+            },
+            walk_start: first_y.atan2(first_x),
+            edge: design.rim_radius / (rings + 1) as f64,
+            blend: 3.0 + rings as f64 / 10.0,
+            rim_ring: rings + 1,
+        }
+    }
+
+    /// Plan position `(x, z)` [m] of node `index` of `ring`, whose axial coordinates are
+    /// `hex`.
+    fn position(&self, ring: usize, index: usize, hex: Hex) -> (f64, f64) {
+        if ring == 0 {
+            return (self.centre[0], self.centre[1]);
+        }
+        let (hex_x, hex_y) = cartesian(hex);
+        let lattice_radius = self.edge * (hex_x * hex_x + hex_y * hex_y).sqrt();
+        let lattice_angle = self.batten_angle
+            + self.sense * self.walk_sense * (hex_y.atan2(hex_x) - self.walk_start);
+        let circle_radius = self.edge * ring as f64;
+        let circle_angle = self.batten_angle
+            + self.sense * std::f64::consts::TAU * index as f64 / (6 * ring) as f64;
+        let w = (ring as f64 / self.rim_ring as f64).powf(self.blend);
+        let (lattice_x, lattice_z) = (
+            lattice_radius * lattice_angle.cos(),
+            lattice_radius * lattice_angle.sin(),
+        );
+        let (circle_x, circle_z) = (
+            circle_radius * circle_angle.cos(),
+            circle_radius * circle_angle.sin(),
+        );
+        (
+            self.centre[0] + (1.0 - w) * lattice_x + w * circle_x,
+            self.centre[1] + (1.0 - w) * lattice_z + w * circle_z,
+        )
+    }
+}
+
+/// The two nets of a generated net, each on its own paraboloid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Front,
+    Rear,
+}
+
+impl Side {
+    /// The element group of the side's lattice edges.
+    fn group(self) -> &'static str {
+        match self {
+            Side::Front => "front",
+            Side::Rear => "rear",
+        }
+    }
+}
+
+/// The node ids of a generated net.
+#[derive(Debug, Clone, Copy)]
+struct NodeIds {
+    /// Batten count n: tops `1..=n`, bottoms `n+1..=2n`.
+    bays: usize,
+    /// Free nodes of one net.
+    free: usize,
+}
+
+impl NodeIds {
+    /// The id of free node `i` of `side`.
+    fn free(&self, side: Side, i: usize) -> u64 {
+        match side {
+            Side::Front => (2 * self.bays + 1 + i) as u64,
+            Side::Rear => (2 * self.bays + 1 + self.free + i) as u64,
+        }
+    }
+
+    /// The id of a lattice edge end on `side`: the front net's rim is the batten tops, the
+    /// rear net's the bottoms.
+    fn of(&self, side: Side, end: LatticeEnd) -> u64 {
+        match (end, side) {
+            (LatticeEnd::Rim(j), Side::Front) => j as u64,
+            (LatticeEnd::Rim(j), Side::Rear) => (self.bays + j) as u64,
+            (LatticeEnd::Free(i), side) => self.free(side, i),
+        }
+    }
+}
+
+/// The boundary nodes: the tops `A_j` (ids `1..=n`), then the bottoms `B_j`.
+fn batten_end_nodes(bays: usize) -> Vec<NetNode> {
+    let attached = |id: usize, batten: usize, end: End| NetNode {
+        id: id as u64,
+        position: None,
+        attach: Some(Attach { batten, end }),
+    };
+    let tops = (1..=bays).map(|j| attached(j, j, End::Top));
+    let bottoms = (1..=bays).map(|j| attached(bays + j, j, End::Bottom));
+    tops.chain(bottoms).collect()
+}
+
+/// The free nodes: the front net on `y = R1 - D_f (1 - rho^2/rho_rim^2)`, then the rear
+/// net on `y = D_r (1 - rho^2/rho_rim^2)`, both over the same plan positions.
+fn free_nodes(
+    lattice: &Lattice,
+    layout: &PlanLayout,
+    design: &Design,
+    ids: &NodeIds,
+) -> Vec<NetNode> {
+    let count = lattice.free_nodes().len();
+    let mut front = Vec::with_capacity(count);
+    let mut rear = Vec::with_capacity(count);
+    for (i, &(ring, index)) in lattice.free_nodes().iter().enumerate() {
+        let (x, z) = layout.position(ring, index, lattice.hex(ring, index));
+        let [centre_x, centre_z] = design.centre;
+        let rho = ((x - centre_x).powi(2) + (z - centre_z).powi(2)).sqrt();
+        let shape = 1.0 - (rho / design.rim_radius).powi(2);
+        front.push(NetNode {
+            id: ids.free(Side::Front, i),
+            position: Some([x, design.batten_length - design.front_depth * shape, z]),
+            attach: None,
+        });
+        rear.push(NetNode {
+            id: ids.free(Side::Rear, i),
+            position: Some([x, design.rear_depth * shape, z]),
+            attach: None,
+        });
+    }
+    front.extend(rear);
+    front
+}
+
+/// The elements, ids from 1: the lattice `edges` on the front net (group `front`, the
+/// front target tension), the same on the rear net (`rear`), then the ties (`tie`, no
+/// target), front free node `i` to rear free node `i`.
+fn elements(edges: &[(LatticeEnd, LatticeEnd)], ids: &NodeIds, design: &Design) -> Vec<NetElement> {
+    let element = |nodes: [u64; 2], group: &str, target_tension: Option<f64>| NetElement {
+        id: 0,
+        nodes,
+        rest_length: None,
+        stiffness: design.stiffness,
+        group: group.to_string(),
+        target_tension,
+    };
+    let mut elements = Vec::with_capacity(2 * edges.len() + ids.free);
+    for (side, tension) in [
+        (Side::Front, design.front_tension),
+        (Side::Rear, design.rear_tension),
+    ] {
+        for &(a, b) in edges {
+            let nodes = [ids.of(side, a), ids.of(side, b)];
+            elements.push(element(nodes, side.group(), Some(tension)));
+        }
+    }
+    for i in 0..ids.free {
+        let nodes = [ids.free(Side::Front, i), ids.free(Side::Rear, i)];
+        elements.push(element(nodes, "tie", None));
+    }
+    for (id, element) in (1u64..).zip(&mut elements) {
+        element.id = id;
+    }
+    elements
 }
