@@ -18,21 +18,49 @@
 //! faster" (Sect. 4.3).
 //!
 //! ## Reference
-//! Paper Sects. 4.3, 4.4; `shared/reference/model-notes.md`, "Motion feasibility".
+//! Paper Sects. 4.3, 4.4; `docs/model.md`, "Feasibility" and "Actual motion".
 
+use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::dynamics::Dynamics;
+use super::elastic::Discontinuity;
 use super::motion::Motion;
 use super::ode::{self, OdeError, State, Step, Stop, Tolerances};
 
-/// Bounce height [rad] below which a truss pushed against a step of E_c is at rest there.
+/// Bounce height [rad] below which a truss pushed against a step of E_c is at rest there:
+/// a nanoradian, far below anything the output resolves.
 const REST_HEIGHT: f64 = 1e-9;
-/// Bounces against one step after which the truss is taken to rest there.
+/// Bounces against one step after which the truss is taken to rest there [-]: a bound on
+/// the work of a rattle whose heights shrink too slowly to reach [`REST_HEIGHT`].
 const MAX_BOUNCES: usize = 10_000;
 
-/// Lag behind the schedule [rad] at which the cable counts as taut again.
+/// Lag behind the schedule [rad] at which the cable counts as taut again. The margin arms
+/// the catch-up event from the start of a slack phase, where the truss is exactly on
+/// schedule, so that round-off there cannot fire it.
 const CATCH_UP_MARGIN: f64 = 1e-8;
+
+/// Changes of regime (tracking, slack, a step of E_c crossed) after which the simulation
+/// gives up [-]: a guard against a degenerate ping-pong between the regimes.
+const MAX_REGIME_CHANGES: usize = 1_000_000;
+
+/// Fewest probes of the schedule over the whole motion when searching for a time [-]: at
+/// least as fine as the output grid and never coarser than 1/2000 of the motion, so that
+/// short negative dips of the cable force are not stepped over.
+const MIN_PROBES: usize = 2001;
+
+/// Bisections that refine a bracketed time at most [-]: more than the 52 halvings that
+/// reach adjacent doubles.
+const MAX_BISECTIONS: usize = 100;
+
+/// Event of the slack integration: the schedule catches up with the truss.
+const CATCH_UP_EVENT: usize = 0;
+/// Event of the slack integration: the truss reaches the end angle and latches.
+const LATCH_EVENT: usize = 1;
+/// First of the slack integration's events for the steps of E_c: `2 + 2k` when the truss
+/// crosses step `k` downward, `3 + 2k` upward (an event fires when its function falls
+/// through 0).
+const FIRST_STEP_EVENT: usize = 2;
 
 /// The actual motion at one output time.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -69,14 +97,15 @@ pub struct Snap {
 pub struct ActualMotion {
     /// One sample per output time.
     pub samples: Vec<ActualSample>,
-    /// Latching time [s].
+    /// Latching time [s] (the end of the schedule if the truss never runs ahead).
     pub latch_time: f64,
     /// Angular speed at latching [rad/s].
     pub latch_phi_dot: f64,
     /// Kinetic energy at latching [J].
     pub latch_kinetic_energy: f64,
-    /// Largest lead over the schedule [rad] and when.
+    /// Largest lead over the schedule [rad], >= 0.
     pub max_lead: f64,
+    /// When the lead is largest [s].
     pub max_lead_time: f64,
     /// Intervals `(start, end)` [s] with the cable slack.
     pub slack_intervals: Vec<(f64, f64)>,
@@ -93,7 +122,47 @@ pub struct ActualMotion {
 /// [`ode::integrate`], but restarts the integrator wherever `phi` crosses a breakpoint of
 /// the elastic curve (a table knot, where `E_c''` jumps), so that the method keeps its order
 /// there. `events` and `on_step` are as for [`ode::integrate`]; `cancel` is checked at
-/// every restart.
+/// every restart. Steps of `E_c` (its discontinuities) are not breakpoints here: the
+/// caller handles them with events of its own.
+///
+/// # Example
+///
+/// The paper's truss under gravity, without net or damping, falls from rest at 0.3 rad;
+/// when it passes 1.2 rad its kinetic energy is the gravity energy it has lost:
+///
+/// ```
+/// use std::sync::atomic::AtomicBool;
+///
+/// use meshdeploy_model::actual::integrate_free;
+/// use meshdeploy_model::dynamics::Dynamics;
+/// use meshdeploy_model::elastic::ElasticCurve;
+/// use meshdeploy_model::gravity::Gravity;
+/// use meshdeploy_model::inertia::{Inertia, Kinetics};
+/// use meshdeploy_model::ode::{Stop, Tolerances};
+/// use meshdeploy_model::truss::{Truss, TrussParams};
+/// use nalgebra::Vector3;
+///
+/// let truss = Truss::new(TrussParams::paper_18_bay())?;
+/// let dynamics = Dynamics {
+///     inertia: Inertia::new(&truss, Kinetics::RigidRod),
+///     gravity: Gravity::new(&truss, Vector3::new(0.0, -9.8, 0.0)),
+///     elastic: ElasticCurve::None,
+///     xi: 0.0,
+///     diagonals: 1.0,
+///     truss,
+/// };
+/// let passes = |_t: f64, y: &[f64; 2], g: &mut [f64]| g[0] = 1.2 - y[0];
+/// let (stop, _) = integrate_free(
+///     &dynamics, 0.0, [0.3, 0.0], 1e3, 1e-2, &Tolerances::default(), 1, passes, |_| {},
+///     &AtomicBool::new(false),
+/// )
+/// .expect("a smooth fall integrates");
+/// let Stop::Event { index: 0, y, .. } = stop else { panic!("it passes 1.2 rad: {stop:?}") };
+/// let kinetic = 0.5 * dynamics.inertia.eval(y[0]).0 * y[1] * y[1];
+/// let lost = dynamics.potential(0.3) - dynamics.potential(y[0]);
+/// assert!((kinetic - lost).abs() < 1e-8 * lost, "{kinetic} J against {lost} J");
+/// # Ok::<(), meshdeploy_model::ModelError>(())
+/// ```
 #[expect(clippy::too_many_arguments, reason = "mirrors ode::integrate")]
 pub fn integrate_free<G, S>(
     d: &Dynamics,
@@ -111,28 +180,18 @@ where
     G: FnMut(f64, &State, &mut [f64]),
     S: FnMut(&Step),
 {
-    let jumps: Vec<f64> = d.elastic.discontinuities().iter().map(|j| j.phi).collect();
-    let knots: Vec<f64> = d
-        .elastic
-        .breakpoints()
-        .into_iter()
-        .filter(|k| !jumps.contains(k))
-        .collect();
-    let f = |_t: f64, y: &State| [y[1], d.free_acceleration(y[0], y[1])];
+    let knots = smooth_knots(d);
+    let free_motion = |_t: f64, y: &State| [y[1], d.free_acceleration(y[0], y[1])];
     let (mut t, mut y) = (t0, y0);
     let mut h = h0;
     loop {
         if cancel.load(Ordering::Relaxed) {
             return Err(OdeError::Cancelled);
         }
-        // The knots bracketing phi (a knot phi sits on is not an event of this segment).
-        let below = knots.partition_point(|&k| k < y[0]);
-        let lo = below.checked_sub(1).map_or(f64::NEG_INFINITY, |i| knots[i]);
-        let above = knots.partition_point(|&k| k <= y[0]);
-        let hi = knots.get(above).copied().unwrap_or(f64::INFINITY);
+        let (below, above) = knots_around(&knots, y[0]);
         let mut last_h = h;
-        let (stop, te) = ode::integrate(
-            f,
+        let (stop, t_stop) = ode::integrate(
+            free_motion,
             t,
             y,
             t_end,
@@ -141,8 +200,8 @@ where
             n_events + 2,
             |t, y, g| {
                 events(t, y, &mut g[..n_events]);
-                g[n_events] = y[0] - lo;
-                g[n_events + 1] = hi - y[0];
+                g[n_events] = y[0] - below;
+                g[n_events + 1] = above - y[0];
             },
             |s| {
                 last_h = s.h;
@@ -152,20 +211,88 @@ where
         match stop {
             Stop::Event {
                 index,
-                t: tk,
-                y: yk,
+                t: t_knot,
+                y: y_knot,
             } if index >= n_events => {
-                t = tk;
-                y = yk;
+                t = t_knot;
+                y = y_knot;
                 h = last_h;
             }
-            other => return Ok((other, te)),
+            other => return Ok((other, t_stop)),
         }
     }
 }
 
-/// Simulates the actual motion and samples it at `times` (increasing, within the motion).
-/// `cancel` is checked at every change of regime and every restart of the integrator.
+/// The breakpoints of the elastic curve where `E_c` is continuous [rad], increasing.
+fn smooth_knots(d: &Dynamics) -> Vec<f64> {
+    let steps: Vec<f64> = d.elastic.discontinuities().iter().map(|j| j.phi).collect();
+    d.elastic
+        .breakpoints()
+        .into_iter()
+        .filter(|k| !steps.contains(k))
+        .collect()
+}
+
+/// The nearest knots below and above `phi` [rad] (infinite where there is none); a knot
+/// `phi` sits on is neither, as the integration starting there must not stop at once.
+fn knots_around(knots: &[f64], phi: f64) -> (f64, f64) {
+    let below = knots.partition_point(|&k| k < phi);
+    let lower = below.checked_sub(1).map_or(f64::NEG_INFINITY, |i| knots[i]);
+    let above = knots.partition_point(|&k| k <= phi);
+    let upper = knots.get(above).copied().unwrap_or(f64::INFINITY);
+    (lower, upper)
+}
+
+/// Simulates the actual motion and samples it at `times` [s] (increasing, within the
+/// motion). The truss tracks the schedule while the predesigned cable force is
+/// non-negative, runs free while the cable is slack, re-engages when the schedule catches
+/// up (with a snap if the truss is slower), crosses or rests against the steps of `E_c`,
+/// and latches at the end angle. `cancel` is checked at every change of regime and every
+/// restart of the integrator.
+///
+/// # Example
+///
+/// Gravity alone on a very slow schedule: the cable goes slack at once, the truss falls
+/// freely from the start angle and latches with the kinetic energy of its fall,
+/// `1/2 M(pi/2) w^2 = E_g(phi_s) - E_g(pi/2)`:
+///
+/// ```
+/// use std::sync::atomic::AtomicBool;
+///
+/// use meshdeploy_model::actual::simulate;
+/// use meshdeploy_model::dynamics::Dynamics;
+/// use meshdeploy_model::elastic::ElasticCurve;
+/// use meshdeploy_model::gravity::Gravity;
+/// use meshdeploy_model::inertia::{Inertia, Kinetics};
+/// use meshdeploy_model::motion::{Motion, ThreeStage};
+/// use meshdeploy_model::ode::Tolerances;
+/// use meshdeploy_model::truss::{Truss, TrussParams};
+/// use nalgebra::Vector3;
+///
+/// let truss = Truss::new(TrussParams::paper_18_bay())?;
+/// let dynamics = Dynamics {
+///     inertia: Inertia::new(&truss, Kinetics::RigidRod),
+///     gravity: Gravity::new(&truss, Vector3::new(0.0, -9.8, 0.0)),
+///     elastic: ElasticCurve::None,
+///     xi: 0.0,
+///     diagonals: 1.0,
+///     truss,
+/// };
+/// let motion = Motion::ThreeStage(ThreeStage::new(10_000.0, 1.0, 90.0, 0.2)?);
+/// let times: Vec<f64> = (0..=100).map(|i| 100.0 * i as f64).collect();
+/// let cancel = AtomicBool::new(false);
+/// let actual = simulate(&dynamics, &motion, &times, &Tolerances::default(), &cancel)
+///     .expect("a free fall integrates");
+///
+/// let fall = dynamics.gravity.eval(1f64.to_radians()).0
+///     - dynamics.gravity.eval(std::f64::consts::FRAC_PI_2).0;
+/// assert!((actual.latch_kinetic_energy - fall).abs() < 1e-7 * fall);
+/// assert!(actual.latch_time < 1_000.0);
+/// assert_eq!(actual.slack_intervals.len(), 1);
+/// assert_eq!(actual.samples.len(), times.len());
+/// assert!(actual.samples.last().unwrap().latched);
+/// # Ok::<(), meshdeploy_model::ModelError>(())
+/// ```
 pub fn simulate(
     dynamics: &Dynamics,
     motion: &Motion,
@@ -173,274 +300,316 @@ pub fn simulate(
     tol: &Tolerances,
     cancel: &AtomicBool,
 ) -> Result<ActualMotion, OdeError> {
-    let sim = Simulation {
+    let simulation = Simulation {
         dynamics,
         motion,
         times,
         tol,
         cancel,
+        steps: dynamics.elastic.discontinuities(),
     };
-    sim.run()
+    simulation.run()
 }
 
+/// The inputs of one simulation of the actual motion.
 struct Simulation<'a> {
+    /// The equation of motion.
     dynamics: &'a Dynamics,
+    /// The schedule `phi_s(t)` the motor reels the cable in on.
     motion: &'a Motion,
+    /// Output times [s], increasing.
     times: &'a [f64],
+    /// Tolerances of the slack integration.
     tol: &'a Tolerances,
+    /// Set to stop the simulation at its next check.
     cancel: &'a AtomicBool,
+    /// The steps of `E_c`.
+    steps: Vec<Discontinuity>,
 }
 
-#[derive(Clone, Copy, PartialEq)]
-enum Mode {
+/// Whether the cable carries the schedule or is slack.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Regime {
+    /// `phi = phi_s(t)`; the cable carries the predesigned force.
     Tracking,
+    /// The truss runs free, ahead of the schedule.
     Slack,
 }
 
+/// Where the simulation stands between two phases.
+#[derive(Debug, Clone, Copy)]
+struct Cursor {
+    /// Time [s].
+    t: f64,
+    /// The regime from `t` on.
+    regime: Regime,
+    /// State `(phi, phidot)` at `t` while slack.
+    y: State,
+    /// Start of the current slack interval [s].
+    slack_start: f64,
+    /// Successive bounces against one step of `E_c`.
+    bounces: usize,
+}
+
+/// The truss reaching the end angle.
+#[derive(Debug, Clone, Copy)]
+struct Latch {
+    /// Time [s].
+    t: f64,
+    /// Angular speed [rad/s].
+    phi_dot: f64,
+}
+
+/// What a phase leaves: go on from the cursor, or the motion is over (latched, or tracked
+/// to the end of the schedule when `None`).
+type Flow = ControlFlow<Option<Latch>>;
+
 impl Simulation<'_> {
-    fn moment(&self, t: f64) -> f64 {
-        let s = self.motion.eval(t);
-        self.dynamics
-            .forces(s.phi, s.phi_dot, s.phi_ddot)
-            .generalized_moment
-    }
-
-    /// First time in `[t, t_end]` where the predesigned moment is negative, bracketed on
-    /// the output grid and refined by bisection.
-    fn next_slack(&self, t: f64) -> Option<f64> {
-        if self.moment(t) < 0.0 {
-            return Some(t);
-        }
-        let t_end = self.motion.t_end();
-        // Probe at least as finely as the output grid, and never coarser than 1/2000 of
-        // the motion, so that short negative dips are not stepped over.
-        let n = self.times.len().max(2001);
-        let dt = (t_end - self.motion.t_start()) / (n - 1) as f64;
-        let mut a = t;
-        while a < t_end {
-            let b = (a + dt).min(t_end);
-            if self.moment(b) < 0.0 {
-                let (mut lo, mut hi) = (a, b);
-                for _ in 0..100 {
-                    let mid = 0.5 * (lo + hi);
-                    if mid <= lo || mid >= hi {
-                        break;
-                    }
-                    if self.moment(mid) < 0.0 {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
-                return Some(hi);
-            }
-            a = b;
-        }
-        None
-    }
-
     fn run(&self) -> Result<ActualMotion, OdeError> {
-        let d = self.dynamics;
-        let m = self.motion;
-        let t_end = m.t_end();
-        let latch_phi = m.end_angle();
-        let jumps = d.elastic.discontinuities();
-        let mut out = ActualMotion {
+        let mut out = self.empty_result();
+        let mut cursor = Cursor {
+            t: self.motion.t_start(),
+            regime: Regime::Tracking,
+            y: [0.0, 0.0],
+            slack_start: self.motion.t_start(),
+            bounces: 0,
+        };
+        let mut changes = 0usize;
+        let latch = loop {
+            changes += 1;
+            if self.cancel.load(Ordering::Relaxed) {
+                return Err(OdeError::Cancelled);
+            }
+            if changes > MAX_REGIME_CHANGES {
+                return Err(OdeError::TooManySteps(changes));
+            }
+            let flow = match cursor.regime {
+                Regime::Tracking => self.track(&mut cursor, &mut out),
+                Regime::Slack => self.run_slack(&mut cursor, &mut out)?,
+            };
+            if let ControlFlow::Break(latch) = flow {
+                break latch;
+            }
+        };
+        self.finish(&mut out, latch);
+        Ok(out)
+    }
+
+    /// The result before anything happens: latching at the end of the schedule.
+    fn empty_result(&self) -> ActualMotion {
+        let t_end = self.motion.t_end();
+        ActualMotion {
             samples: Vec::with_capacity(self.times.len()),
             latch_time: t_end,
-            latch_phi_dot: m.eval(t_end).phi_dot,
+            latch_phi_dot: self.motion.eval(t_end).phi_dot,
             latch_kinetic_energy: 0.0,
             max_lead: 0.0,
-            max_lead_time: m.t_start(),
+            max_lead_time: self.motion.t_start(),
             slack_intervals: Vec::new(),
             snaps: Vec::new(),
             held: Vec::new(),
             steps: 0,
+        }
+    }
+
+    /// Tracks the schedule from the cursor until the cable would have to push (then the
+    /// cursor goes slack there) or to the end of the schedule.
+    fn track(&self, cursor: &mut Cursor, out: &mut ActualMotion) -> Flow {
+        let until = self.next_slack(cursor.t);
+        let stop = until.unwrap_or(self.motion.t_end());
+        self.fill_tracking(&mut out.samples, stop, until.is_none());
+        let Some(t_slack) = until else {
+            return ControlFlow::Break(None);
         };
-        let mut t = m.t_start();
-        let mut mode = Mode::Tracking;
-        let mut y: State = [0.0, 0.0];
-        let mut slack_start = t;
-        // Guard against a degenerate ping-pong between the regimes.
-        let mut switches = 0usize;
-        let mut bounces = 0usize;
-        let latched = loop {
-            switches += 1;
-            if self.cancel.load(Ordering::Relaxed) {
-                return Err(OdeError::Cancelled);
+        let state = self.motion.eval(t_slack);
+        *cursor = Cursor {
+            t: t_slack,
+            regime: Regime::Slack,
+            y: [state.phi, state.phi_dot],
+            slack_start: t_slack,
+            bounces: cursor.bounces,
+        };
+        ControlFlow::Continue(())
+    }
+
+    /// Runs free from the cursor to the next event and handles it: the end of the
+    /// schedule or the end angle (a latch), the schedule catching up (re-engagement), or a
+    /// step of `E_c`.
+    fn run_slack(&self, cursor: &mut Cursor, out: &mut ActualMotion) -> Result<Flow, OdeError> {
+        let t_end = self.motion.t_end();
+        let flow = match self.integrate_slack(cursor, out)? {
+            Stop::End => {
+                // The schedule ends at the latch angle, so running to its end without a
+                // latch event is a latch at t_end.
+                out.slack_intervals.push((cursor.slack_start, t_end));
+                let phi_dot = self.motion.eval(t_end).phi_dot.max(0.0);
+                ControlFlow::Break(Some(Latch { t: t_end, phi_dot }))
             }
-            if switches > 1_000_000 {
-                return Err(OdeError::TooManySteps(switches));
+            Stop::Event {
+                index: LATCH_EVENT,
+                t,
+                y,
+            } => {
+                out.slack_intervals.push((cursor.slack_start, t));
+                ControlFlow::Break(Some(Latch { t, phi_dot: y[1] }))
             }
-            match mode {
-                Mode::Tracking => {
-                    let until = self.next_slack(t);
-                    let stop = until.unwrap_or(t_end);
-                    self.fill_tracking(&mut out.samples, stop, until.is_none());
-                    match until {
-                        None => break None,
-                        Some(ts) => {
-                            t = ts;
-                            let s = m.eval(t);
-                            y = [s.phi, s.phi_dot];
-                            slack_start = t;
-                            mode = Mode::Slack;
-                        }
-                    }
-                }
-                Mode::Slack => {
-                    let n_events = 2 + 2 * jumps.len();
-                    let events = |t: f64, y: &State, g: &mut [f64]| {
-                        // Catch-up, with a 1e-8 rad margin so that the event is armed from
-                        // the start and round-off at the start of a slack phase cannot
-                        // trigger it.
-                        g[0] = y[0] - m.eval(t).phi + CATCH_UP_MARGIN;
-                        g[1] = latch_phi - y[0];
-                        for (k, j) in jumps.iter().enumerate() {
-                            g[2 + 2 * k] = y[0] - j.phi;
-                            g[3 + 2 * k] = j.phi - y[0];
-                        }
-                    };
-                    let h0 = ((t_end - m.t_start()) * 1e-4).max(1e-9);
-                    let samples = &mut out.samples;
-                    let times = self.times;
-                    let (mut lead, mut lead_t) = (out.max_lead, out.max_lead_time);
-                    let mut steps = 0usize;
-                    let on_step = |s: &Step| {
-                        steps += 1;
-                        // The largest lead: probe the dense output inside the step.
-                        for k in 0..=8 {
-                            let tk = s.t0 + (s.t_last - s.t0) * k as f64 / 8.0;
-                            let l = s.at(tk)[0] - m.eval(tk).phi;
-                            if l > lead {
-                                lead = l;
-                                lead_t = tk;
-                            }
-                        }
-                        while let Some(&ti) = times.get(samples.len()) {
-                            if ti > s.t_last {
-                                break;
-                            }
-                            let st = s.at(ti.max(s.t0));
-                            samples.push(ActualSample {
-                                phi: st[0],
-                                phi_dot: st[1],
-                                lead: (st[0] - m.eval(ti).phi).max(0.0),
-                                cable_force: 0.0,
-                                slack: true,
-                                latched: false,
-                            });
-                        }
-                    };
-                    let (stop, _) = integrate_free(
-                        d,
-                        t,
-                        y,
-                        t_end,
-                        h0,
-                        self.tol,
-                        n_events,
-                        events,
-                        on_step,
-                        self.cancel,
-                    )?;
-                    out.steps += steps;
-                    out.max_lead = lead;
-                    out.max_lead_time = lead_t;
-                    match stop {
-                        Stop::End => {
-                            // Ran to the end of the schedule without a latch event: the
-                            // schedule ends at the latch angle, so this is a latch at t_end.
-                            out.slack_intervals.push((slack_start, t_end));
-                            let s = m.eval(t_end);
-                            break Some((t_end, s.phi_dot.max(0.0)));
-                        }
-                        Stop::Event {
-                            index: 1,
-                            t: te,
-                            y: ye,
-                        } => {
-                            out.slack_intervals.push((slack_start, te));
-                            break Some((te, ye[1]));
-                        }
-                        Stop::Event {
-                            index: 0,
-                            t: te,
-                            y: ye,
-                        } => {
-                            out.slack_intervals.push((slack_start, te));
-                            let s = m.eval(te);
-                            if ye[1] < s.phi_dot {
-                                let (mi, _) = d.inertia.eval(s.phi);
-                                let jump = s.phi_dot - ye[1];
-                                out.snaps.push(crate::actual::Snap {
-                                    t: te,
-                                    phi: s.phi,
-                                    speed_jump: jump,
-                                    cable_impulse: mi * jump * d.force_per_moment(s.phi),
-                                });
-                            }
-                            t = te;
-                            mode = Mode::Tracking;
-                        }
-                        Stop::Event {
-                            index,
-                            t: te,
-                            y: ye,
-                        } => {
-                            // Crossing a step of E_c: energy-conserving speed change.
-                            let j = jumps[(index - 2) / 2];
-                            let upward = index % 2 == 1;
-                            let (mi, _) = d.inertia.eval(j.phi);
-                            let climb = if upward { j.jump } else { -j.jump };
-                            let w2 = ye[1] * ye[1] - 2.0 * climb / mi;
-                            if w2 > 0.0 {
-                                bounces = 0;
-                                t = te;
-                                y = [j.phi, ye[1].signum() * w2.sqrt()];
-                                continue;
-                            }
-                            // Too slow to climb the step: it bounces back. A truss pushed
-                            // against the step (gravity, say) rattles with ever smaller
-                            // bounces; once a bounce is below a nanoradian it rests there
-                            // until the schedule reaches the step and the cable pulls it
-                            // over.
-                            bounces += 1;
-                            let a = d.free_acceleration(j.phi, 0.0);
-                            let pushed = if upward { a > 0.0 } else { a < 0.0 };
-                            let height = ye[1] * ye[1] / (2.0 * a.abs().max(1e-300));
-                            if pushed && (height < REST_HEIGHT || bounces > MAX_BOUNCES) {
-                                let resume = self.schedule_reaches(te, j.phi);
-                                let until = resume.unwrap_or(t_end);
-                                out.held.push((te, until, j.phi));
-                                self.fill_held(&mut out.samples, until, j.phi);
-                                out.slack_intervals.push((slack_start, until));
-                                bounces = 0;
-                                match resume {
-                                    Some(tc) => {
-                                        t = tc;
-                                        mode = Mode::Tracking;
-                                    }
-                                    None => break Some((t_end, 0.0)),
-                                }
-                            } else {
-                                t = te;
-                                y = [j.phi, -ye[1]];
-                            }
-                        }
-                    }
-                }
+            Stop::Event {
+                index: CATCH_UP_EVENT,
+                t,
+                y,
+            } => self.re_engage(t, y, cursor, out),
+            Stop::Event { index, t, y } => self.meet_step(index, t, y, cursor, out),
+        };
+        Ok(flow)
+    }
+
+    /// Integrates the free motion from the cursor until an event: the samples of the
+    /// output times it passes, the accepted steps and the largest lead go into `out`.
+    fn integrate_slack(&self, cursor: &Cursor, out: &mut ActualMotion) -> Result<Stop, OdeError> {
+        let motion = self.motion;
+        let t_end = motion.t_end();
+        let latch_phi = motion.end_angle();
+        let steps = &self.steps;
+        let events = |t: f64, y: &State, g: &mut [f64]| {
+            g[CATCH_UP_EVENT] = y[0] - motion.eval(t).phi + CATCH_UP_MARGIN;
+            g[LATCH_EVENT] = latch_phi - y[0];
+            for (k, step) in steps.iter().enumerate() {
+                g[FIRST_STEP_EVENT + 2 * k] = y[0] - step.phi;
+                g[FIRST_STEP_EVENT + 1 + 2 * k] = step.phi - y[0];
             }
         };
-        if let Some((tl, wl)) = latched {
-            out.latch_time = tl;
-            out.latch_phi_dot = wl;
-            // Latched: the truss holds the end angle from here on.
-            while let Some(&ti) = self.times.get(out.samples.len()) {
+        let h0 = ((t_end - motion.t_start()) * 1e-4).max(1e-9);
+        let mut sampler = SlackSampler {
+            motion,
+            times: self.times,
+            samples: &mut out.samples,
+            max_lead: out.max_lead,
+            max_lead_time: out.max_lead_time,
+            steps: 0,
+        };
+        let (stop, _) = integrate_free(
+            self.dynamics,
+            cursor.t,
+            cursor.y,
+            t_end,
+            h0,
+            self.tol,
+            FIRST_STEP_EVENT + 2 * steps.len(),
+            events,
+            |step| sampler.observe(step),
+            self.cancel,
+        )?;
+        let (max_lead, max_lead_time, steps) =
+            (sampler.max_lead, sampler.max_lead_time, sampler.steps);
+        out.steps += steps;
+        out.max_lead = max_lead;
+        out.max_lead_time = max_lead_time;
+        Ok(stop)
+    }
+
+    /// The schedule catches up at time `t` with the truss in state `y`: the cable is taut
+    /// again, with a snap if the truss is slower than the schedule.
+    fn re_engage(&self, t: f64, y: State, cursor: &mut Cursor, out: &mut ActualMotion) -> Flow {
+        out.slack_intervals.push((cursor.slack_start, t));
+        let schedule = self.motion.eval(t);
+        if y[1] < schedule.phi_dot {
+            let (inertia, _) = self.dynamics.inertia.eval(schedule.phi);
+            let speed_jump = schedule.phi_dot - y[1];
+            out.snaps.push(Snap {
+                t,
+                phi: schedule.phi,
+                speed_jump,
+                cable_impulse: inertia * speed_jump * self.dynamics.force_per_moment(schedule.phi),
+            });
+        }
+        cursor.t = t;
+        cursor.regime = Regime::Tracking;
+        ControlFlow::Continue(())
+    }
+
+    /// The truss meets a step of `E_c` (slack event `index`) at time `t` in state `y`: it
+    /// crosses with the speed energy conservation leaves it, or bounces back if too slow;
+    /// a truss pushed against the step (by gravity, say) rattles with ever smaller bounces
+    /// and, once a bounce is below [`REST_HEIGHT`], rests there.
+    fn meet_step(
+        &self,
+        index: usize,
+        t: f64,
+        y: State,
+        cursor: &mut Cursor,
+        out: &mut ActualMotion,
+    ) -> Flow {
+        let dynamics = self.dynamics;
+        let step = self.steps[(index - FIRST_STEP_EVENT) / 2];
+        let upward = index % 2 == 1;
+        let (inertia, _) = dynamics.inertia.eval(step.phi);
+        let climb = if upward { step.jump } else { -step.jump };
+        let speed_squared = y[1] * y[1] - 2.0 * climb / inertia;
+        if speed_squared > 0.0 {
+            cursor.bounces = 0;
+            cursor.t = t;
+            cursor.y = [step.phi, y[1].signum() * speed_squared.sqrt()];
+            return ControlFlow::Continue(());
+        }
+        cursor.bounces += 1;
+        let acceleration = dynamics.free_acceleration(step.phi, 0.0);
+        let pushed = if upward {
+            acceleration > 0.0
+        } else {
+            acceleration < 0.0
+        };
+        let height = y[1] * y[1] / (2.0 * acceleration.abs().max(1e-300));
+        if pushed && (height < REST_HEIGHT || cursor.bounces > MAX_BOUNCES) {
+            self.rest_against_step(t, step.phi, cursor, out)
+        } else {
+            cursor.t = t;
+            cursor.y = [step.phi, -y[1]];
+            ControlFlow::Continue(())
+        }
+    }
+
+    /// The truss rests at the step at `phi` from time `t` until the schedule reaches it and
+    /// the cable pulls it over (tracking again), or to the end of the schedule (latched
+    /// there at rest).
+    fn rest_against_step(
+        &self,
+        t: f64,
+        phi: f64,
+        cursor: &mut Cursor,
+        out: &mut ActualMotion,
+    ) -> Flow {
+        let t_end = self.motion.t_end();
+        let resume = self.schedule_reaches(t, phi);
+        let until = resume.unwrap_or(t_end);
+        out.held.push((t, until, phi));
+        self.fill_held(&mut out.samples, until, phi);
+        out.slack_intervals.push((cursor.slack_start, until));
+        cursor.bounces = 0;
+        match resume {
+            Some(t_resume) => {
+                cursor.t = t_resume;
+                cursor.regime = Regime::Tracking;
+                ControlFlow::Continue(())
+            }
+            None => ControlFlow::Break(Some(Latch {
+                t: t_end,
+                phi_dot: 0.0,
+            })),
+        }
+    }
+
+    /// Records the latch (if any), samples the latched truss at the remaining output times
+    /// and computes the kinetic energy at latching.
+    fn finish(&self, out: &mut ActualMotion, latch: Option<Latch>) {
+        let latch_phi = self.motion.end_angle();
+        if let Some(latch) = latch {
+            out.latch_time = latch.t;
+            out.latch_phi_dot = latch.phi_dot;
+            while let Some(&t) = self.times.get(out.samples.len()) {
                 out.samples.push(ActualSample {
                     phi: latch_phi,
                     phi_dot: 0.0,
-                    lead: (latch_phi - m.eval(ti).phi).max(0.0),
+                    lead: (latch_phi - self.motion.eval(t).phi).max(0.0),
                     cable_force: 0.0,
                     slack: false,
                     latched: true,
@@ -449,34 +618,43 @@ impl Simulation<'_> {
         } else if let Some(last) = out.samples.last_mut() {
             last.latched = true;
         }
-        let (mi, _) = d.inertia.eval(latch_phi);
-        out.latch_kinetic_energy = 0.5 * mi * out.latch_phi_dot * out.latch_phi_dot;
-        Ok(out)
+        let (inertia, _) = self.dynamics.inertia.eval(latch_phi);
+        out.latch_kinetic_energy = 0.5 * inertia * out.latch_phi_dot * out.latch_phi_dot;
+    }
+
+    /// The predesigned generalised moment `Q_phi` at time `t` [N m].
+    fn moment(&self, t: f64) -> f64 {
+        let state = self.motion.eval(t);
+        self.dynamics
+            .forces(state.phi, state.phi_dot, state.phi_ddot)
+            .generalized_moment
+    }
+
+    /// First time in `[t, t_end]` where the predesigned moment is negative.
+    fn next_slack(&self, t: f64) -> Option<f64> {
+        if self.moment(t) < 0.0 {
+            return Some(t);
+        }
+        self.first_time_where(t, |t| self.moment(t) < 0.0)
     }
 
     /// First time after `from` at which the schedule reaches `phi`.
     fn schedule_reaches(&self, from: f64, phi: f64) -> Option<f64> {
-        let m = self.motion;
-        let t_end = m.t_end();
-        let n = self.times.len().max(2001);
-        let dt = (t_end - m.t_start()) / (n - 1) as f64;
+        self.first_time_where(from, |t| self.motion.eval(t).phi >= phi)
+    }
+
+    /// First time in `(from, t_end]` where `holds` turns true: bracketed on a grid of at
+    /// least [`MIN_PROBES`] points over the motion and refined by bisection, giving the
+    /// bracket's upper end.
+    fn first_time_where(&self, from: f64, holds: impl Fn(f64) -> bool) -> Option<f64> {
+        let t_end = self.motion.t_end();
+        let probes = self.times.len().max(MIN_PROBES);
+        let dt = (t_end - self.motion.t_start()) / (probes - 1) as f64;
         let mut a = from;
         while a < t_end {
             let b = (a + dt).min(t_end);
-            if m.eval(b).phi >= phi {
-                let (mut lo, mut hi) = (a, b);
-                for _ in 0..100 {
-                    let mid = 0.5 * (lo + hi);
-                    if mid <= lo || mid >= hi {
-                        break;
-                    }
-                    if m.eval(mid).phi >= phi {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
-                return Some(hi);
+            if holds(b) {
+                return Some(bisect(a, b, &holds));
             }
             a = b;
         }
@@ -514,6 +692,73 @@ impl Simulation<'_> {
                 lead: 0.0,
                 cable_force: f.driving_force.max(0.0),
                 slack: false,
+                latched: false,
+            });
+        }
+    }
+}
+
+/// The upper end of a bracket `(lo, hi]` of the first time where `holds` turns true, after
+/// at most [`MAX_BISECTIONS`] halvings (fewer once the bracket is two adjacent doubles).
+fn bisect(lo: f64, hi: f64, holds: impl Fn(f64) -> bool) -> f64 {
+    let (mut lo, mut hi) = (lo, hi);
+    for _ in 0..MAX_BISECTIONS {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if holds(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+/// Watches the slack integration's steps: samples the output times each step covers and
+/// tracks the largest lead over the schedule.
+struct SlackSampler<'a> {
+    /// The schedule the lead is measured against.
+    motion: &'a Motion,
+    /// Output times [s], increasing.
+    times: &'a [f64],
+    /// The samples so far, one per output time already passed.
+    samples: &'a mut Vec<ActualSample>,
+    /// Largest lead so far [rad] and when [s].
+    max_lead: f64,
+    max_lead_time: f64,
+    /// Accepted steps.
+    steps: usize,
+}
+
+impl SlackSampler<'_> {
+    /// Probes of the dense output inside each step for the largest lead [-].
+    const LEAD_PROBES: usize = 8;
+
+    /// Counts an accepted `step`, updates the largest lead from its dense output and
+    /// samples the output times it covers.
+    fn observe(&mut self, step: &Step) {
+        self.steps += 1;
+        for k in 0..=Self::LEAD_PROBES {
+            let t = step.t0 + (step.t_last - step.t0) * k as f64 / Self::LEAD_PROBES as f64;
+            let lead = step.at(t)[0] - self.motion.eval(t).phi;
+            if lead > self.max_lead {
+                self.max_lead = lead;
+                self.max_lead_time = t;
+            }
+        }
+        while let Some(&t) = self.times.get(self.samples.len()) {
+            if t > step.t_last {
+                break;
+            }
+            let state = step.at(t.max(step.t0));
+            self.samples.push(ActualSample {
+                phi: state[0],
+                phi_dot: state[1],
+                lead: (state[0] - self.motion.eval(t).phi).max(0.0),
+                cable_force: 0.0,
+                slack: true,
                 latched: false,
             });
         }
