@@ -445,7 +445,7 @@ async fn jobs_command(args: &JobsArgs) -> Result<ExitCode, Fatal> {
                 None => None,
                 Some(s) => Some(
                     s.parse::<JobStatus>()
-                        .map_err(|e| Fatal(EXIT_USAGE, format!("--status: {e}")))?,
+                        .map_err(|e| Fatal(EXIT_USAGE, format!("--status {e}")))?,
                 ),
             };
             let query = ListQuery {

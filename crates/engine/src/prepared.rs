@@ -24,8 +24,10 @@ use meshdeploy_model::motion::Motion;
 /// }"#).unwrap();
 /// let out = job.run(&RunContext::silent()).unwrap();
 /// assert_eq!(out.summary.samples, 101);
-/// // Drive work = change of kinetic energy + dissipation, to the quadrature's accuracy.
-/// assert!(out.summary.energy_balance_relative.abs() < 1e-6);
+/// // Drive work = change of kinetic energy (no net, damping or gravity here), to the
+/// // quadrature's accuracy: the residual [J] is tiny against the peak kinetic energy.
+/// let peak = out.summary.peak_kinetic_energy.value;
+/// assert!(peak > 0.05 && out.summary.energy_balance_residual.abs() < 1e-9 * peak);
 /// ```
 #[derive(Debug)]
 pub struct PreparedJob {
