@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, SamplingMode, criterion_group, criterion_main};
 use meshdeploy::model::net::{
-    CurveOptions, EquilibriumSolver, GenerateSpec, Net, RestLengths, SolverOptions,
+    CurveOptions, EquilibriumSolver, GenerateSpec, Net, NoObserver, RestLengths, SolverOptions,
     deployment_curve, generate_form_found,
 };
 use meshdeploy::model::truss::{Truss, TrussParams};
@@ -46,7 +46,7 @@ fn curve(truss: &Truss, net: &Net, options: SolverOptions) -> (usize, usize) {
         &mut x,
         &CurveOptions::default(),
         &[],
-        &mut |_, _| true,
+        &mut NoObserver,
     )
     .expect("the continuation reaches the start angle");
     (c.points.len(), c.factorisations)

@@ -5,15 +5,15 @@
 //! energy, slope, slack elements, iterations and the factorisations so far; each rejected
 //! step and why; each interior-point run; `NET_TRACE=2` each interior-point iteration too);
 //! the service and the CLI log the same events
-//! under `RUST_LOG=meshdeploy::model::net=debug`. `NET_SPLIT_MIN_FREE=N` sets
+//! under `RUST_LOG=meshdeploy_model::net=debug`. `NET_SPLIT_MIN_FREE=N` sets
 //! `SolverOptions::split_min_free` (0 splits any net in two domains, a large number none);
 //! `NET_ESTIMATE=quintic` runs the step control with `ErrorEstimate::Quintic`.
 
 use std::time::Instant;
 
 use meshdeploy::model::net::{
-    CurveOptions, EquilibriumSolver, ErrorEstimate, GenerateSpec, RestLengths, SolverOptions,
-    deployment_curve, generate_form_found,
+    CurveOptions, EquilibriumSolver, ErrorEstimate, GenerateSpec, NoObserver, RestLengths,
+    SolverOptions, deployment_curve, generate_form_found,
 };
 use meshdeploy::model::truss::{Truss, TrussParams};
 
@@ -50,9 +50,9 @@ fn main() {
     // centring, step and slack count).
     if let Some(level) = std::env::var_os("NET_TRACE") {
         let filter = if level == "2" {
-            "meshdeploy::model::net=trace"
+            "meshdeploy_model::net=trace"
         } else {
-            "meshdeploy::model::net=debug"
+            "meshdeploy_model::net=debug"
         };
         tracing_subscriber::fmt()
             .with_writer(std::io::stderr)
@@ -89,7 +89,7 @@ fn main() {
                 c
             },
             &[],
-            &mut |_, _| true,
+            &mut NoObserver,
         )
         .map_err(|e| e.to_string())?;
         let (nnz, lnnz) = solver.sparsity();

@@ -244,7 +244,7 @@ fn generate_formfind_equilibrium_and_run_from_a_file() {
         .arg("equilibrium")
         .arg(&job_path)
         .args(["--phi-deg", "90,85,82", "--quiet"])
-        .env("RUST_LOG", "meshdeploy::model::net=debug")
+        .env("RUST_LOG", "meshdeploy_model::net=debug")
         .output()
         .unwrap();
     assert!(logged.status.success());

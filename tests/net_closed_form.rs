@@ -2,7 +2,7 @@
 //! symmetric star between moving batten ends, over taut and slack angles.
 
 use meshdeploy::model::net::{
-    Attach, EquilibriumSolver, NetElement, NetFile, NetNode, RestLengths, SolverOptions,
+    Attach, EquilibriumSolver, NetElement, NetFile, NetNode, NoObserver, RestLengths, SolverOptions,
 };
 use meshdeploy::model::truss::{End, Truss, TrussParams};
 use nalgebra::Vector3;
@@ -68,7 +68,7 @@ fn two_segment_cable_matches_series_springs() {
     let mut taut_seen = 0;
     for deg in [90.0, 88.0, 85.0, 80.0, 75.0, 71.0] {
         let phi = f64::to_radians(deg);
-        let eq = solver.solve(phi, &mut x).unwrap();
+        let eq = solver.solve(phi, &mut x, &mut NoObserver).unwrap();
         let pa = t.node_position(1, End::Top, phi);
         let pb = t.node_position(7, End::Top, phi);
         let big_l = (pb - pa).norm();
@@ -102,7 +102,9 @@ fn two_segment_cable_matches_series_springs() {
     }
     assert!(taut_seen >= 4);
     // Below 70 deg the chord is shorter than the rest lengths: slack, E = 0.
-    let eq = solver.solve(60f64.to_radians(), &mut x).unwrap();
+    let eq = solver
+        .solve(60f64.to_radians(), &mut x, &mut NoObserver)
+        .unwrap();
     assert_eq!(eq.energy, 0.0);
     assert_eq!(eq.derivative, 0.0);
     assert_eq!(eq.slack, 2);
@@ -140,7 +142,7 @@ fn symmetric_star_matches_closed_form() {
     let mut x = vec![1.0, 0.3, -2.0];
     for deg in [90.0, 87.0, 80.0, 70.0, 66.0, 60.0] {
         let phi = f64::to_radians(deg);
-        let eq = solver.solve(phi, &mut x).unwrap();
+        let eq = solver.solve(phi, &mut x, &mut NoObserver).unwrap();
         let rho = r2 * phi.sin() / (2.0 * s);
         let drho = r2 * phi.cos() / (2.0 * s);
         let half_h = 0.5 * r2 * phi.cos();

@@ -8,9 +8,9 @@ use meshdeploy::engine::net::TensionSelection;
 use meshdeploy::engine::spec::ElasticSpec;
 use meshdeploy::engine::{self, EngineError, RunContext, parse_job};
 use meshdeploy::model::net::{
-    CurveError, CurveOptions, DeploymentCurve, Equilibrium, EquilibriumSolver, ErrorEstimate,
-    GenerateSpec, NetFile, NetTruss, RestLengths, SolverOptions, deployment_curve,
-    deployment_curve_until, generate, generate_form_found,
+    Callbacks, CurveError, CurveOptions, CurvePoint, DeploymentCurve, Equilibrium,
+    EquilibriumSolver, ErrorEstimate, GenerateSpec, NetFile, NetTruss, NoObserver, RestLengths,
+    SolverOptions, deployment_curve, generate, generate_form_found,
 };
 mod net_common;
 
@@ -34,7 +34,7 @@ fn paper_solver(bays: usize) -> (meshdeploy::model::net::Net, EquilibriumSolver,
 /// The default deployment curve from `x`, recording every element's tension.
 fn full_curve(solver: &mut EquilibriumSolver, x: &mut [f64]) -> DeploymentCurve {
     let all: Vec<usize> = (0..solver.element_count()).collect();
-    deployment_curve(solver, x, &CurveOptions::default(), &all, &mut |_, _| true).unwrap()
+    deployment_curve(solver, x, &CurveOptions::default(), &all, &mut NoObserver).unwrap()
 }
 
 fn counts(file: &NetFile) -> [usize; 3] {
@@ -217,7 +217,9 @@ fn form_finding_puts_the_front_on_the_paraboloid_and_the_90_deg_solve_returns_it
             .enumerate()
             .map(|(i, v)| v + 0.01 * ((i as f64 * 0.7).sin()))
             .collect();
-        let eq = solver.solve(std::f64::consts::FRAC_PI_2, &mut x).unwrap();
+        let eq = solver
+            .solve(std::f64::consts::FRAC_PI_2, &mut x, &mut NoObserver)
+            .unwrap();
         let worst = x
             .iter()
             .zip(&design)
@@ -240,8 +242,13 @@ fn slope_and_difference(
     phi: f64,
     h: f64,
 ) -> (Equilibrium, f64) {
-    let eq = solver.solve(phi, x).unwrap();
-    let mut energy = |p: f64| solver.solve(p, &mut x.to_vec()).unwrap().energy;
+    let eq = solver.solve(phi, x, &mut NoObserver).unwrap();
+    let mut energy = |p: f64| {
+        solver
+            .solve(p, &mut x.to_vec(), &mut NoObserver)
+            .unwrap()
+            .energy
+    };
     let fd = (energy(phi + h) - energy(phi - h)) / (2.0 * h);
     (eq, fd)
 }
@@ -255,10 +262,15 @@ fn second_derivative_and_difference(
     phi: f64,
     h: f64,
 ) -> (Equilibrium, f64, f64) {
-    let eq = solver.solve(phi, x).unwrap();
+    let eq = solver.solve(phi, x, &mut NoObserver).unwrap();
     let dx = solver.tangent_refined(x, phi, 10).unwrap();
     let d2 = solver.envelope_second_derivative(x, phi, &dx);
-    let mut slope = |p: f64| solver.solve(p, &mut x.to_vec()).unwrap().derivative;
+    let mut slope = |p: f64| {
+        solver
+            .solve(p, &mut x.to_vec(), &mut NoObserver)
+            .unwrap()
+            .derivative
+    };
     let fd = (slope(phi + h) - slope(phi - h)) / (2.0 * h);
     (eq, d2, fd)
 }
@@ -401,9 +413,11 @@ fn every_solved_angle_is_in_equilibrium() {
         let m = solver.element_count();
         let (_, mut fresh, mut y) = paper_solver(bays);
         // The curve's tension scale (what counts as slack): the design's largest tension.
-        let design = fresh.solve(std::f64::consts::FRAC_PI_2, &mut y).unwrap();
+        let design = fresh
+            .solve(std::f64::consts::FRAC_PI_2, &mut y, &mut NoObserver)
+            .unwrap();
         fresh.set_tension_scale(design.max_tension);
-        let mut solved = |phi: f64| fresh.solve(phi, &mut y.clone()).unwrap();
+        let mut solved = |phi: f64| fresh.solve(phi, &mut y.clone(), &mut NoObserver).unwrap();
         assert!(
             solved(onset).slack < m,
             "{bays} bays: taut at the onset angle"
@@ -560,7 +574,7 @@ fn the_energy_curve_holds_between_its_solved_angles() {
                 ..CurveOptions::default()
             };
             let curve =
-                deployment_curve(&mut solver, &mut x.clone(), &options, &[], &mut |_, _| true)
+                deployment_curve(&mut solver, &mut x.clone(), &options, &[], &mut NoObserver)
                     .unwrap();
             let phi: Vec<f64> = curve.points.iter().map(|p| p.state.phi).collect();
             let e: Vec<f64> = curve.points.iter().map(|p| p.state.energy).collect();
@@ -570,13 +584,13 @@ fn the_energy_curve_holds_between_its_solved_angles() {
             let hermite = HermiteCurve::new(phi.clone(), e, Some(d)).unwrap();
             let (_, mut fresh, y) = paper_solver(bays);
             let design = fresh
-                .solve(std::f64::consts::FRAC_PI_2, &mut y.clone())
+                .solve(std::f64::consts::FRAC_PI_2, &mut y.clone(), &mut NoObserver)
                 .unwrap();
             fresh.set_tension_scale(design.max_tension);
             let (mut worst_e, mut worst_d) = (0.0f64, 0.0f64);
             for w in phi.windows(2) {
                 let mid = 0.5 * (w[0] + w[1]);
-                let solved = fresh.solve(mid, &mut y.clone()).unwrap();
+                let solved = fresh.solve(mid, &mut y.clone(), &mut NoObserver).unwrap();
                 let (he, hd) = hermite.eval(mid);
                 worst_e = worst_e.max((he - solved.energy).abs() / e_max);
                 worst_d = worst_d.max((hd - solved.derivative).abs() / d_max);
@@ -611,21 +625,20 @@ fn the_curve_stops_within_one_solver_iteration() {
     };
     let (_, mut solver, x) = paper_solver(18);
     let calls = std::cell::Cell::new(0usize);
-    let stop = || {
-        calls.set(calls.get() + 1);
-        calls.get() > 60
-    };
     let mut accepted = 0;
-    let result = deployment_curve_until(
+    let mut observer = Callbacks {
+        stop: || {
+            calls.set(calls.get() + 1);
+            calls.get() > 60
+        },
+        on_angle: |_: &CurvePoint, _: f64| accepted += 1,
+    };
+    let result = deployment_curve(
         &mut solver,
         &mut x.clone(),
         &CurveOptions::default(),
         &[],
-        &mut |_, _| {
-            accepted += 1;
-            true
-        },
-        &stop,
+        &mut observer,
     );
     assert!(matches!(result, Err(CurveError::Cancelled)), "{result:?}");
     assert_eq!(calls.get(), 61, "no check after the one that said stop");
@@ -790,7 +803,7 @@ fn interior_point_and_newton_agree_on_partly_slack_states() {
             ..CurveOptions::default()
         };
         let curve =
-            deployment_curve(&mut newton, &mut x_ref, &options, &[], &mut |_, _| true).unwrap();
+            deployment_curve(&mut newton, &mut x_ref, &options, &[], &mut NoObserver).unwrap();
         assert_eq!(curve.interior_iterations, 0);
         let reference = newton.state(&x_ref, phi, 0);
         let t_ref = newton.tensions(&x_ref, phi);
@@ -803,7 +816,7 @@ fn interior_point_and_newton_agree_on_partly_slack_states() {
         };
         let mut ipm = EquilibriumSolver::new(&net, &t, first).unwrap();
         let mut x = x0.clone();
-        let s = ipm.solve(phi, &mut x).unwrap();
+        let s = ipm.solve(phi, &mut x, &mut NoObserver).unwrap();
         interior_used += s.interior_iterations;
         assert!(
             s.interior_iterations > 0 && s.interior_iterations <= 40,
@@ -877,7 +890,7 @@ fn the_nearly_slack_end_of_the_collapse_is_solved() {
     };
     let mut ipm = EquilibriumSolver::new(&net, &t, first).unwrap();
     let mut y = x0;
-    let r = ipm.solve(s.phi, &mut y).unwrap();
+    let r = ipm.solve(s.phi, &mut y, &mut NoObserver).unwrap();
     assert!(r.interior_iterations > 0, "{r:?}");
     assert!(r.max_residual <= 1e-10 * scale, "{r:?}");
     assert!(
@@ -1028,7 +1041,10 @@ fn the_split_linear_systems_give_the_curve_of_the_whole_factorisation() {
 fn a_resumed_continuation_keeps_the_design_tension_scale() {
     let (_, mut solver, mut x) = paper_solver(18);
     let deg = std::f64::consts::PI / 180.0;
-    let design = solver.solve(90.0 * deg, &mut x).unwrap().max_tension;
+    let design = solver
+        .solve(90.0 * deg, &mut x, &mut NoObserver)
+        .unwrap()
+        .max_tension;
     assert!(design > 1.0, "{design}");
     let leg = |solver: &mut EquilibriumSolver, x: &mut [f64], from: f64, to: f64, scale| {
         let options = CurveOptions {
@@ -1037,7 +1053,7 @@ fn a_resumed_continuation_keeps_the_design_tension_scale() {
             tension_scale: scale,
             ..CurveOptions::default()
         };
-        deployment_curve(solver, x, &options, &[], &mut |_, _| true).unwrap()
+        deployment_curve(solver, x, &options, &[], &mut NoObserver).unwrap()
     };
     leg(&mut solver, &mut x, 90.0, 85.0, Some(design));
     assert_eq!(solver.options().tension_scale, design);

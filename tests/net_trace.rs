@@ -1,9 +1,11 @@
-//! The net continuation's debug events (`meshdeploy::model::net=debug`) against the curve
+//! The net continuation's debug events (`meshdeploy_model::net=debug`) against the curve
 //! they describe. A binary of its own: the test sets the global subscriber.
 
 mod net_common;
 
-use meshdeploy::model::net::{CurveOptions, EquilibriumSolver, SolverOptions, deployment_curve};
+use meshdeploy::model::net::{
+    CurveOptions, EquilibriumSolver, NoObserver, SolverOptions, deployment_curve,
+};
 use net_common::family_net;
 
 /// A `tracing` writer into a shared buffer.
@@ -27,7 +29,7 @@ fn field<'a>(line: &'a str, name: &str) -> Option<&'a str> {
     line[at..].split_whitespace().next()
 }
 
-/// The continuation's debug events (`meshdeploy::model::net=debug`) account for the curve:
+/// The continuation's debug events (`meshdeploy_model::net=debug`) account for the curve:
 /// one "angle solved" per kept angle, at its angle, in order, with the factorisations so
 /// far rising to the curve's count; one "step rejected" or "solve failed" per rejected
 /// step; the interior-point runs at angles the curve tried. On the 3,433-element net, whose
@@ -42,7 +44,7 @@ fn the_debug_events_account_for_the_curve() {
         .with_ansi(false)
         .with_writer(move || writer.clone())
         .with_env_filter(tracing_subscriber::EnvFilter::new(
-            "meshdeploy::model::net=debug",
+            "meshdeploy_model::net=debug",
         ))
         .finish();
     // The only test of this binary: a global subscriber sees every thread's events (a
@@ -53,7 +55,7 @@ fn the_debug_events_account_for_the_curve() {
         &mut x,
         &CurveOptions::default(),
         &[],
-        &mut |_, _| true,
+        &mut NoObserver,
     )
     .unwrap();
     let log = String::from_utf8(sink.0.lock().unwrap().clone()).unwrap();

@@ -82,7 +82,7 @@ pub fn main() -> ExitCode {
 }
 
 /// The computing commands log to stderr only when `RUST_LOG` asks (e.g.
-/// `RUST_LOG=meshdeploy::model::net=debug` for the net continuation's angles, rejected
+/// `RUST_LOG=meshdeploy_model::net=debug` for the net continuation's angles, rejected
 /// steps and interior-point runs); otherwise stderr carries the progress and errors alone.
 /// (`serve` sets up its own log, `info` by default.)
 fn log_to_stderr() {

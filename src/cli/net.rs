@@ -22,8 +22,8 @@ use meshdeploy_engine::net::{build_net, geometry_truss};
 use meshdeploy_engine::spec::ElasticSpec;
 use meshdeploy_engine::{Phase, Progress};
 use meshdeploy_model::net::{
-    CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, Paraboloid, RestLengths,
-    SolverOptions, deployment_curve, form_find, generate_form_found,
+    Callbacks, CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, NoObserver,
+    Paraboloid, RestLengths, SolverOptions, deployment_curve, form_find, generate_form_found,
 };
 use meshdeploy_model::truss::Truss;
 
@@ -309,7 +309,7 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
     // The design state first: its largest tension is the tension scale of every solve
     // below (what counts as slack and as converged), whichever angles are asked for.
     let design = solver
-        .solve(std::f64::consts::FRAC_PI_2, &mut x)
+        .solve(std::f64::consts::FRAC_PI_2, &mut x, &mut NoObserver)
         .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
     solver.set_tension_scale(design.max_tension);
     // Continuation from the design downward through the angles in decreasing order.
@@ -323,7 +323,7 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
         let target = angles[i];
         let state = if target >= from {
             solver
-                .solve(target, &mut x)
+                .solve(target, &mut x, &mut NoObserver)
                 .map_err(|e| CliError::Failure(format!("cable net: {e}")))?
         } else {
             let options = CurveOptions {
@@ -334,12 +334,14 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
                 tension_scale: Some(design.max_tension),
                 ..CurveOptions::default()
             };
-            let mut progress = |p: &meshdeploy_model::net::CurvePoint, _: f64| {
-                reporter.report(Progress {
-                    phase: Phase::NetCurve,
-                    fraction: (std::f64::consts::FRAC_PI_2 - p.state.phi) / span,
-                });
-                true
+            let mut progress = Callbacks {
+                stop: || false,
+                on_angle: |p: &meshdeploy_model::net::CurvePoint, _: f64| {
+                    reporter.report(Progress {
+                        phase: Phase::NetCurve,
+                        fraction: (std::f64::consts::FRAC_PI_2 - p.state.phi) / span,
+                    });
+                },
             };
             let curve = deployment_curve(&mut solver, &mut x, &options, &[], &mut progress)
                 .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;

@@ -19,8 +19,8 @@ use meshdeploy_model::ModelError;
 use meshdeploy_model::elastic::HermiteCurve;
 use meshdeploy_model::motion::Motion;
 use meshdeploy_model::net::{
-    CurveError, CurveOptions, EquilibriumSolver, ErrorEstimate, FormFindReport, GenerateSpec, Net,
-    NetFile, RestLengths, SolverOptions, deployment_curve_until, generate_form_found,
+    Callbacks, CurveError, CurveOptions, EquilibriumSolver, ErrorEstimate, FormFindReport,
+    GenerateSpec, Net, NetFile, RestLengths, SolverOptions, deployment_curve, generate_form_found,
 };
 use meshdeploy_model::truss::Truss;
 
@@ -411,17 +411,18 @@ pub fn net_curve(
         .collect();
     // Progress at every accepted angle; the cancel flag before every solver iteration
     // (the one place it is read, so the engine's cancellation tests go through it).
-    let mut on_point = |_: &meshdeploy_model::net::CurvePoint, fraction: f64| {
-        ctx.report(Phase::NetCurve, span * fraction);
-        true
+    let mut observer = Callbacks {
+        stop: || ctx.check().is_err(),
+        on_angle: |_: &meshdeploy_model::net::CurvePoint, fraction: f64| {
+            ctx.report(Phase::NetCurve, span * fraction);
+        },
     };
-    let stop = || ctx.check().is_err();
-    let curve =
-        deployment_curve_until(&mut solver, &mut x, &options, &record, &mut on_point, &stop)
-            .map_err(|e| match e {
-                CurveError::Cancelled => EngineError::Cancelled,
-                other => EngineError::Numerical(format!("cable net: {other}")),
-            })?;
+    let curve = deployment_curve(&mut solver, &mut x, &options, &record, &mut observer).map_err(
+        |e| match e {
+            CurveError::Cancelled => EngineError::Cancelled,
+            other => EngineError::Numerical(format!("cable net: {other}")),
+        },
+    )?;
     let phi: Vec<f64> = curve.points.iter().map(|p| p.state.phi).collect();
     let energy: Vec<f64> = curve.points.iter().map(|p| p.state.energy).collect();
     let slope: Vec<f64> = curve.points.iter().map(|p| p.state.derivative).collect();

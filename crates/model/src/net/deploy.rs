@@ -39,11 +39,19 @@
 //! energy is lower than that of the slack state's own positions).
 //!
 //! ## Reference
-//! `shared/reference/model-notes.md`, "Potential energy"; the reference paper, Sect. 3.2.
+//! `docs/model.md`, "Cable net"; the reference paper, Sect. 3.2.
+
+mod continuation;
+mod predict;
+mod step_control;
 
 use serde::{Deserialize, Serialize};
 
+use super::observe::CurveObserver;
+#[cfg(doc)]
+use super::observe::{CurveEvent, NoObserver};
 use super::solver::{Equilibrium, EquilibriumSolver, SolveError};
+use continuation::Continuation;
 
 /// How the step control estimates the interpolation error of a cubic Hermite piece.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -251,577 +259,54 @@ impl DeploymentCurve {
     }
 }
 
-/// A state at which a step was rejected as too coarse ([`deployment_curve`]).
-struct Pending {
-    phi: f64,
-    x: Vec<f64>,
-    state: Equilibrium,
-    /// Tangent `dx/dphi` and `d^2E/dphi^2` at the state ([`PathSlope`]).
-    slope: PathSlope,
-    /// Kept under [`CurveOptions::inexact_tolerance`].
-    inexact: bool,
-    /// The angle from which a step onto this state was last rejected (NaN: none).
-    rejected_from: f64,
-}
-
-/// For [`ErrorEstimate::Quintic`], the path's tangent `dx/dphi` at a solved state and the
-/// energy's second derivative there [J/rad^2], computed right after its solve. `None` and
-/// NaN with [`ErrorEstimate::Neighbour`] (the predictor then takes the tangent from the last
-/// factorisation, as it always did) or when the solve left no factorisation; `None` and 0
-/// for a fully slack state.
-#[derive(Clone)]
-struct PathSlope {
-    tangent: Option<Vec<f64>>,
-    second_derivative: f64,
-}
-
-/// Iterative refinement steps of the tangent for [`ErrorEstimate::Quintic`] at most.
-const TANGENT_REFINEMENTS: usize = 10;
-
-impl PathSlope {
-    /// Right after the solve of `state` at `(x, phi)`, while its factorisation is the last.
-    fn of(
-        solver: &mut EquilibriumSolver,
-        x: &[f64],
-        phi: f64,
-        state: &Equilibrium,
-        estimate: ErrorEstimate,
-    ) -> Self {
-        if estimate == ErrorEstimate::Neighbour {
-            return Self {
-                tangent: None,
-                second_derivative: f64::NAN,
-            };
-        }
-        if state.slack == solver.element_count() {
-            return Self {
-                tangent: None,
-                second_derivative: 0.0,
-            };
-        }
-        let tangent = solver.tangent_refined(x, phi, TANGENT_REFINEMENTS);
-        let second_derivative = tangent
-            .as_ref()
-            .map_or(f64::NAN, |dx| solver.envelope_second_derivative(x, phi, dx));
-        Self {
-            tangent,
-            second_derivative,
-        }
-    }
-}
-
-/// The largest difference on `[0, h]` between the quintic Hermite interpolant of `(E, E',
-/// E'')` at both ends and the cubic one of `(E, E')`: the cubic's error where the quintic
-/// is exact, so an estimate from this interval's own data. The difference vanishes with its
-/// slope at both ends, `h^2 s^2 (1 - s)^2 ((1 - s) a + s b)` with `s` in `[0, 1]`, where `2a`
-/// and `2b` are the gaps between the true `E''` and the cubic's at the two ends.
-/// `None` when an `E''` is not finite (no tangent).
-fn quintic_defect(h: f64, e: [f64; 2], d1: [f64; 2], d2: [f64; 2]) -> Option<f64> {
-    if !(d2[0].is_finite() && d2[1].is_finite()) {
-        return None;
-    }
-    let slope = (e[1] - e[0]) / h;
-    let cubic0 = (6.0 * slope - 4.0 * d1[0] - 2.0 * d1[1]) / h;
-    let cubic1 = (-6.0 * slope + 2.0 * d1[0] + 4.0 * d1[1]) / h;
-    let a = 0.5 * (d2[0] - cubic0);
-    let b = 0.5 * (d2[1] - cubic1);
-    let largest = (1..DEFECT_SAMPLES)
-        .map(|i| {
-            let t = i as f64 / DEFECT_SAMPLES as f64;
-            (t * t * (1.0 - t) * (1.0 - t) * ((1.0 - t) * a + t * b)).abs()
-        })
-        .fold(0.0, f64::max);
-    Some(largest * h * h)
-}
-
-/// Samples of [`quintic_defect`] over the interval: its largest value lies within
-/// `1/DEFECT_SAMPLES` of one of them, and at most a relative 1 % above it.
-const DEFECT_SAMPLES: usize = 40;
-
-/// A step reaching at least this fraction of the way to a pending solved state goes there.
-const SNAP: f64 = 0.7;
-
-/// Energies below this fraction of the largest are rounding (tensions at the solver's
-/// residual): the onset cut of the step control does not apply to them.
-const ROUNDING_ENERGY: f64 = 1e-12;
-
-/// A fully slack state carries only rounding-level tensions: its energy and slope are
-/// zero (so the Hermite curve is exactly zero where the net is slack).
-fn zero_if_slack(mut s: Equilibrium, elements: usize) -> Equilibrium {
-    if s.slack == elements {
-        s.energy = 0.0;
-        s.derivative = 0.0;
-    }
-    s
-}
-
-/// Which state changes a step may not jump over without refinement.
-fn regime(slack: usize, elements: usize) -> u8 {
-    if slack == elements {
-        0
-    } else if slack > 0 {
-        1
-    } else {
-        2
-    }
-}
-
 /// Follows the equilibrium from `options.phi_end` down to `options.phi_start`.
 ///
 /// `x` holds the free coordinates of the design state on entry and those of the last
 /// solved angle (the start angle) on return. `record` lists element indices whose tensions
-/// are kept. `on_point(point, fraction)` is called after each accepted angle with the
-/// fraction of the angle range done; returning `false` cancels.
+/// are kept. `observer` is checked before every solver iteration and sees every
+/// [`CurveEvent`] (each accepted angle with the fraction of the angle range done); when it
+/// says stop the curve ends with [`CurveError::Cancelled`]. Pass [`NoObserver`] for none.
+///
+/// ```
+/// use meshdeploy_model::net::{
+///     CurveOptions, EquilibriumSolver, GenerateSpec, NoObserver, RestLengths, SolverOptions,
+///     deployment_curve, generate_form_found,
+/// };
+/// use meshdeploy_model::truss::{Truss, TrussParams};
+///
+/// let truss = Truss::new(TrussParams::paper_18_bay())?;
+/// let (file, _) = generate_form_found(&truss, &GenerateSpec::paper(18))?;
+/// let net = file.compile(18, RestLengths::Required)?;
+/// let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())?;
+/// let mut x: Vec<f64> = net.free_positions.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+/// let options = CurveOptions::default();
+/// let curve = deployment_curve(&mut solver, &mut x, &options, &[], &mut NoObserver)?;
+///
+/// // From the start angle up to the design angle, every solved angle in equilibrium.
+/// let (first, last) = (curve.points[0].state, curve.points[curve.points.len() - 1].state);
+/// assert_eq!(first.phi, options.phi_start);
+/// assert_eq!(last.phi, options.phi_end);
+/// let scale = last.max_tension;
+/// assert!(curve.points.iter().all(|p| p.state.max_residual <= 1e-8 * scale));
+/// // The net is slack at the start angle and holds its design energy at 90 deg.
+/// assert_eq!(first.energy, 0.0);
+/// assert!(last.energy > 0.0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn deployment_curve(
     solver: &mut EquilibriumSolver,
     x: &mut [f64],
     options: &CurveOptions,
     record: &[usize],
-    on_point: &mut dyn FnMut(&CurvePoint, f64) -> bool,
+    observer: &mut dyn CurveObserver,
 ) -> Result<DeploymentCurve, CurveError> {
-    deployment_curve_until(solver, x, options, record, on_point, &|| false)
-}
-
-/// [`deployment_curve`], also cancelled within one solver iteration when `stop` returns
-/// true (see [`EquilibriumSolver::solve_until`]), not only between angles: the solves of
-/// one angle of a 1e5-element net, its rejected steps included, can take tens of seconds.
-pub fn deployment_curve_until(
-    solver: &mut EquilibriumSolver,
-    x: &mut [f64],
-    options: &CurveOptions,
-    record: &[usize],
-    on_point: &mut dyn FnMut(&CurvePoint, f64) -> bool,
-    stop: &dyn Fn() -> bool,
-) -> Result<DeploymentCurve, CurveError> {
-    let m = solver.element_count();
-    let mut curve = DeploymentCurve::new(m, record.len());
-    let f0 = solver.factorisations();
-    let span = (options.phi_end - options.phi_start).max(f64::MIN_POSITIVE);
-    let mut descending: Vec<CurvePoint> = Vec::new();
-    let mut tension_rows: Vec<Vec<f64>> = Vec::new();
-    let keep = |solver: &EquilibriumSolver, x: &[f64], phi: f64| -> Vec<f64> {
-        if record.is_empty() {
-            return Vec::new();
-        }
-        let t = solver.tensions(x, phi);
-        record.iter().map(|&i| t[i]).collect()
-    };
-
-    let mut phi = options.phi_end;
-    let first = solver.solve_until(phi, x, stop)?;
-    solver.set_tension_scale(match options.tension_scale {
-        Some(scale) if scale.is_finite() && scale > 0.0 => scale,
-        _ => first.max_tension,
-    });
-    curve.newton_iterations += first.iterations;
-    curve.interior_iterations += first.interior_iterations;
-    let mut e_ref = first.energy.max(1e-9);
-    let mut slope = PathSlope::of(solver, x, phi, &first, options.error_estimate);
-    trace_angle(&first, false, solver.factorisations() - f0);
-    let point = CurvePoint { state: first };
-    descending.push(point);
-    tension_rows.push(keep(solver, x, phi));
-    if !on_point(&point, 0.0) {
-        return Err(CurveError::Cancelled);
-    }
-    let mut h = options.initial_step.min(options.max_step);
-    let mut x_trial = x.to_vec();
-    let mut x_alt = x.to_vec();
-    let mut x_far = x.to_vec();
-    let mut checked_slack = false;
-    // The solved state before the last one, for the secant predictor.
-    let mut older: Option<(f64, Vec<f64>)> = None;
-    // Third derivative and width of the last accepted Hermite piece.
-    let mut last_piece: Option<(f64, f64)> = None;
-    // Equilibria solved at steps that the step control rejected as too coarse, nearest
-    // last (each rejection retries closer to `phi`). They are exact states: the
-    // continuation steps onto them instead of solving there again, and interpolates
-    // between `x` and the nearest of them as its predictor for the angles in between.
-    let mut pending: Vec<Pending> = Vec::new();
-    while phi > options.phi_start {
-        pending.retain(|p| p.phi < phi);
-        let remaining = phi - options.phi_start;
-        if h >= remaining || remaining - h < 0.1 * h {
-            h = remaining;
-        }
-        // Step onto the nearest solved state when the step would reach most of the way.
-        let stored = match pending.last() {
-            Some(p) if h >= SNAP * (phi - p.phi) && p.rejected_from != phi => {
-                h = phi - p.phi;
-                true
-            }
-            _ => false,
-        };
-        let phi_new = if stored {
-            pending[pending.len() - 1].phi
-        } else if h == remaining {
-            options.phi_start
-        } else {
-            phi - h
-        };
-        let prev = descending[descending.len() - 1].state;
-        // Predictor: tangent step or previous state, whichever has the lower energy.
-        x_trial.copy_from_slice(x);
-        let mut tangent = None;
-        let fresh;
-        if prev.slack < m
-            && !stored
-            && let Some(dx) = match slope.tangent.as_ref() {
-                Some(dx) => Some(dx),
-                None => {
-                    fresh = solver.tangent(x, phi);
-                    fresh.as_ref()
-                }
-            }
-        {
-            x_alt.copy_from_slice(x);
-            for (xi, di) in x_alt.iter_mut().zip(dx) {
-                *xi -= h * di;
-            }
-            if solver.energy(&x_alt, phi_new) < solver.energy(&x_trial, phi_new) {
-                x_trial.copy_from_slice(&x_alt);
-            }
-            tangent = Some(dx);
-        }
-        // Quadratic predictor through the tangent and the state before, when its residual
-        // is lower: the stiff cables turn the tangent's O(h^2) position error into
-        // residuals of the order of the tensions on the steps of the partly slack states.
-        if let (Some(dx), Some((phi_older, x_older))) = (tangent, older.as_ref()) {
-            let h1 = phi_older - phi;
-            for (((a, &xi), &xo), &di) in x_alt.iter_mut().zip(x.iter()).zip(x_older).zip(dx) {
-                let c = (xo - xi - h1 * di) / (h1 * h1);
-                *a = xi - h * di + c * h * h;
-            }
-            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
-                x_trial.copy_from_slice(&x_alt);
-            }
-        }
-        // Secant predictor through the last two solved states, when its residual is lower:
-        // in the partly slack states the path x(phi) bends too fast for the tangent.
-        if let Some((phi_older, x_older)) = older.as_ref()
-            && prev.slack < m
-            && !stored
-        {
-            let f = h / (phi_older - phi);
-            for ((a, &xi), &xo) in x_alt.iter_mut().zip(x.iter()).zip(x_older) {
-                *a = xi + (xi - xo) * f;
-            }
-            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
-                x_trial.copy_from_slice(&x_alt);
-            }
-        }
-        // Interpolation towards the nearest solved state below, when its residual is lower.
-        // (Not towards a fully slack state: its free nodes are anywhere the net is slack.)
-        if let Some(p) = pending.last()
-            && !stored
-            && p.state.slack < m
-        {
-            let f = h / (phi - p.phi);
-            for ((a, &xi), &xp) in x_alt.iter_mut().zip(x.iter()).zip(&p.x) {
-                *a = xi + (xp - xi) * f;
-            }
-            if solver.max_residual(&x_alt, phi_new) < solver.max_residual(&x_trial, phi_new) {
-                x_trial.copy_from_slice(&x_alt);
-            }
-        }
-        // The last state carried by the boundary's best-fit affine motion, when its residual
-        // is lower: on steps where the net's shape follows the ring more closely than its
-        // tangent does (7 of the 9,967-element curve's steps, which then took 69
-        // factorisations instead of 73, and 173 instead of 194 at 99,361 elements).
-        if !stored {
-            carried_with_boundary(solver, x, phi, phi_new, &mut x_alt);
-            let carried_residual = solver.max_residual(&x_alt, phi_new);
-            let mut best = solver.max_residual(&x_trial, phi_new);
-            if carried_residual < best {
-                x_trial.copy_from_slice(&x_alt);
-                best = carried_residual;
-            }
-            // The secant through the last two states, both carried to the new angle: the
-            // net's motion relative to the ring, extrapolated. (It won on 15 of the 9,967-
-            // element curve's steps, in the collapse with 3.3-8.3 N against 8.6-22 N, and
-            // took the curves of 3,433 / 9,967 / 34,933 elements from 67 / 69 / 159
-            // factorisations to 61 / 62 / 150.)
-            if let Some((phi_older, x_older)) = older.as_ref()
-                && prev.slack < m
-            {
-                carried_with_boundary(solver, x_older, *phi_older, phi_new, &mut x_far);
-                let f = h / (phi_older - phi);
-                for (o, &c) in x_far.iter_mut().zip(x_alt.iter()) {
-                    *o = c + f * (c - *o);
-                }
-                if solver.max_residual(&x_far, phi_new) < best {
-                    x_trial.copy_from_slice(&x_far);
-                }
-            }
-        }
-        let mut inexact = false;
-        let mut new_slope = None;
-        let solved = if stored {
-            let p = &pending[pending.len() - 1];
-            x_trial.copy_from_slice(&p.x);
-            inexact = p.inexact;
-            new_slope = Some(p.slope.clone());
-            Ok(p.state)
-        } else {
-            solver.solve_until(phi_new, &mut x_trial, stop)
-        };
-        let state = match solved {
-            Ok(s) => zero_if_slack(s, m),
-            // A solve stalled at kinks close to the solution: kept, and counted, when its
-            // residual is within `inexact_tolerance` of the tension scale.
-            Err(SolveError::NoConvergence {
-                iterations,
-                residual,
-                ..
-            }) if residual <= options.inexact_tolerance * solver.options().tension_scale => {
-                inexact = true;
-                zero_if_slack(solver.state(&x_trial, phi_new, iterations), m)
-            }
-            Err(SolveError::Interrupted { .. }) => return Err(CurveError::Cancelled),
-            Err(e) => {
-                tracing::debug!(
-                    from_deg = phi.to_degrees(),
-                    to_deg = phi_new.to_degrees(),
-                    error = %e,
-                    factorisations = solver.factorisations() - f0,
-                    "net curve: solve failed, step shortened"
-                );
-                curve.rejected_steps += 1;
-                h *= 0.25;
-                if h < options.min_step {
-                    return Err(e.into());
-                }
-                continue;
-            }
-        };
-        if !stored {
-            curve.newton_iterations += state.iterations;
-            curve.interior_iterations += state.interior_iterations;
-        }
-        let new_slope = match new_slope {
-            Some(s) => s,
-            None => PathSlope::of(solver, &x_trial, phi_new, &state, options.error_estimate),
-        };
-        e_ref = e_ref.max(state.energy);
-        // The piece runs from phi_new (energy state) to phi (energy prev).
-        let c3 = 6.0 * (prev.derivative + state.derivative) / (h * h)
-            + 12.0 * (state.energy - prev.energy) / (h * h * h);
-        let neighbour = match last_piece {
-            Some((c3_prev, h_prev)) => h.powi(4) * (c3 - c3_prev).abs() / (192.0 * (h + h_prev)),
-            None => h.powi(3) * c3.abs() / 12.0,
-        };
-        // (The quintic estimate falls back on the neighbour one where an end has no E''.)
-        let err = quintic_defect(
-            h,
-            [state.energy, prev.energy],
-            [state.derivative, prev.derivative],
-            [new_slope.second_derivative, slope.second_derivative],
-        )
-        .unwrap_or(neighbour);
-        let tol = options.energy_tolerance * e_ref;
-        // Only the fully taut angle is bisected: the states just above the onset of tension
-        // are the solver's hardest (nearly slack, many elements at their kink), and the
-        // energy control already refines the steps where E_c rises from zero.
-        let (r0, r1) = (regime(prev.slack, m), regime(state.slack, m));
-        let event = r0 != r1 && r0.min(r1) > 0;
-        // The piece from a fully slack angle (E = E' = 0) up to a taut one is
-        // `E_1 s^2 (3 - 2 s) + h E'_1 s^2 (s - 1)`, `s` in [0, 1]: non-negative if and only if
-        // `h E'_1 <= 3 E_1`. Near the onset `E ~ c (phi - phi_on)^2`, so the step is cut to
-        // `2.8 E_1 / E'_1`, just below the onset that this quadratic predicts (where the
-        // net should be slack, and the solve is cheap).
-        // (Not from a state whose energy is at rounding level: its few "taut" elements carry
-        // tensions at the solver's residual, and the cut would shrink the step to nothing.)
-        let onset_too_coarse = r1 == 0
-            && r0 > 0
-            && prev.energy > ROUNDING_ENERGY * e_ref
-            && h * prev.derivative > 3.0 * prev.energy;
-        let too_coarse = err > tol || (event && h > options.event_resolution) || onset_too_coarse;
-        if too_coarse && h > options.min_step {
-            tracing::debug!(
-                from_deg = phi.to_degrees(),
-                to_deg = phi_new.to_degrees(),
-                stored,
-                error_over_tolerance = err / tol,
-                event,
-                onset = onset_too_coarse,
-                energy = state.energy,
-                factorisations = solver.factorisations() - f0,
-                "net curve: step rejected"
-            );
-            curve.rejected_steps += 1;
-            if stored {
-                // Not again from this angle: the next try solves closer.
-                if let Some(p) = pending.last_mut() {
-                    p.rejected_from = phi;
-                }
-            } else {
-                pending.push(Pending {
-                    phi: phi_new,
-                    x: x_trial.clone(),
-                    state,
-                    slope: new_slope,
-                    inexact,
-                    // The step from here onto it was just rejected.
-                    rejected_from: phi,
-                });
-            }
-            let shrink = if onset_too_coarse {
-                (2.8 * prev.energy / (prev.derivative * h)).clamp(0.01, 0.9)
-            } else if err > tol {
-                (0.9 * (tol / err).powf(0.25)).clamp(0.2, 0.5)
-            } else {
-                0.5
-            };
-            h = (h * shrink).max(options.min_step);
-            continue;
-        }
-        if too_coarse {
-            return Err(CurveError::StepTooSmall {
-                phi,
-                min_step: options.min_step,
-            });
-        }
-        if inexact {
-            curve.inexact_angles += 1;
-        }
-        match older.as_mut() {
-            Some((p_older, x_older)) => {
-                *p_older = phi;
-                x_older.copy_from_slice(x);
-            }
-            None => older = Some((phi, x.to_vec())),
-        }
-        x.copy_from_slice(&x_trial);
-        phi = phi_new;
-        slope = new_slope;
-        last_piece = Some((c3, h));
-        trace_angle(&state, stored, solver.factorisations() - f0);
-        let point = CurvePoint { state };
-        descending.push(point);
-        tension_rows.push(keep(solver, x, phi));
-        if !on_point(&point, (options.phi_end - phi) / span) {
-            return Err(CurveError::Cancelled);
-        }
-        // (Not while a state solved below is taut: the net tightens again there, and the
-        // curve must not be set to zero across it.)
-        if state.slack == m
-            && !checked_slack
-            && phi > options.phi_start
-            && pending.iter().all(|p| p.state.slack == m)
-        {
-            // The net has gone fully slack: the rest of the curve is zero. One solve at the
-            // start angle checks it (and the continuation goes on if it is not).
-            checked_slack = true;
-            x_alt.copy_from_slice(x);
-            // Started from the free nodes carried along by the boundary's motion, when that
-            // has the lower energy: the fully slack state's own positions, with the
-            // boundary at the start angle, stretch the rim elements (1.6e6 J against 113 J
-            // on the paper's net; the check took 9 factorisations on the 34,933-element
-            // net, 1 from the carried positions).
-            carried_with_boundary(solver, x, phi, options.phi_start, &mut x_trial);
-            if solver.energy(&x_trial, options.phi_start) < solver.energy(&x_alt, options.phi_start)
-            {
-                x_alt.copy_from_slice(&x_trial);
-            }
-            let end = solver.solve_until(options.phi_start, &mut x_alt, stop);
-            if let Err(SolveError::Interrupted { .. }) = end {
-                return Err(CurveError::Cancelled);
-            }
-            if let Ok(end) = end {
-                curve.newton_iterations += end.iterations;
-                curve.interior_iterations += end.interior_iterations;
-                if end.slack == m || end.energy <= 1e-12 * e_ref {
-                    x.copy_from_slice(&x_alt);
-                    phi = options.phi_start;
-                    let point = CurvePoint {
-                        state: zero_if_slack(end, m),
-                    };
-                    trace_angle(&point.state, false, solver.factorisations() - f0);
-                    descending.push(point);
-                    tension_rows.push(keep(solver, x, phi));
-                    if !on_point(&point, 1.0) {
-                        return Err(CurveError::Cancelled);
-                    }
-                    break;
-                }
-            }
-        }
-        let grow = if err > 0.0 {
-            (0.9 * (tol / err).powf(0.25)).clamp(0.2, 2.0)
-        } else {
-            2.0
-        };
-        h = (h * grow).clamp(options.min_step, options.max_step);
-    }
-    descending.reverse();
-    tension_rows.reverse();
-    curve.points = descending;
-    for row in tension_rows {
-        for (r, t) in row.into_iter().enumerate() {
-            curve.tensions[r].push(t);
-        }
-    }
-    curve.factorisations = solver.factorisations() - f0;
-    Ok(curve)
-}
-
-/// The debug event of an angle the curve keeps (`stored`: stepped onto a state solved
-/// earlier), with the factorisations of the curve so far.
-fn trace_angle(state: &Equilibrium, stored: bool, factorisations: usize) {
-    tracing::debug!(
-        phi_deg = state.phi.to_degrees(),
-        energy = state.energy,
-        derivative = state.derivative,
-        slack = state.slack,
-        iterations = state.iterations,
-        interior_iterations = state.interior_iterations,
-        residual = state.max_residual,
-        stored,
-        factorisations,
-        "net curve: angle solved"
-    );
-}
-
-/// The free positions `x` at `phi` carried to `phi_new` by the affine map that best fits
-/// the boundary nodes' motion ([`affine_fit`]), into `out`; `x` itself when the boundary
-/// nodes do not span space.
-fn carried_with_boundary(
-    solver: &EquilibriumSolver,
-    x: &[f64],
-    phi: f64,
-    phi_new: f64,
-    out: &mut [f64],
-) {
-    out.copy_from_slice(x);
-    let from = solver.boundary_positions(phi);
-    let to = solver.boundary_positions(phi_new);
-    if let Some(map) = affine_fit(&from, &to) {
-        for (a, xi) in out.chunks_exact_mut(3).zip(x.chunks_exact(3)) {
-            let y = map * nalgebra::Vector4::new(xi[0], xi[1], xi[2], 1.0);
-            a.copy_from_slice(y.as_slice());
-        }
-    }
-}
-
-/// The affine map `y = A p + b`, as the 3x4 matrix `[A b]`, that maps the points `from`
-/// onto `to` in least squares (normal equations); `None` when `from` does not span space.
-fn affine_fit(
-    from: &[nalgebra::Vector3<f64>],
-    to: &[nalgebra::Vector3<f64>],
-) -> Option<nalgebra::Matrix3x4<f64>> {
-    let mut ptp = nalgebra::Matrix4::<f64>::zeros();
-    let mut ytp = nalgebra::Matrix3x4::<f64>::zeros();
-    for (p, y) in from.iter().zip(to) {
-        let q = nalgebra::Vector4::new(p.x, p.y, p.z, 1.0);
-        ptp += q * q.transpose();
-        ytp += y * q.transpose();
-    }
-    let map = ytp * ptp.try_inverse()?;
-    map.iter().all(|v| v.is_finite()).then_some(map)
+    Continuation::start(solver, x, options, record, observer)?.run()
 }
 
 #[cfg(test)]
 mod tests {
+    use super::predict::{affine_fit, carried_with_boundary};
+    use super::step_control::quintic_defect;
     use super::*;
     use crate::elastic::HermiteCurve;
     use crate::net::{GenerateSpec, RestLengths, generate_form_found};

@@ -257,7 +257,7 @@ pub fn form_find(
         .flat_map(|p| [p.x, p.y, p.z])
         .collect();
     let eq = solver
-        .solve(phi, &mut x)
+        .solve(phi, &mut x, &mut super::observe::NoObserver)
         .map_err(|e| ModelError::new("", format!("form finding check: {e}")))?;
     let solve_max_displacement = net
         .free_positions

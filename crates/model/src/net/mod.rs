@@ -1,4 +1,4 @@
-//! Cable nets (issue 3, Sect. 3.2 of the reference): the front net, rear net and tension
+//! Cable nets (Sect. 3.2 of the reference): the front net, rear net and tension
 //! ties whose elastic energy `E_c(phi)` drives the driving force up at the end of the
 //! deployment.
 //!
@@ -11,6 +11,7 @@
 //!   regularised sparse Newton method, and the envelope slope `dE_c/dphi`.
 //! - [`deploy`]: continuation from 90 deg down to the motion's start angle with adaptive
 //!   steps, giving the table of a C1 Hermite curve `E_c(phi)`.
+//! - [`observe`]: the one observer of a solve or a curve (progress, cancellation, trace).
 //!
 //! Pure physics: serde types but no I/O.
 
@@ -18,15 +19,16 @@ pub mod deploy;
 pub mod file;
 pub mod formfind;
 pub mod generate;
+pub mod observe;
 pub mod solver;
 
 pub use deploy::{
     CurveError, CurveOptions, CurvePoint, DeploymentCurve, ErrorEstimate, deployment_curve,
-    deployment_curve_until,
 };
 pub use file::{Attach, Net, NetElement, NetFile, NetNode, NetTruss, RestLengths};
 pub use formfind::{FormFindReport, FormFound, GroupTension, form_find};
 pub use generate::{GenerateSpec, Paraboloid, generate};
+pub use observe::{Callbacks, CurveEvent, CurveObserver, NoObserver};
 pub use solver::{Equilibrium, EquilibriumSolver, SolveError, SolverOptions};
 
 use crate::ModelError;

@@ -32,7 +32,7 @@
 //! when it lengthens the step.
 //!
 //! ## Reference
-//! S. Wright, *Primal-Dual Interior-Point Methods*, SIAM 1997, ch. 10 (Mehrotra's method);
+//! S. Wright, *Primal-Dual Interior-Point Methods*, SIAM 1997, chords. 10 (Mehrotra's method);
 //! J. Gondzio, "Multiple centrality corrections in a primal-dual method for linear
 //! programming", Comput. Optim. Appl. 6 (1996) 137-156; M. Colombo, J. Gondzio, "Further
 //! development of multiple centrality correctors for interior point methods", Comput.
@@ -43,7 +43,9 @@
 
 use nalgebra::Vector3;
 
-use super::{EquilibriumSolver, Ix, SolveError};
+use super::system::NetSystem;
+use super::{Ix, SolveError};
+use crate::net::observe::{CurveObserver, TRACE_TARGET};
 
 /// Fraction of the way to the boundary of `t, w >= 0` a step may go: 0.995, and once the
 /// slack set has settled (the affine step at least [`SETTLED_AFFINE_STEP`]) `max(0.995, 1 -
@@ -96,15 +98,45 @@ const BETA_MAX: f64 = 10.0;
 
 /// Per-element data of one iteration.
 struct Chords {
-    u: Vec<Vector3<f64>>,
-    len: Vec<f64>,
+    /// Unit chord of each element.
+    unit: Vec<Vector3<f64>>,
+    /// Length of each element [m].
+    length: Vec<f64>,
 }
 
-impl EquilibriumSolver {
-    /// Unit chords and lengths of every element at `x`, into `ch`'s buffers.
-    fn chords(&self, x: &[f64], bpos: &[Vector3<f64>], ch: &mut Chords) {
-        for ((e, u), len) in self.elements.iter().zip(&mut ch.u).zip(&mut ch.len) {
-            let (d, l, _) = self.chord(x, bpos, e);
+/// The primal-dual interior-point iteration on a net system: its elements' tensions and
+/// gaps as unknowns of their own beside the free coordinates.
+pub(super) struct InteriorPoint<'a> {
+    system: &'a mut NetSystem,
+    /// [`SolverOptions::residual_tolerance`](super::SolverOptions::residual_tolerance).
+    residual_tolerance: f64,
+}
+
+impl<'a> InteriorPoint<'a> {
+    /// The iteration on `system`, converged when the exact residual is at most
+    /// `residual_tolerance` times the larger of the largest tension and the tension scale.
+    pub(super) fn new(system: &'a mut NetSystem, residual_tolerance: f64) -> Self {
+        Self {
+            system,
+            residual_tolerance,
+        }
+    }
+
+    /// The residual a run must reach at a state of largest tension `max_tension` [N].
+    fn tolerance(&self, max_tension: f64) -> f64 {
+        self.residual_tolerance * max_tension.max(self.system.tension_scale)
+    }
+
+    /// Unit chords and lengths of every element at `x`, into `chords`' buffers.
+    fn chords(&self, x: &[f64], boundary: &[Vector3<f64>], chords: &mut Chords) {
+        let system = &*self.system;
+        for ((e, u), len) in system
+            .elements
+            .iter()
+            .zip(&mut chords.unit)
+            .zip(&mut chords.length)
+        {
+            let (d, l, _) = system.chord(x, boundary, e);
             *u = d / l;
             *len = l;
         }
@@ -113,7 +145,7 @@ impl EquilibriumSolver {
     /// `dL_e/dx . v` for element `e`.
     #[inline]
     fn stretch_rate(&self, e: usize, u: &Vector3<f64>, v: &[f64]) -> f64 {
-        let el = &self.elements[e];
+        let el = &self.system.elements[e];
         let mut s = 0.0;
         if let Ix::Free(b) = el.b {
             s += u.x * v[3 * b] + u.y * v[3 * b + 1] + u.z * v[3 * b + 2];
@@ -127,7 +159,7 @@ impl EquilibriumSolver {
     /// Adds `f dL_e/dx` to `out`.
     #[inline]
     fn add_along(&self, e: usize, u: &Vector3<f64>, f: f64, out: &mut [f64]) {
-        let el = &self.elements[e];
+        let el = &self.system.elements[e];
         if let Ix::Free(b) = el.b {
             out[3 * b] += f * u.x;
             out[3 * b + 1] += f * u.y;
@@ -140,11 +172,11 @@ impl EquilibriumSolver {
         }
     }
 
-    /// Tensions and gaps from the exact law at the chords `ch`, each at least `floor` [N]
+    /// Tensions and gaps from the exact law at the chords `chords`, each at least `floor` [N]
     /// (and `floor / k` [m]): a start inside `t, w > 0`.
-    fn law_duals(&self, ch: &Chords, floor: f64, t: &mut [f64], w: &mut [f64]) {
-        for (e, el) in self.elements.iter().enumerate() {
-            let s = ch.len[e] - el.rest_length;
+    fn law_duals(&self, chords: &Chords, floor: f64, t: &mut [f64], w: &mut [f64]) {
+        for (e, el) in self.system.elements.iter().enumerate() {
+            let s = chords.length[e] - el.rest_length;
             t[e] = (el.stiffness * s).max(floor);
             w[e] = (-s).max(floor / el.stiffness);
         }
@@ -152,7 +184,7 @@ impl EquilibriumSolver {
 
     /// One Newton direction `(dx, dt, dw)` with the factorisation in place, for the
     /// complementarity target `t_e w_e -> mu_c(e)`.
-    fn interior_direction(
+    fn direction(
         &mut self,
         it: &Iterate<'_>,
         mu_c: &dyn Fn(usize) -> f64,
@@ -164,48 +196,48 @@ impl EquilibriumSolver {
         for (r, v) in rhs.iter_mut().zip(it.rx) {
             *r = -v;
         }
-        for e in 0..self.elements.len() {
+        for e in 0..self.system.elements.len() {
             let f = it.keff[e] * (it.rp[e] + mu_c(e) / it.t[e] - it.w[e]);
-            self.add_along(e, &it.ch.u[e], -f, rhs);
+            self.add_along(e, &it.chords.unit[e], -f, rhs);
         }
         dx.copy_from_slice(rhs);
-        self.solve_in_place(dx);
-        for e in 0..self.elements.len() {
-            let ds = self.stretch_rate(e, &it.ch.u[e], dx);
+        self.system.solve_in_place(dx);
+        for e in 0..self.system.elements.len() {
+            let ds = self.stretch_rate(e, &it.chords.unit[e], dx);
             dt[e] = it.keff[e] * (ds + it.rp[e] + mu_c(e) / it.t[e] - it.w[e]);
             dw[e] = (mu_c(e) - it.t[e] * it.w[e] - it.w[e] * dt[e]) / it.t[e];
         }
     }
 
     /// Runs the interior-point iteration from `x` (overwritten) at boundary positions
-    /// `bpos`, the tensions starting from the exact law, until the exact law's residual is
-    /// within the solver's tolerance at the current point ([`EquilibriumSolver::tolerance`]
+    /// `boundary`, the tensions starting from the exact law, until the exact law's residual is
+    /// within the solver's tolerance at the current point ([`InteriorPoint::tolerance`]
     /// of its largest tension, not of the start's: from positions far off, such as the
     /// design positions at a nearly slack angle, the start's tensions are hundreds of times
     /// the solution's) or `max_iter` iterations; a run that stalls short of it (the gaps
     /// of elements at their kink at rounding level) restarts twice from its best point,
     /// then leaves that point to the Newton iteration. Returns the iterations done (one
     /// factorisation each).
-    pub(super) fn interior(
+    pub(super) fn run(
         &mut self,
         phi: f64,
         x: &mut [f64],
-        bpos: &[Vector3<f64>],
+        boundary: &[Vector3<f64>],
         max_iter: usize,
-        stop: &dyn Fn() -> bool,
+        observer: &mut dyn CurveObserver,
     ) -> Result<usize, SolveError> {
-        let m = self.elements.len();
+        let m = self.system.elements.len();
         let n = x.len();
-        let mut ch = Chords {
-            u: vec![Vector3::zeros(); m],
-            len: vec![0.0; m],
+        let mut chords = Chords {
+            unit: vec![Vector3::zeros(); m],
+            length: vec![0.0; m],
         };
-        self.chords(x, bpos, &mut ch);
+        self.chords(x, boundary, &mut chords);
         let mut t = vec![0.0; m];
         let mut w = vec![0.0; m];
         self.law_duals(
-            &ch,
-            START_FLOOR * self.options.tension_scale,
+            &chords,
+            START_FLOOR * self.system.tension_scale,
             &mut t,
             &mut w,
         );
@@ -225,15 +257,15 @@ impl EquilibriumSolver {
         // The complementarity at the start of the run (or of its last restart).
         let mut mu_start = f64::NAN;
         while iterations < max_iter {
-            if stop() {
+            if observer.check().is_break() {
                 return Err(SolveError::Interrupted { phi });
             }
-            let ev = self.evaluate(x, bpos, Some(&mut g), 0.0);
-            let res_exact = Self::residual(&g);
+            let eval = self.system.evaluate(x, boundary, Some(&mut g), 0.0);
+            let res_exact = NetSystem::residual(&g);
             if !res_exact.is_finite() {
                 return Err(SolveError::NonFinite { phi });
             }
-            let tol = self.tolerance(ev.max_tension);
+            let tol = self.tolerance(eval.max_tension);
             if res_exact <= tol {
                 break;
             }
@@ -249,15 +281,15 @@ impl EquilibriumSolver {
                 restarts += 1;
                 restarted_at = best;
                 best_at = iterations;
-                self.chords(x, bpos, &mut ch);
-                self.law_duals(&ch, best.max(tol), &mut t, &mut w);
+                self.chords(x, boundary, &mut chords);
+                self.law_duals(&chords, best.max(tol), &mut t, &mut w);
                 mu_start = f64::NAN;
             }
             // Residuals: equilibrium with the tensions t, the law, complementarity.
             rx.fill(0.0);
             let mut mu = 0.0;
-            for (e, el) in self.elements.iter().enumerate() {
-                rp[e] = ch.len[e] - el.rest_length - t[e] / el.stiffness + w[e];
+            for (e, el) in self.system.elements.iter().enumerate() {
+                rp[e] = chords.length[e] - el.rest_length - t[e] / el.stiffness + w[e];
                 keff[e] = el.stiffness * t[e] / (t[e] + el.stiffness * w[e]);
                 mu += t[e] * w[e];
             }
@@ -265,27 +297,26 @@ impl EquilibriumSolver {
             if mu_start.is_nan() {
                 mu_start = mu;
             }
-            for (e, (u, te)) in ch.u.iter().zip(&t).enumerate() {
+            for (e, (u, te)) in chords.unit.iter().zip(&t).enumerate() {
                 self.add_along(e, u, *te, &mut rx);
             }
             iterations += 1;
             // The reduced matrix: axial stiffness k_eff, geometric stiffness t/L.
-            self.values.fill(0.0);
-            for e in 0..m {
-                let el = self.elements[e];
-                if matches!((el.a, el.b), (Ix::Boundary(_), Ix::Boundary(_))) {
-                    continue;
-                }
-                let blk = Self::block(&ch.u[e], 1.0, t[e] / ch.len[e], keff[e]);
-                self.scatter(e, &blk);
-            }
-            let shift = 1e-12 * self.k_max;
-            for &s in &self.diag_slots {
-                self.values[s as usize] += shift;
-            }
-            self.factor()?;
+            // (`factor_blocks` skips the elements between two boundary nodes.)
+            let shift = 1e-12 * self.system.k_max;
+            self.system.factor_blocks(
+                |e| {
+                    Some(NetSystem::block(
+                        &chords.unit[e],
+                        1.0,
+                        t[e] / chords.length[e],
+                        keff[e],
+                    ))
+                },
+                shift,
+            )?;
             let it = Iterate {
-                ch: &ch,
+                chords: &chords,
                 t: &t,
                 w: &w,
                 rx: &rx,
@@ -297,7 +328,7 @@ impl EquilibriumSolver {
             // 0.03, since the correctors lengthen the steps, took the 34,933-element net's
             // curve from 232 factorisations to 219, but left the nearly slack solves of the
             // 99,361-element net stalled at 6e-6 N, and its curve failed.)
-            self.interior_direction(
+            self.direction(
                 &it,
                 &|_| 0.0,
                 &mut rhs,
@@ -318,7 +349,7 @@ impl EquilibriumSolver {
             for (e, c) in target_e.iter_mut().enumerate() {
                 *c = target - dt_aff[e] * dw_aff[e];
             }
-            self.interior_direction(&it, &|e| target_e[e], &mut rhs, &mut dx, &mut dt, &mut dw);
+            self.direction(&it, &|e| target_e[e], &mut rhs, &mut dx, &mut dt, &mut dw);
             let mut alpha = step_to_boundary(&t, &dt, &w, &dw, tau);
             // Gondzio's centrality correctors: the products t w at the aimed-at step are
             // pulled into the box around the target, the feasibility residuals unchanged.
@@ -339,7 +370,7 @@ impl EquilibriumSolver {
                     };
                     trial_e[e] = target_e[e] + pull;
                 }
-                self.interior_direction(
+                self.direction(
                     &it,
                     &|e| trial_e[e],
                     &mut rhs,
@@ -360,6 +391,7 @@ impl EquilibriumSolver {
             // Fields are evaluated only when the event is enabled (`NET_TRACE=2` in the
             // `net_curve` example).
             tracing::trace!(
+                target: TRACE_TARGET,
                 phi_deg = phi.to_degrees(),
                 iteration = iterations,
                 residual = res_exact,
@@ -369,7 +401,7 @@ impl EquilibriumSolver {
                 step = alpha,
                 to_boundary = tau,
                 slack = (0..m)
-                    .filter(|&e| t[e] < self.elements[e].stiffness * w[e])
+                    .filter(|&e| t[e] < self.system.elements[e].stiffness * w[e])
                     .count(),
                 "equilibrium: interior-point iteration"
             );
@@ -379,12 +411,12 @@ impl EquilibriumSolver {
             for (v, d) in t.iter_mut().zip(&dt).chain(w.iter_mut().zip(&dw)) {
                 *v += alpha * d;
             }
-            self.chords(x, bpos, &mut ch);
+            self.chords(x, boundary, &mut chords);
         }
         // Out of iterations: the last iterate may be worse than the best one.
         if iterations == max_iter && best.is_finite() {
-            self.evaluate(x, bpos, Some(&mut g), 0.0);
-            let last = Self::residual(&g);
+            self.system.evaluate(x, boundary, Some(&mut g), 0.0);
+            let last = NetSystem::residual(&g);
             if last.is_nan() || last > best {
                 x.copy_from_slice(&x_best);
             }
@@ -393,9 +425,9 @@ impl EquilibriumSolver {
     }
 }
 
-/// The state of an iteration, for [`EquilibriumSolver::interior_direction`].
+/// The state of an iteration, for [`InteriorPoint::direction`].
 struct Iterate<'a> {
-    ch: &'a Chords,
+    chords: &'a Chords,
     t: &'a [f64],
     w: &'a [f64],
     rx: &'a [f64],

@@ -1,40 +1,20 @@
 //! The solver's sparse linear systems: the matrix is assembled element by element into
-//! value slots laid out here, then factorised by faer's sparse Cholesky, either whole or
-//! split in two domains that are factorised and solved on two threads.
+//! value slots ([`layout`]), then factorised by faer's sparse Cholesky, either whole
+//! (ordered by AMD) or split in two domains joined by a separator that are factorised and
+//! solved on two threads ([`split`], ordered by [`ordering`]). [`Factor`] is the one
+//! facade over both; [`Domain`] is the sparse matrix of one domain and its factor.
 //!
-//! ## The split
-//! A median cut of the free nodes (along the axis with the smallest separator) gives two
-//! sets `A` and `B` that no element joins, and the separator `S`: the nodes of the upper
-//! side with a neighbour below the cut. Every element goes to one domain (`A` when it
-//! touches `A` or lies in `S`, else `B`), so the matrix is the sum `K = K^A + K^B` of two
-//! element sums, each positive semi-definite on its own dofs `A + S` and `B + S`. Each
-//! domain's matrix is factorised with its separator dofs ordered last (its interior by
-//! nested dissection); the separator block of its factor then holds
-//! `L_SS L_SS^T = K^X_SS + c I - K_SX K_XX^{-1} K_XS`, the domain's Schur complement on
-//! `S` plus the shift `c` that keeps it definite when `S` is held by the other domain
-//! alone. The two shares, less the shifts, add up to the Schur complement of the whole
-//! matrix, which is dense (a few hundred dofs across a net) and factorised by a dense
-//! Cholesky. A solve is a forward substitution in both domains at once, the dense solve
-//! on `S`, and a back substitution in both at once (block Gaussian elimination; the
-//! shifts cancel, see [`Split::solve`]).
-//!
-//! The split is exact block elimination, so its solutions agree with the whole
-//! factorisation's to rounding. It pays on large nets, where one factorisation takes tens of
-//! milliseconds and the two domains run on the machine's two cores; its factors hold 7-17 %
-//! more entries than the whole one (each domain's ordering is held to its own half; the
-//! interiors are ordered by nested dissection, [`nested_dissection`]).
-//!
-//! ## Reference
-//! A. George, "Nested dissection of a regular finite element mesh", SIAM J. Numer. Anal.
-//! 10 (1973) 345-363 (one level of it); B. Smith, P. Bjørstad, W. Gropp, *Domain
-//! Decomposition*, Cambridge 1996, Ch. 4 (the Schur complement on the interface).
+//! faer separates the symbolic analysis of the pattern from the numeric factorisation:
+//! each domain is analysed once, when the solver is built, and refactorised numerically
+//! into the same buffers at every Newton step.
 
-use std::thread;
+mod layout;
+mod ordering;
+mod split;
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul};
-use faer::reborrow::ReborrowMut;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::supernodal::SupernodalLltRef;
 use faer::sparse::linalg::cholesky::{
@@ -42,12 +22,18 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
-use faer::{Accum, Conj, Mat, MatMut, MatRef, Side};
+use faer::{Accum, Conj, Mat, MatMut, Side};
 use nalgebra::Vector3;
 
-use super::{PAR, SolveError, UPPER};
-use crate::net::file::{Element, Ix};
+pub(crate) use layout::Layout;
+use layout::{csc, element_entries, layout};
+use ordering::{Graph, partition};
+use split::Split;
 
+use super::{PAR, SolveError, UPPER};
+use crate::net::file::Element;
+
+/// Marks a global dof outside a domain in [`Domain::local`].
 const NONE: u32 = u32::MAX;
 
 /// The shift `c` on a domain's separator diagonal, relative to the largest diagonal entry
@@ -55,61 +41,6 @@ const NONE: u32 = u32::MAX;
 /// (`~1e-13` of it) and far below anything that the subtraction after the factorisation
 /// could lose.
 const SEPARATOR_SHIFT: f64 = 1e-6;
-
-/// A separator larger than this fraction of the free nodes is not worth splitting for.
-const MAX_SEPARATOR_FRACTION: f64 = 0.15;
-
-/// Nor one of more nodes than this, whatever the net's size: the separator is factorised
-/// dense, and five dense matrices of its size are kept (500 nodes: 1,500 dofs, 18 MB each,
-/// 1.1e9 flops per dense factorisation; the generated 99,361-element net's has 274).
-const MAX_SEPARATOR_NODES: usize = 500;
-
-/// Where the solver's values go: the slots of each element's blocks and of each diagonal
-/// entry, in one value array of `nnz` entries (the domains' values one after the other).
-pub(super) struct Layout {
-    pub slots: Vec<u32>,
-    pub slot_start: Vec<u32>,
-    pub diag_slots: Vec<u32>,
-    pub nnz: usize,
-}
-
-/// Calls `f(row, col)` with the global dof pairs of element `el`'s blocks, in the order
-/// of `EquilibriumSolver::scatter`: the upper triangle of the diagonal block of each
-/// free end, then the coupling block of two free ends.
-fn element_entries(el: &Element, mut f: impl FnMut(usize, usize)) {
-    for end in [el.a, el.b] {
-        if let Ix::Free(i) = end {
-            for (r, c) in UPPER {
-                f(3 * i + r, 3 * i + c);
-            }
-        }
-    }
-    if let (Ix::Free(a), Ix::Free(b)) = (el.a, el.b) {
-        let (p, q) = (a.min(b), a.max(b));
-        for r in 0..3 {
-            for c in 0..3 {
-                f(3 * p + r, 3 * q + c);
-            }
-        }
-    }
-}
-
-/// The pattern of the `(col, row)` pairs (sorted and deduplicated here) of an `n x n`
-/// matrix, column by column.
-fn csc(n: usize, entries: &mut Vec<(u32, u32)>) -> SymbolicSparseColMat<usize> {
-    entries.sort_unstable();
-    entries.dedup();
-    let mut col_ptr = vec![0usize; n + 1];
-    let mut row_idx = Vec::with_capacity(entries.len());
-    for &(c, r) in entries.iter() {
-        col_ptr[c as usize + 1] += 1;
-        row_idx.push(r as usize);
-    }
-    for c in 0..n {
-        col_ptr[c + 1] += col_ptr[c];
-    }
-    SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx)
-}
 
 /// One sparse symmetric matrix on a subset of the dofs, and its factor.
 struct Domain {
@@ -364,137 +295,8 @@ fn supernodal<'a>(
     }
 }
 
-/// Runs `fa` here and `fb` on a second thread at the same time, or after `fa` when no
-/// thread can be started. A panic in `fb` is a bug, not a result: it is passed on.
-fn both<RA, RB: Send>(fa: impl FnOnce() -> RA, fb: impl FnOnce() -> RB + Send) -> (RA, RB) {
-    // Whoever runs `fb` takes it from here: the thread, or this one when the thread does
-    // not start (a failed spawn drops its closure, so `fb` cannot live in it).
-    let slot = std::sync::Mutex::new(Some(fb));
-    let take = || {
-        slot.lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .take()
-            .expect("fb runs once")
-    };
-    thread::scope(
-        |s| match thread::Builder::new().spawn_scoped(s, || take()()) {
-            Ok(handle) => {
-                let ra = fa();
-                let rb = handle
-                    .join()
-                    .unwrap_or_else(|payload| std::panic::resume_unwind(payload));
-                (ra, rb)
-            }
-            Err(_) => {
-                let ra = fa();
-                (ra, take()())
-            }
-        },
-    )
-}
-
-/// Two domains and the dense factor of their separator's Schur complement.
-struct Split {
-    a: Domain,
-    b: Domain,
-    /// Cholesky factor of the Schur complement (lower triangle).
-    schur: Mat<f64>,
-    schur_stack: MemBuffer,
-    /// Global dofs of the separator.
-    sep_global: Vec<u32>,
-    g: Vec<f64>,
-}
-
-impl Split {
-    fn factor(&mut self, values: &mut [f64]) -> Result<(), SolveError> {
-        let (va, vb) = values.split_at_mut(self.b.offset);
-        let (a, b) = (&mut self.a, &mut self.b);
-        let (ra, rb) = both(|| a.factor(va), || b.factor(vb));
-        ra?;
-        rb?;
-        let ns = self.sep_global.len();
-        for j in 0..ns {
-            for i in j..ns {
-                self.schur[(i, j)] = self.a.schur[(i, j)] + self.b.schur[(i, j)];
-            }
-        }
-        faer::linalg::cholesky::llt::factor::cholesky_in_place(
-            self.schur.as_mut(),
-            LltRegularization::default(),
-            PAR,
-            MemStack::new(&mut self.schur_stack),
-            Default::default(),
-        )
-        .map_err(|e| SolveError::Factorisation(format!("separator: {e:?}")))?;
-        Ok(())
-    }
-
-    /// Block elimination. The forward substitutions give `L^X_SS w^X_S = b^X_S - K_SX
-    /// K_XX^{-1} b_X` (the whole `b_S` is given to `A`), whose sum over both domains is
-    /// the right-hand side of the separator's system; the back substitutions from
-    /// `L^X_SS^T x_S` give `x_X = K_XX^{-1} (b_X - K_XS x_S)`. The shifts `c` enter only
-    /// `L_SS`, which is used consistently in both, so they cancel.
-    fn solve(&mut self, rhs: &mut [f64]) {
-        let ns = self.sep_global.len();
-        for d in [&mut self.a, &mut self.b] {
-            for (w, &g) in d.work.iter_mut().zip(&d.global) {
-                *w = rhs[g as usize];
-            }
-        }
-        self.b.work[self.b.sep..].fill(0.0);
-        let (a, b) = (&mut self.a, &mut self.b);
-        both(|| a.substitute(false), || b.substitute(false));
-        // g = L^A_SS w^A_S + L^B_SS w^B_S (lower triangular products).
-        let mut g = MatMut::from_column_major_slice_mut(&mut self.g, ns, 1);
-        for (d, accum) in [(&self.a, Accum::Replace), (&self.b, Accum::Add)] {
-            matmul(
-                g.rb_mut(),
-                BlockStructure::Rectangular,
-                accum,
-                d.l_ss.as_ref(),
-                BlockStructure::TriangularLower,
-                MatRef::from_column_major_slice(&d.work[d.sep..], ns, 1),
-                BlockStructure::Rectangular,
-                1.0,
-                PAR,
-            );
-        }
-        faer::linalg::cholesky::llt::solve::solve_in_place_with_conj(
-            self.schur.as_ref(),
-            Conj::No,
-            MatMut::from_column_major_slice_mut(&mut self.g, ns, 1),
-            PAR,
-            MemStack::new(&mut self.schur_stack),
-        );
-        // The back substitutions start from L^X_SS^T x_S.
-        for d in [&mut self.a, &mut self.b] {
-            matmul(
-                MatMut::from_column_major_slice_mut(&mut d.work[d.sep..], ns, 1),
-                BlockStructure::Rectangular,
-                Accum::Replace,
-                d.l_ss.as_ref().transpose(),
-                BlockStructure::TriangularUpper,
-                MatRef::from_column_major_slice(&self.g, ns, 1),
-                BlockStructure::Rectangular,
-                1.0,
-                PAR,
-            );
-        }
-        let (a, b) = (&mut self.a, &mut self.b);
-        both(|| a.substitute(true), || b.substitute(true));
-        for d in [&self.a, &self.b] {
-            for (&w, &g) in d.work[..d.sep].iter().zip(&d.global) {
-                rhs[g as usize] = w;
-            }
-        }
-        for (&x, &g) in self.g.iter().zip(&self.sep_global) {
-            rhs[g as usize] = x;
-        }
-    }
-}
-
 /// The factorisation behind the solver: whole, or split in two domains.
-pub(super) struct Factor(Kind);
+pub(crate) struct Factor(Kind);
 
 enum Kind {
     Whole(Box<Domain>),
@@ -511,17 +313,17 @@ impl std::fmt::Debug for Factor {
 }
 
 impl Factor {
-    /// Lays out and analyses the matrix of `elements` on `nf` free nodes: split in two
-    /// domains when `nf >= split_min_free` and a good separator exists, whole otherwise.
+    /// Lays out and analyses the matrix of `elements` on `free_nodes` free nodes: split in two
+    /// domains when `free_nodes >= split_min_free` and a good separator exists, whole otherwise.
     pub fn new(
-        nf: usize,
+        free_nodes: usize,
         positions: &[Vector3<f64>],
         elements: &[Element],
         split_min_free: usize,
     ) -> Result<(Self, Layout), SolveError> {
-        let n = 3 * nf;
+        let n = 3 * free_nodes;
         let mut graph = Graph::new(positions, elements);
-        let split = (nf >= split_min_free && nf >= 8)
+        let split = (free_nodes >= split_min_free && free_nodes >= 8)
             .then(|| partition(&mut graph))
             .flatten();
         let Some(side) = split else {
@@ -537,77 +339,8 @@ impl Factor {
             let layout = layout(elements, |_| &domain, |_| &domain, n, domain.nnz());
             return Ok((Self(Kind::Whole(Box::new(domain))), layout));
         };
-        let element_side: Vec<u8> = elements
-            .iter()
-            .map(|el| {
-                let mut s = SEP;
-                for end in [el.a, el.b] {
-                    if let Ix::Free(i) = end
-                        && side[i] != SEP
-                    {
-                        s = side[i];
-                    }
-                }
-                if s == SEP { A } else { s }
-            })
-            .collect();
-        let sep_nodes: Vec<usize> = (0..nf).filter(|&i| side[i] == SEP).collect();
-        let sep_global: Vec<u32> = sep_nodes
-            .iter()
-            .flat_map(|&i| (0..3).map(move |r| (3 * i + r) as u32))
-            .collect();
-        let mut domains = Vec::with_capacity(2);
-        let mut offset = 0;
-        for which in [A, B] {
-            let interior: Vec<usize> = (0..nf).filter(|&i| side[i] == which).collect();
-            let els: Vec<&Element> = elements
-                .iter()
-                .zip(&element_side)
-                .filter(|(_, s)| **s == which)
-                .map(|(e, _)| e)
-                .collect();
-            // Nested dissection of the interior gives the order of its dofs.
-            let mut global: Vec<u32> = nested_dissection(&mut graph, &interior)
-                .iter()
-                .flat_map(|&i| (0..3).map(move |r| (3 * i + r) as u32))
-                .collect();
-            let sep = global.len();
-            global.extend_from_slice(&sep_global);
-            let mut domain = Domain::new(n, global, sep, &els, SymmetricOrdering::Identity, true)?;
-            domain.offset = offset;
-            offset += domain.nnz();
-            domains.push(domain);
-        }
-        let b = domains.pop().expect("two domains");
-        let a = domains.pop().expect("two domains");
-        let layout = layout(
-            elements,
-            |e| if element_side[e] == A { &a } else { &b },
-            |d| if side[d / 3] == B { &b } else { &a },
-            n,
-            offset,
-        );
-        let ns = sep_global.len();
-        let schur_stack = MemBuffer::try_new(StackReq::any_of(&[
-            faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch::<f64>(
-                ns,
-                PAR,
-                Default::default(),
-            ),
-            faer::linalg::cholesky::llt::solve::solve_in_place_scratch::<f64>(ns, 1, PAR),
-        ]))
-        .map_err(|e| SolveError::Factorisation(format!("workspace: {e:?}")))?;
-        Ok((
-            Self(Kind::Split(Box::new(Split {
-                a,
-                b,
-                schur: Mat::zeros(ns, ns),
-                schur_stack,
-                sep_global,
-                g: vec![0.0; ns],
-            }))),
-            layout,
-        ))
+        let (split, layout) = Split::new(free_nodes, elements, &side, &mut graph)?;
+        Ok((Self(Kind::Split(Box::new(split))), layout))
     }
 
     /// Factorises the assembled `values` (laid out by [`Layout`]). The values are left
@@ -683,180 +416,11 @@ impl Factor {
     }
 }
 
-const A: u8 = 0;
-const B: u8 = 1;
-const SEP: u8 = 2;
-
-/// The slots of every element's blocks (in the domain `domain_of_element(e)`) and of
-/// every diagonal entry (in `domain_of_dof(d)`), in a value array of `nnz` entries.
-fn layout<'d>(
-    elements: &[Element],
-    domain_of_element: impl Fn(usize) -> &'d Domain,
-    domain_of_dof: impl Fn(usize) -> &'d Domain,
-    n: usize,
-    nnz: usize,
-) -> Layout {
-    let mut slots = Vec::new();
-    let mut slot_start = Vec::with_capacity(elements.len() + 1);
-    slot_start.push(0u32);
-    for (e, el) in elements.iter().enumerate() {
-        let d = domain_of_element(e);
-        element_entries(el, |r, c| slots.push(d.global_slot(r, c)));
-        slot_start.push(slots.len() as u32);
-    }
-    let diag_slots = (0..n).map(|g| domain_of_dof(g).global_slot(g, g)).collect();
-    Layout {
-        slots,
-        slot_start,
-        diag_slots,
-        nnz,
-    }
-}
-
-/// Splits the free nodes into `A`, `B` and the separator `SEP` by a median cut along the
-/// coordinate axis that gives the smallest separator, or `None` when no cut gives a
-/// separator of at most [`MAX_SEPARATOR_FRACTION`] of the nodes (and at most
-/// [`MAX_SEPARATOR_NODES`]) with at least a quarter of them on each side.
-fn partition(graph: &mut Graph) -> Option<Vec<u8>> {
-    let nf = graph.positions.len();
-    let all: Vec<usize> = (0..nf).collect();
-    graph.best_cut(&all, |[na, nb, ns]| {
-        let balanced = 4 * na >= nf && 4 * nb >= nf;
-        let small = (ns as f64) <= MAX_SEPARATOR_FRACTION * nf as f64 && ns <= MAX_SEPARATOR_NODES;
-        balanced && small
-    })
-}
-
-/// Nested dissection stops at subsets of this many free nodes (24 dofs), which keep the
-/// order they came in. (Leaves of 4 / 8 / 16 / 32 nodes gave 7.61 / 7.62 / 7.63 / 7.73e9
-/// flops per factorisation of the 99,361-element net's domains.)
-const DISSECTION_LEAF: usize = 8;
-
-/// Nested-dissection order of the free nodes `nodes` on the graph of the free-free
-/// elements: a median cut of the subset along the coordinate axis with the smallest
-/// separator (the nodes on the upper side with a neighbour below; each side at least a fifth
-/// of the subset), both sides ordered the same way, then the separator. Geometric, as the
-/// split's cut ([`partition`]), and applied to each domain's interior, where it does what
-/// AMD cannot see: that the separator comes last. Flops per factorisation of the two
-/// domains (sum of squared column counts; AMD on each interior before):
-/// - 9,967 elements: 1.98e8 against 2.47e8;
-/// - 34,933 elements: 1.48e9 against 1.82e9 (the whole matrix by AMD: 1.45e9);
-/// - 99,361 elements: 7.62e9 against 9.65e9;
-///
-/// with 1-6 % fewer factor entries. On whole nets the two are close (dissection 1.41e9
-/// against AMD's 1.45e9 at 34,933 elements, 10 % more at 5,917), so whole matrices keep
-/// AMD.
-/// Cuts along the lattice's other directions in the net's plane (30-150 deg) never gave a
-/// smaller separator than the axes.
-fn nested_dissection(graph: &mut Graph, nodes: &[usize]) -> Vec<usize> {
-    let mut order = Vec::with_capacity(nodes.len());
-    graph.dissect(nodes.to_vec(), &mut order);
-    order
-}
-
-/// The graph of the free-free elements and the free nodes' positions, for the median cuts
-/// of [`partition`] and [`nested_dissection`].
-struct Graph<'a> {
-    positions: &'a [Vector3<f64>],
-    adj: Vec<Vec<usize>>,
-    /// The tag of the subset being cut, at its nodes.
-    member: Vec<u32>,
-    tag: u32,
-}
-
-impl<'a> Graph<'a> {
-    fn new(positions: &'a [Vector3<f64>], elements: &[Element]) -> Self {
-        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); positions.len()];
-        for el in elements {
-            if let (Ix::Free(i), Ix::Free(j)) = (el.a, el.b) {
-                adj[i].push(j);
-                adj[j].push(i);
-            }
-        }
-        Self {
-            positions,
-            adj,
-            member: vec![0; positions.len()],
-            tag: 0,
-        }
-    }
-
-    /// The median cut of `nodes` along the axis with the smallest separator among those
-    /// that `accept` (given the counts `[A, B, SEP]`): each node's side, `A` below the
-    /// median coordinate, `B` above, `SEP` above with a neighbour in `nodes` below.
-    fn best_cut(
-        &mut self,
-        nodes: &[usize],
-        accept: impl Fn([usize; 3]) -> bool,
-    ) -> Option<Vec<u8>> {
-        self.tag += 1;
-        for &i in nodes {
-            self.member[i] = self.tag;
-        }
-        let n = nodes.len();
-        let mut best: Option<(usize, Vec<u8>)> = None;
-        for axis in 0..3 {
-            let mut coords: Vec<f64> = nodes.iter().map(|&i| self.positions[i][axis]).collect();
-            coords.sort_unstable_by(f64::total_cmp);
-            let cut = coords[n / 2];
-            let below = |i: usize| self.positions[i][axis] < cut;
-            let side: Vec<u8> = nodes
-                .iter()
-                .map(|&i| {
-                    if below(i) {
-                        A
-                    } else if self.adj[i]
-                        .iter()
-                        .any(|&j| self.member[j] == self.tag && below(j))
-                    {
-                        SEP
-                    } else {
-                        B
-                    }
-                })
-                .collect();
-            let ns = side.iter().filter(|&&s| s == SEP).count();
-            let na = side.iter().filter(|&&s| s == A).count();
-            let nb = n - na - ns;
-            if accept([na, nb, ns]) && best.as_ref().is_none_or(|(b, _)| ns < *b) {
-                best = Some((ns, side));
-            }
-        }
-        best.map(|(_, side)| side)
-    }
-
-    /// Appends the nested-dissection order of `nodes` to `order` (recursion depth: about
-    /// `log2` of the nodes over the leaf size, 12 for 28,154 nodes; at most `log_{5/4}` of
-    /// it, since each side keeps at least a fifth).
-    fn dissect(&mut self, nodes: Vec<usize>, order: &mut Vec<usize>) {
-        let n = nodes.len();
-        let side = if n <= DISSECTION_LEAF {
-            None
-        } else {
-            self.best_cut(&nodes, |[na, nb, _]| 5 * na >= n && 5 * nb >= n)
-        };
-        let Some(side) = side else {
-            order.extend(nodes);
-            return;
-        };
-        let pick = |w: u8| -> Vec<usize> {
-            nodes
-                .iter()
-                .zip(&side)
-                .filter(|(_, s)| **s == w)
-                .map(|(&i, _)| i)
-                .collect()
-        };
-        let (a, b, sep) = (pick(A), pick(B), pick(SEP));
-        self.dissect(a, order);
-        self.dissect(b, order);
-        order.extend(sep);
-    }
-}
-
 #[cfg(test)]
 mod tests {
+    use super::ordering::nested_dissection;
     use super::*;
+    use crate::net::file::Ix;
     use nalgebra::Matrix3;
 
     /// Two triangulated `m x m` grids of free nodes, one above the other and joined node
@@ -956,7 +520,7 @@ mod tests {
     }
 
     /// `K x`, element by element (independent of any layout).
-    fn apply(elements: &[Element], nf: usize, x: &[f64], shift: f64) -> Vec<f64> {
+    fn apply(elements: &[Element], free_nodes: usize, x: &[f64], shift: f64) -> Vec<f64> {
         let mut y: Vec<f64> = x.iter().map(|v| v * shift).collect();
         let get = |end: Ix| match end {
             Ix::Free(i) => Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]),
@@ -972,7 +536,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(y.len(), 3 * nf);
+        assert_eq!(y.len(), 3 * free_nodes);
         y
     }
 
@@ -980,13 +544,13 @@ mod tests {
     /// of it: it is factorised whole whatever `split_min_free` says, and solved right.
     #[test]
     fn a_net_without_a_small_separator_is_factorised_whole() {
-        let nf = 24;
-        let positions: Vec<Vector3<f64>> = (0..nf)
+        let free_nodes = 24;
+        let positions: Vec<Vector3<f64>> = (0..free_nodes)
             .map(|i| Vector3::new(i as f64, (i * i % 7) as f64, 0.0))
             .collect();
         let mut elements = Vec::new();
-        for i in 0..nf {
-            for j in i + 1..nf {
+        for i in 0..free_nodes {
+            for j in i + 1..free_nodes {
                 elements.push(Element {
                     a: Ix::Free(i),
                     b: Ix::Free(j),
@@ -996,15 +560,16 @@ mod tests {
             }
         }
         assert!(partition(&mut Graph::new(&positions, &elements)).is_none());
-        let (mut factor, layout) = Factor::new(nf, &positions, &elements, 0).expect("analysis");
+        let (mut factor, layout) =
+            Factor::new(free_nodes, &positions, &elements, 0).expect("analysis");
         assert_eq!(factor.separator_dofs(), 0);
         let shift = 1e-3;
         let mut values = assemble(&elements, &layout, shift);
         factor.factor(&mut values).expect("factorisation");
-        let rhs: Vec<f64> = (0..3 * nf).map(|i| (i % 5) as f64 - 2.0).collect();
+        let rhs: Vec<f64> = (0..3 * free_nodes).map(|i| (i % 5) as f64 - 2.0).collect();
         let mut x = rhs.clone();
         factor.solve_in_place(&mut x);
-        let r = apply(&elements, nf, &x, shift);
+        let r = apply(&elements, free_nodes, &x, shift);
         let x_max = x.iter().map(|v| v.abs()).fold(0.0, f64::max);
         for (a, b) in r.iter().zip(&rhs) {
             // |K| <= 24: 23 elements of stiffness <= 1 at a node, and the shift.
@@ -1020,14 +585,16 @@ mod tests {
     fn the_split_solves_what_the_whole_factorisation_solves() {
         let m = 24;
         let (positions, elements) = two_layer_grid(m);
-        let nf = positions.len();
+        let free_nodes = positions.len();
         let shifts = [1e-6, 1e-2];
-        let rhs: Vec<f64> = (0..3 * nf).map(|i| ((i * 37) % 11) as f64 - 5.0).collect();
+        let rhs: Vec<f64> = (0..3 * free_nodes)
+            .map(|i| ((i * 37) % 11) as f64 - 5.0)
+            .collect();
         let mut solutions = Vec::new();
         let mut sizes = Vec::new();
         for split_min_free in [usize::MAX, 0] {
             let (mut factor, layout) =
-                Factor::new(nf, &positions, &elements, split_min_free).expect("analysis");
+                Factor::new(free_nodes, &positions, &elements, split_min_free).expect("analysis");
             let mut per_shift = Vec::new();
             for (i, &shift) in shifts.iter().enumerate() {
                 if i > 0 {
@@ -1045,7 +612,7 @@ mod tests {
                 // The residual of K x = b, with K applied element by element, against
                 // |K| |x| (|K| <= 10: at most 10 elements of stiffness <= 1 at a node): a
                 // stable factorisation leaves about 1e-16 of it.
-                let r = apply(&elements, nf, &x, shift);
+                let r = apply(&elements, free_nodes, &x, shift);
                 let err = r
                     .iter()
                     .zip(&rhs)
@@ -1093,15 +660,15 @@ mod tests {
     #[test]
     fn the_dissected_domains_cost_what_the_whole_matrix_costs() {
         let (positions, elements) = two_layer_grid(60);
-        let nf = positions.len();
-        let all: Vec<usize> = (0..nf).collect();
+        let free_nodes = positions.len();
+        let all: Vec<usize> = (0..free_nodes).collect();
         let mut order = nested_dissection(&mut Graph::new(&positions, &elements), &all);
         order.sort_unstable();
         assert_eq!(order, all);
         let flops: Vec<f64> = [usize::MAX, 0]
             .map(|split_min_free| {
-                let (factor, _) =
-                    Factor::new(nf, &positions, &elements, split_min_free).expect("analysis");
+                let (factor, _) = Factor::new(free_nodes, &positions, &elements, split_min_free)
+                    .expect("analysis");
                 assert_eq!(factor.separator_dofs() > 0, split_min_free == 0);
                 factor.flops()
             })
