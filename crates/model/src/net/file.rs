@@ -124,7 +124,7 @@ pub struct NetElement {
 
 /// An end of an element in index form.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Ix {
+pub enum NodeIndex {
     /// Index into the free nodes.
     Free(usize),
     /// Index into the boundary nodes.
@@ -134,8 +134,8 @@ pub enum Ix {
 /// One element in index form.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Element {
-    pub a: Ix,
-    pub b: Ix,
+    pub a: NodeIndex,
+    pub b: NodeIndex,
     /// Spring constant k [N/m].
     pub stiffness: f64,
     /// Rest length l [m] (NaN while unknown, before form finding).
@@ -203,7 +203,7 @@ impl Net {
                 "a net needs at least one element",
             ));
         }
-        let mut index: HashMap<u64, (usize, Ix)> = HashMap::with_capacity(file.nodes.len());
+        let mut index: HashMap<u64, (usize, NodeIndex)> = HashMap::with_capacity(file.nodes.len());
         let mut net = Net {
             free_ids: Vec::new(),
             free_positions: Vec::new(),
@@ -250,13 +250,13 @@ impl Net {
                         batten: att.batten,
                         end: att.end,
                     });
-                    Ix::Boundary(net.boundary.len() - 1)
+                    NodeIndex::Boundary(net.boundary.len() - 1)
                 }
                 (None, Some(p)) => {
                     finite3(format!("nodes[{i}].position"), p)?;
                     net.free_ids.push(node.id);
                     net.free_positions.push(Vector3::new(p[0], p[1], p[2]));
-                    Ix::Free(net.free_positions.len() - 1)
+                    NodeIndex::Free(net.free_positions.len() - 1)
                 }
             };
             if let Some((first, _)) = index.insert(node.id, (i, ix)) {
@@ -275,7 +275,7 @@ impl Net {
                     format!("duplicate element id {} (also elements[{first}])", el.id),
                 ));
             }
-            let mut ends = [Ix::Free(0); 2];
+            let mut ends = [NodeIndex::Free(0); 2];
             for (s, id) in el.nodes.iter().enumerate() {
                 match index.get(id) {
                     Some(&(_, ix)) => ends[s] = ix,
@@ -330,7 +330,7 @@ impl Net {
                 ));
             }
             for ix in ends {
-                if let Ix::Free(f) = ix {
+                if let NodeIndex::Free(f) = ix {
                     reached[f] = true;
                 }
             }
@@ -390,8 +390,8 @@ mod tests {
         let net = small().compile(4, RestLengths::Required).unwrap();
         assert_eq!(net.free_count(), 1);
         assert_eq!(net.boundary.len(), 2);
-        assert_eq!(net.elements[0].a, Ix::Free(0));
-        assert_eq!(net.elements[1].b, Ix::Boundary(1));
+        assert_eq!(net.elements[0].a, NodeIndex::Free(0));
+        assert_eq!(net.elements[1].b, NodeIndex::Boundary(1));
         assert_eq!(net.groups[0], "front");
     }
 

@@ -29,7 +29,7 @@ use std::collections::BTreeMap;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::file::{Ix, Net};
+use super::file::{Net, NodeIndex};
 use super::generate::Paraboloid;
 use super::solver::{EquilibriumSolver, SolverOptions};
 use crate::ModelError;
@@ -116,10 +116,10 @@ pub fn form_find(
         .collect();
     let mut solver = EquilibriumSolver::new(net, truss, SolverOptions::default())
         .map_err(|e| ModelError::new("", e.to_string()))?;
-    let bpos = solver.boundary_positions(phi);
-    let pos = |ix: Ix| match ix {
-        Ix::Free(i) => net.free_positions[i],
-        Ix::Boundary(b) => bpos[b],
+    let boundary_positions = solver.boundary_positions(phi);
+    let pos = |ix: NodeIndex| match ix {
+        NodeIndex::Free(i) => net.free_positions[i],
+        NodeIndex::Boundary(b) => boundary_positions[b],
     };
     let mut units = Vec::with_capacity(m);
     let mut lengths = Vec::with_capacity(m);
@@ -146,17 +146,17 @@ pub fn form_find(
             1e-12 * max_diag,
         )
         .map_err(|e| ModelError::new("", format!("form finding: {e}")))?;
-    let nf = net.free_count();
+    let free_count = net.free_count();
     let apply_a = |t: &[f64]| -> Vec<f64> {
-        let mut r = vec![0.0; 3 * nf];
+        let mut r = vec![0.0; 3 * free_count];
         for (e, el) in net.elements.iter().enumerate() {
             let f: Vector3<f64> = units[e] * t[e];
-            if let Ix::Free(a) = el.a {
+            if let NodeIndex::Free(a) = el.a {
                 for c in 0..3 {
                     r[3 * a + c] += f[c];
                 }
             }
-            if let Ix::Free(b) = el.b {
+            if let NodeIndex::Free(b) = el.b {
                 for c in 0..3 {
                     r[3 * b + c] -= f[c];
                 }
@@ -193,10 +193,10 @@ pub fn form_find(
         solver.solve_in_place(&mut y);
         for (e, el) in net.elements.iter().enumerate() {
             let mut aty = 0.0;
-            if let Ix::Free(a) = el.a {
+            if let NodeIndex::Free(a) = el.a {
                 aty += units[e].dot(&Vector3::new(y[3 * a], y[3 * a + 1], y[3 * a + 2]));
             }
-            if let Ix::Free(b) = el.b {
+            if let NodeIndex::Free(b) = el.b {
                 aty -= units[e].dot(&Vector3::new(y[3 * b], y[3 * b + 1], y[3 * b + 2]));
             }
             t[e] -= winv[e] * aty;
@@ -266,11 +266,11 @@ pub fn form_find(
         .map(|(i, p)| (Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]) - p).norm())
         .fold(0.0, f64::max);
     let front_rms = surface.map(|s| {
-        let mut front = vec![false; nf];
+        let mut front = vec![false; free_count];
         for (e, el) in net.elements.iter().enumerate() {
             if net.groups[e] == "front" {
                 for ix in [el.a, el.b] {
-                    if let Ix::Free(i) = ix {
+                    if let NodeIndex::Free(i) = ix {
                         front[i] = true;
                     }
                 }

@@ -80,7 +80,7 @@
 use faer::Par;
 use nalgebra::{Matrix3, Vector3};
 
-use super::file::{Element, Ix, Net};
+use super::file::{Element, Net, NodeIndex};
 use super::observe::{CurveEvent, CurveObserver, report};
 use crate::truss::Truss;
 

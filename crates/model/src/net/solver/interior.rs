@@ -44,7 +44,7 @@
 use nalgebra::Vector3;
 
 use super::system::NetSystem;
-use super::{Ix, SolveError};
+use super::{NodeIndex, SolveError};
 use crate::net::observe::{CurveObserver, TRACE_TARGET};
 
 /// Fraction of the way to the boundary of `t, w >= 0` a step may go: 0.995, and once the
@@ -147,10 +147,10 @@ impl<'a> InteriorPoint<'a> {
     fn stretch_rate(&self, e: usize, u: &Vector3<f64>, v: &[f64]) -> f64 {
         let el = &self.system.elements[e];
         let mut s = 0.0;
-        if let Ix::Free(b) = el.b {
+        if let NodeIndex::Free(b) = el.b {
             s += u.x * v[3 * b] + u.y * v[3 * b + 1] + u.z * v[3 * b + 2];
         }
-        if let Ix::Free(a) = el.a {
+        if let NodeIndex::Free(a) = el.a {
             s -= u.x * v[3 * a] + u.y * v[3 * a + 1] + u.z * v[3 * a + 2];
         }
         s
@@ -160,12 +160,12 @@ impl<'a> InteriorPoint<'a> {
     #[inline]
     fn add_along(&self, e: usize, u: &Vector3<f64>, f: f64, out: &mut [f64]) {
         let el = &self.system.elements[e];
-        if let Ix::Free(b) = el.b {
+        if let NodeIndex::Free(b) = el.b {
             out[3 * b] += f * u.x;
             out[3 * b + 1] += f * u.y;
             out[3 * b + 2] += f * u.z;
         }
-        if let Ix::Free(a) = el.a {
+        if let NodeIndex::Free(a) = el.a {
             out[3 * a] -= f * u.x;
             out[3 * a + 1] -= f * u.y;
             out[3 * a + 2] -= f * u.z;

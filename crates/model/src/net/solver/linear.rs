@@ -420,7 +420,7 @@ impl Factor {
 mod tests {
     use super::ordering::nested_dissection;
     use super::*;
-    use crate::net::file::Ix;
+    use crate::net::file::NodeIndex;
     use nalgebra::Matrix3;
 
     /// Two triangulated `m x m` grids of free nodes, one above the other and joined node
@@ -436,7 +436,7 @@ mod tests {
                 }
             }
         }
-        let el = |a: Ix, b: Ix| Element {
+        let el = |a: NodeIndex, b: NodeIndex| Element {
             a,
             b,
             stiffness: 1.0,
@@ -447,25 +447,25 @@ mod tests {
         for layer in 0..2 {
             for i in 0..m {
                 for j in 0..m {
-                    let here = Ix::Free(id(layer, i, j));
+                    let here = NodeIndex::Free(id(layer, i, j));
                     if j + 1 < m {
-                        elements.push(el(here, Ix::Free(id(layer, i, j + 1))));
+                        elements.push(el(here, NodeIndex::Free(id(layer, i, j + 1))));
                     }
                     if i + 1 < m {
-                        elements.push(el(here, Ix::Free(id(layer, i + 1, j))));
+                        elements.push(el(here, NodeIndex::Free(id(layer, i + 1, j))));
                     }
                     if i + 1 < m && j + 1 < m {
-                        elements.push(el(here, Ix::Free(id(layer, i + 1, j + 1))));
+                        elements.push(el(here, NodeIndex::Free(id(layer, i + 1, j + 1))));
                     }
                     if i == 0 || j == 0 || i + 1 == m || j + 1 == m {
-                        elements.push(el(here, Ix::Boundary(boundary)));
+                        elements.push(el(here, NodeIndex::Boundary(boundary)));
                         boundary += 1;
                     }
                 }
             }
         }
         for i in 0..m * m {
-            elements.push(el(Ix::Free(i), Ix::Free(m * m + i)));
+            elements.push(el(NodeIndex::Free(i), NodeIndex::Free(m * m + i)));
         }
         (positions, elements)
     }
@@ -499,13 +499,13 @@ mod tests {
             };
             let ends = [el.a, el.b];
             for end in ends {
-                if let Ix::Free(_) = end {
+                if let NodeIndex::Free(_) = end {
                     for (r, c) in UPPER {
                         add(m[(r, c)]);
                     }
                 }
             }
-            if let (Ix::Free(_), Ix::Free(_)) = (el.a, el.b) {
+            if let (NodeIndex::Free(_), NodeIndex::Free(_)) = (el.a, el.b) {
                 for r in 0..3 {
                     for c in 0..3 {
                         add(-m[(r, c)]);
@@ -522,14 +522,14 @@ mod tests {
     /// `K x`, element by element (independent of any layout).
     fn apply(elements: &[Element], free_nodes: usize, x: &[f64], shift: f64) -> Vec<f64> {
         let mut y: Vec<f64> = x.iter().map(|v| v * shift).collect();
-        let get = |end: Ix| match end {
-            Ix::Free(i) => Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]),
-            Ix::Boundary(_) => Vector3::zeros(),
+        let get = |end: NodeIndex| match end {
+            NodeIndex::Free(i) => Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]),
+            NodeIndex::Boundary(_) => Vector3::zeros(),
         };
         for (e, el) in elements.iter().enumerate() {
             let f = block(e) * (get(el.a) - get(el.b));
             for (end, sign) in [(el.a, 1.0), (el.b, -1.0)] {
-                if let Ix::Free(i) = end {
+                if let NodeIndex::Free(i) = end {
                     for r in 0..3 {
                         y[3 * i + r] += sign * f[r];
                     }
@@ -552,8 +552,8 @@ mod tests {
         for i in 0..free_nodes {
             for j in i + 1..free_nodes {
                 elements.push(Element {
-                    a: Ix::Free(i),
-                    b: Ix::Free(j),
+                    a: NodeIndex::Free(i),
+                    b: NodeIndex::Free(j),
                     stiffness: 1.0,
                     rest_length: 1.0,
                 });

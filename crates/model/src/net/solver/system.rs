@@ -22,7 +22,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::linear::{Factor, Layout};
 use super::{Equilibrium, SLACK_FRACTION, SolveError, UPPER};
-use crate::net::file::{Element, Ix, Net};
+use crate::net::file::{Element, Net, NodeIndex};
 use crate::truss::{NodeForm, Truss};
 
 /// Energy and tension statistics of a state (the gradient goes to a buffer of the caller).
@@ -181,10 +181,10 @@ impl NetSystem {
     }
 
     #[inline]
-    fn position(x: &[f64], boundary: &[Vector3<f64>], ix: Ix) -> Vector3<f64> {
+    fn position(x: &[f64], boundary: &[Vector3<f64>], ix: NodeIndex) -> Vector3<f64> {
         match ix {
-            Ix::Free(i) => Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]),
-            Ix::Boundary(b) => boundary[b],
+            NodeIndex::Free(i) => Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]),
+            NodeIndex::Boundary(b) => boundary[b],
         }
     }
 
@@ -246,12 +246,12 @@ impl NetSystem {
             }
             if let Some(g) = grad.as_deref_mut() {
                 let f = d * (t / len);
-                if let Ix::Free(a) = e.a {
+                if let NodeIndex::Free(a) = e.a {
                     g[3 * a] -= f.x;
                     g[3 * a + 1] -= f.y;
                     g[3 * a + 2] -= f.z;
                 }
-                if let Ix::Free(b) = e.b {
+                if let NodeIndex::Free(b) = e.b {
                     g[3 * b] += f.x;
                     g[3 * b + 1] += f.y;
                     g[3 * b + 2] += f.z;
@@ -292,7 +292,7 @@ impl NetSystem {
         let el = self.elements[e];
         let mut s = s0;
         for end in [el.a, el.b] {
-            if let Ix::Free(_) = end {
+            if let NodeIndex::Free(_) = end {
                 for (r, c) in UPPER {
                     self.values[self.layout.slots[s] as usize] += m[(r, c)];
                     s += 1;
@@ -317,7 +317,10 @@ impl NetSystem {
         self.values.fill(0.0);
         for e in 0..self.elements.len() {
             let el = self.elements[e];
-            if matches!((el.a, el.b), (Ix::Boundary(_), Ix::Boundary(_))) {
+            if matches!(
+                (el.a, el.b),
+                (NodeIndex::Boundary(_), NodeIndex::Boundary(_))
+            ) {
                 continue;
             }
             let (d, len, t) = self.chord(x, boundary, &el);
@@ -348,7 +351,10 @@ impl NetSystem {
         self.values.fill(0.0);
         for e in 0..self.elements.len() {
             let el = self.elements[e];
-            if matches!((el.a, el.b), (Ix::Boundary(_), Ix::Boundary(_))) {
+            if matches!(
+                (el.a, el.b),
+                (NodeIndex::Boundary(_), NodeIndex::Boundary(_))
+            ) {
                 continue;
             }
             if let Some(m) = block(e) {
@@ -414,7 +420,8 @@ impl NetSystem {
         let mut rhs = vec![0.0; 3 * self.free_nodes];
         for e in &self.elements {
             let (free, b) = match (e.a, e.b) {
-                (Ix::Free(a), Ix::Boundary(b)) | (Ix::Boundary(b), Ix::Free(a)) => (a, b),
+                (NodeIndex::Free(a), NodeIndex::Boundary(b))
+                | (NodeIndex::Boundary(b), NodeIndex::Free(a)) => (a, b),
                 _ => continue,
             };
             let (d, len, t) = self.chord(x, &boundary, e);
@@ -475,9 +482,9 @@ impl NetSystem {
     /// (taut elements' tangent blocks; slack ones add nothing).
     fn stiffness_product(&self, x: &[f64], boundary: &[Vector3<f64>], v: &[f64], out: &mut [f64]) {
         out.fill(0.0);
-        let at = |ix: Ix| match ix {
-            Ix::Free(i) => Vector3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]),
-            Ix::Boundary(_) => Vector3::zeros(),
+        let at = |ix: NodeIndex| match ix {
+            NodeIndex::Free(i) => Vector3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]),
+            NodeIndex::Boundary(_) => Vector3::zeros(),
         };
         for e in &self.elements {
             let (d, len, t) = self.chord(x, boundary, e);
@@ -485,12 +492,12 @@ impl NetSystem {
                 continue;
             }
             let f = Self::block(&d, len, t, e.stiffness) * (at(e.b) - at(e.a));
-            if let Ix::Free(b) = e.b {
+            if let NodeIndex::Free(b) = e.b {
                 out[3 * b] += f.x;
                 out[3 * b + 1] += f.y;
                 out[3 * b + 2] += f.z;
             }
-            if let Ix::Free(a) = e.a {
+            if let NodeIndex::Free(a) = e.a {
                 out[3 * a] -= f.x;
                 out[3 * a + 1] -= f.y;
                 out[3 * a + 2] -= f.z;
@@ -551,10 +558,10 @@ impl NetSystem {
                 continue;
             }
             let f = d * (t / len); // dE/dr_b for the element's end b; -f for end a
-            if let Ix::Boundary(b) = e.b {
+            if let NodeIndex::Boundary(b) = e.b {
                 s += f.dot(&velocities[b]);
             }
-            if let Ix::Boundary(a) = e.a {
+            if let NodeIndex::Boundary(a) = e.a {
                 s -= f.dot(&velocities[a]);
             }
         }
@@ -578,17 +585,17 @@ impl NetSystem {
             .iter()
             .map(|f| f.acceleration(phi))
             .collect();
-        let rate = |ix: Ix| match ix {
-            Ix::Free(i) => Vector3::new(dx[3 * i], dx[3 * i + 1], dx[3 * i + 2]),
-            Ix::Boundary(b) => velocities[b],
+        let rate = |ix: NodeIndex| match ix {
+            NodeIndex::Free(i) => Vector3::new(dx[3 * i], dx[3 * i + 1], dx[3 * i + 2]),
+            NodeIndex::Boundary(b) => velocities[b],
         };
         let mut s = 0.0;
         for e in &self.elements {
             let (w, wd) = match (e.a, e.b) {
-                (Ix::Free(_), Ix::Free(_)) => continue,
-                (Ix::Free(_), Ix::Boundary(b)) => (velocities[b], accelerations[b]),
-                (Ix::Boundary(a), Ix::Free(_)) => (-velocities[a], -accelerations[a]),
-                (Ix::Boundary(a), Ix::Boundary(b)) => (
+                (NodeIndex::Free(_), NodeIndex::Free(_)) => continue,
+                (NodeIndex::Free(_), NodeIndex::Boundary(b)) => (velocities[b], accelerations[b]),
+                (NodeIndex::Boundary(a), NodeIndex::Free(_)) => (-velocities[a], -accelerations[a]),
+                (NodeIndex::Boundary(a), NodeIndex::Boundary(b)) => (
                     velocities[b] - velocities[a],
                     accelerations[b] - accelerations[a],
                 ),

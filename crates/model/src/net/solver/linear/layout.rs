@@ -10,7 +10,7 @@ use faer::sparse::SymbolicSparseColMat;
 
 use super::super::UPPER;
 use super::Domain;
-use crate::net::file::{Element, Ix};
+use crate::net::file::{Element, NodeIndex};
 
 /// Where the solver's values go: the slots of each element's blocks and of each diagonal
 /// entry, in one value array of `nnz` entries (the domains' values one after the other).
@@ -26,13 +26,13 @@ pub(crate) struct Layout {
 /// free end, then the coupling block of two free ends.
 pub(super) fn element_entries(el: &Element, mut f: impl FnMut(usize, usize)) {
     for end in [el.a, el.b] {
-        if let Ix::Free(i) = end {
+        if let NodeIndex::Free(i) = end {
             for (r, c) in UPPER {
                 f(3 * i + r, 3 * i + c);
             }
         }
     }
-    if let (Ix::Free(a), Ix::Free(b)) = (el.a, el.b) {
+    if let (NodeIndex::Free(a), NodeIndex::Free(b)) = (el.a, el.b) {
         let (p, q) = (a.min(b), a.max(b));
         for r in 0..3 {
             for c in 0..3 {

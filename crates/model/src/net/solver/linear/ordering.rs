@@ -13,7 +13,7 @@
 
 use nalgebra::Vector3;
 
-use crate::net::file::{Element, Ix};
+use crate::net::file::{Element, NodeIndex};
 
 /// A node below the cut.
 pub(super) const A: u8 = 0;
@@ -86,7 +86,7 @@ impl<'a> Graph<'a> {
     pub(super) fn new(positions: &'a [Vector3<f64>], elements: &[Element]) -> Self {
         let mut adj: Vec<Vec<usize>> = vec![Vec::new(); positions.len()];
         for el in elements {
-            if let (Ix::Free(i), Ix::Free(j)) = (el.a, el.b) {
+            if let (NodeIndex::Free(i), NodeIndex::Free(j)) = (el.a, el.b) {
                 adj[i].push(j);
                 adj[j].push(i);
             }

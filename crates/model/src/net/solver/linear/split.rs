@@ -41,7 +41,7 @@ use super::super::{PAR, SolveError};
 use super::Domain;
 use super::layout::{Layout, layout};
 use super::ordering::{A, B, Graph, SEP, nested_dissection};
-use crate::net::file::{Element, Ix};
+use crate::net::file::{Element, NodeIndex};
 
 /// Runs `fa` here and `fb` on a second thread at the same time, or after `fa` when no
 /// thread can be started. A panic in `fb` is a bug, not a result: it is passed on.
@@ -104,7 +104,7 @@ impl Split {
             .map(|el| {
                 let mut s = SEP;
                 for end in [el.a, el.b] {
-                    if let Ix::Free(i) = end
+                    if let NodeIndex::Free(i) = end
                         && side[i] != SEP
                     {
                         s = side[i];
