@@ -184,6 +184,44 @@ fn finite3(path: String, v: &[f64; 3]) -> Result<(), ModelError> {
 
 impl NetFile {
     /// Validates the file against a truss of `bays` bays and compiles it.
+    ///
+    /// ```
+    /// use meshdeploy_model::net::{Attach, NetElement, NetFile, NetNode, RestLengths};
+    /// use meshdeploy_model::truss::End;
+    ///
+    /// // A free node between the tops of battens 1 and 7, one element to each.
+    /// let top = |id, batten| NetNode {
+    ///     id,
+    ///     position: None,
+    ///     attach: Some(Attach { batten, end: End::Top }),
+    /// };
+    /// let element = |id, nodes| NetElement {
+    ///     id,
+    ///     nodes,
+    ///     rest_length: Some(1.0),
+    ///     stiffness: 15_000.0,
+    ///     group: String::new(),
+    ///     target_tension: None,
+    /// };
+    /// let free = NetNode { id: 3, position: Some([0.0, 1.0, 0.0]), attach: None };
+    /// let mut file = NetFile {
+    ///     truss: None,
+    ///     nodes: vec![top(1, 1), top(2, 7), free],
+    ///     elements: vec![element(10, [1, 3]), element(11, [3, 2])],
+    /// };
+    /// let net = file.compile(12, RestLengths::Required)?;
+    /// assert_eq!((net.free_count(), net.boundary.len(), net.elements.len()), (1, 2, 2));
+    /// assert_eq!(net.element_ids, [10, 11]);
+    ///
+    /// // An element to a node that is not there is an error at its path.
+    /// file.elements[1].nodes[1] = 4;
+    /// let error = file.compile(12, RestLengths::Required).unwrap_err();
+    /// assert_eq!(error.path, "elements[1].nodes[1]");
+    /// // Batten 7 is not on a 6-bay truss.
+    /// file.elements[1].nodes[1] = 2;
+    /// assert!(file.compile(6, RestLengths::Required).is_err());
+    /// # Ok::<(), meshdeploy_model::ModelError>(())
+    /// ```
     pub fn compile(&self, bays: usize, rest: RestLengths) -> Result<Net, ModelError> {
         Net::compile(self, bays, rest)
     }

@@ -83,6 +83,39 @@ pub struct FormFound {
 /// Finds the tension state and rest lengths of `net` on `truss` at the design angle
 /// `phi` (normally pi/2). Errors name the element whose tension or rest length comes out
 /// non-positive (`elements[i]`), or the net when nothing has a target.
+///
+/// ```
+/// use meshdeploy_model::net::file::NodeIndex;
+/// use meshdeploy_model::net::{GenerateSpec, NetTruss, Paraboloid, RestLengths, form_find, generate};
+/// use meshdeploy_model::truss::{Truss, TrussParams};
+///
+/// let mut params = TrussParams::paper_18_bay();
+/// params.bays = 12;
+/// params.longeron_length = 4.8 * (std::f64::consts::PI / 12.0).sin();
+/// let truss = Truss::new(params)?;
+/// let spec = GenerateSpec::paper(12);
+/// let file = generate(&NetTruss::of(&truss), &spec)?;
+/// let net = file.compile(12, RestLengths::Optional)?;
+/// let surface = Paraboloid::front(&truss, spec.focal_length);
+/// let phi = std::f64::consts::FRAC_PI_2;
+/// let found = form_find(&net, &truss, phi, Some(&surface))?;
+///
+/// // A tension state in equilibrium at the design, every element taut, the front nodes on
+/// // the paraboloid; and the design solves back to itself with these rest lengths.
+/// assert!(found.report.design_residual <= 1e-9);
+/// assert!(found.tensions.iter().all(|&t| t > 0.0));
+/// assert!(found.report.front_rms.unwrap() <= 1e-12);
+/// assert!(found.report.solve_max_displacement <= 1e-9);
+/// // Rest lengths `l = L - t/k`, checked on the elements between two free nodes.
+/// for (e, element) in net.elements.iter().enumerate() {
+///     if let (NodeIndex::Free(a), NodeIndex::Free(b)) = (element.a, element.b) {
+///         let length = (net.free_positions[a] - net.free_positions[b]).norm();
+///         let rest = length - found.tensions[e] / element.stiffness;
+///         assert!((found.rest_lengths[e] - rest).abs() <= 1e-12);
+///     }
+/// }
+/// # Ok::<(), meshdeploy_model::ModelError>(())
+/// ```
 pub fn form_find(
     net: &Net,
     truss: &Truss,

@@ -165,6 +165,35 @@ fn hex_distance(h: (i64, i64)) -> i64 {
 /// Builds a generated net for a truss geometry: node positions, elements with groups and
 /// target tensions, no rest lengths (form finding computes them). Error paths are relative
 /// to the generate object (`rings`, `focal_length`, ...).
+///
+/// ```
+/// use meshdeploy_model::net::{GenerateSpec, NetTruss, generate};
+/// use meshdeploy_model::truss::{Truss, TrussParams};
+///
+/// // One ring of hexagons on a 12-bay truss of 4.8 m aperture.
+/// let mut params = TrussParams::paper_18_bay();
+/// params.bays = 12;
+/// params.longeron_length = 4.8 * (std::f64::consts::PI / 12.0).sin();
+/// let truss = Truss::new(params)?;
+/// let spec = GenerateSpec::paper(12);
+/// assert_eq!(spec.rings, 1);
+/// let file = generate(&NetTruss::of(&truss), &spec)?;
+///
+/// // A rim node at both ends of every batten, 14 free nodes; 30 front elements, 30 rear,
+/// // 7 ties between them.
+/// let attached = file.nodes.iter().filter(|n| n.attach.is_some()).count();
+/// assert_eq!((file.nodes.len(), attached, file.elements.len()), (38, 24, 67));
+/// let in_group = |g: &str| file.elements.iter().filter(|e| e.group == g).count();
+/// assert_eq!((in_group("front"), in_group("rear"), in_group("tie")), (30, 30, 7));
+/// // No rest lengths yet (form finding sets them); the ties have no target tension.
+/// assert!(file.elements.iter().all(|e| e.rest_length.is_none()));
+/// assert!(
+///     file.elements
+///         .iter()
+///         .all(|e| (e.group == "tie") == e.target_tension.is_none())
+/// );
+/// # Ok::<(), meshdeploy_model::ModelError>(())
+/// ```
 pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelError> {
     let truss = geom.truss().map_err(|e| e.under("truss"))?;
     let n = geom.bays;

@@ -36,6 +36,30 @@ use crate::truss::Truss;
 
 /// Generates a net on `truss` and form-finds it: the returned file has rest lengths and
 /// can be solved; the report is that of [`form_find`].
+///
+/// ```
+/// use meshdeploy_model::net::{
+///     EquilibriumSolver, GenerateSpec, RestLengths, SolverOptions, generate_form_found,
+/// };
+/// use meshdeploy_model::truss::{Truss, TrussParams};
+///
+/// let mut params = TrussParams::paper_18_bay();
+/// params.bays = 12;
+/// params.longeron_length = 4.8 * (std::f64::consts::PI / 12.0).sin();
+/// let truss = Truss::new(params)?;
+/// let (file, report) = generate_form_found(&truss, &GenerateSpec::paper(12))?;
+///
+/// // Every element has a rest length, and the design positions are in equilibrium at
+/// // 90 deg to the solver's tolerance.
+/// assert!(file.elements.iter().all(|e| e.rest_length.is_some()));
+/// let net = file.compile(12, RestLengths::Required)?;
+/// let solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())?;
+/// let x: Vec<f64> = net.free_positions.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+/// let max_tension = report.groups.iter().map(|g| g.max_tension).fold(0.0, f64::max);
+/// let residual = solver.max_residual(&x, std::f64::consts::FRAC_PI_2);
+/// assert!(residual <= 5e-11 * max_tension);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn generate_form_found(
     truss: &Truss,
     spec: &GenerateSpec,

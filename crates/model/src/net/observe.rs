@@ -16,7 +16,11 @@
 //!
 //! ```
 //! use std::ops::ControlFlow;
-//! use meshdeploy_model::net::{CurveEvent, CurveObserver};
+//! use meshdeploy_model::net::{
+//!     CurveError, CurveEvent, CurveObserver, CurveOptions, EquilibriumSolver, GenerateSpec,
+//!     RestLengths, SolverOptions, deployment_curve, generate_form_found,
+//! };
+//! use meshdeploy_model::truss::{Truss, TrussParams};
 //!
 //! /// Counts the angles kept and stops after the third.
 //! struct FirstThree(usize);
@@ -28,8 +32,22 @@
 //!         if self.0 >= 3 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
 //!     }
 //! }
+//!
+//! // On the 1-ring net of a 12-bay truss, the curve stops at the third angle it keeps.
+//! let mut params = TrussParams::paper_18_bay();
+//! params.bays = 12;
+//! params.longeron_length = 4.8 * (std::f64::consts::PI / 12.0).sin();
+//! let truss = Truss::new(params)?;
+//! let (file, _) = generate_form_found(&truss, &GenerateSpec::paper(12))?;
+//! let net = file.compile(12, RestLengths::Required)?;
+//! let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())?;
+//! let mut x: Vec<f64> = net.free_positions.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
 //! let mut observer = FirstThree(0);
-//! assert!(observer.check().is_continue());
+//! let options = CurveOptions::default();
+//! let result = deployment_curve(&mut solver, &mut x, &options, &[], &mut observer);
+//! assert_eq!(result.unwrap_err(), CurveError::Cancelled);
+//! assert_eq!(observer.0, 3);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
 //! [`SolveError::Interrupted`]: super::SolveError::Interrupted
