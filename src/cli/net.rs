@@ -22,8 +22,8 @@ use meshdeploy_engine::net::{build_net, geometry_truss};
 use meshdeploy_engine::spec::ElasticSpec;
 use meshdeploy_engine::{Phase, Progress};
 use meshdeploy_model::net::{
-    Callbacks, CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, NoObserver,
-    Paraboloid, RestLengths, SolverOptions, deployment_curve, form_find, generate_form_found,
+    Callbacks, CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, Paraboloid,
+    RestLengths, SolverOptions, equilibria_at, form_find, generate_form_found,
 };
 use meshdeploy_model::truss::Truss;
 
@@ -301,77 +301,64 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
     let (_, net, _) = build_net(spec, &truss).map_err(input)?;
     let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())
         .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
-    let mut x: Vec<f64> = net
+    let x: Vec<f64> = net
         .free_positions
         .iter()
         .flat_map(|p| [p.x, p.y, p.z])
         .collect();
-    // The design state first: its largest tension is the tension scale of every solve
-    // below (what counts as slack and as converged), whichever angles are asked for.
-    let design = solver
-        .solve(std::f64::consts::FRAC_PI_2, &mut x, &mut NoObserver)
-        .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
-    solver.set_tension_scale(design.max_tension);
-    // Continuation from the design downward through the angles in decreasing order.
-    let mut order: Vec<usize> = (0..angles.len()).collect();
-    order.sort_by(|&i, &j| angles[j].total_cmp(&angles[i]));
-    let mut states: Vec<Option<StateOut>> = (0..angles.len()).map(|_| None).collect();
-    let mut from = std::f64::consts::FRAC_PI_2;
-    let lowest = angles.iter().copied().fold(from, f64::min);
+    // One continuation from the design down to the lowest angle asked for, each angle
+    // solved from its nearest state; the design's largest tension is the tension scale of
+    // every solve (what counts as slack and as converged), whichever angles are asked for.
+    let lowest = angles
+        .iter()
+        .copied()
+        .fold(std::f64::consts::FRAC_PI_2, f64::min);
     let span = (std::f64::consts::FRAC_PI_2 - lowest).max(1e-12);
-    for &i in &order {
-        let target = angles[i];
-        let state = if target >= from {
-            solver
-                .solve(target, &mut x, &mut NoObserver)
-                .map_err(|e| CliError::Failure(format!("cable net: {e}")))?
-        } else {
-            let options = CurveOptions {
-                phi_start: target,
-                phi_end: from,
-                energy_tolerance: spec.energy_tolerance,
-                error_estimate: spec.error_estimate,
-                tension_scale: Some(design.max_tension),
-                ..CurveOptions::default()
-            };
-            let mut progress = Callbacks {
-                stop: || false,
-                on_angle: |p: &meshdeploy_model::net::CurvePoint, _: f64| {
-                    reporter.report(Progress {
-                        phase: Phase::NetCurve,
-                        fraction: (std::f64::consts::FRAC_PI_2 - p.state.phi) / span,
-                    });
-                },
-            };
-            let curve = deployment_curve(&mut solver, &mut x, &options, &[], &mut progress)
-                .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
-            curve.points[0].state
-        };
-        from = target;
-        let t = solver.tensions(&x, target);
-        states[i] = Some(StateOut {
-            phi: target,
-            phi_deg: target.to_degrees(),
+    let options = CurveOptions {
+        energy_tolerance: spec.energy_tolerance,
+        error_estimate: spec.error_estimate,
+        ..CurveOptions::default()
+    };
+    let mut progress = Callbacks {
+        stop: || false,
+        on_angle: |p: &meshdeploy_model::net::CurvePoint, _: f64| {
+            reporter.report(Progress {
+                phase: Phase::NetCurve,
+                fraction: (std::f64::consts::FRAC_PI_2 - p.state.phi) / span,
+            });
+        },
+    };
+    let solved = equilibria_at(&mut solver, &x, &options, &angles, &mut progress)
+        .map_err(|e| CliError::Failure(format!("cable net: {e}")))?;
+    let states: Vec<StateOut> = solved
+        .iter()
+        .zip(&angles)
+        .map(|((state, x), &phi)| StateOut {
+            phi,
+            phi_deg: phi.to_degrees(),
             elastic_energy: state.energy,
             elastic_energy_derivative: state.derivative,
             max_residual: state.max_residual,
             slack_elements: state.slack,
-            tensions: net.element_ids.iter().copied().zip(t).collect(),
+            tensions: net
+                .element_ids
+                .iter()
+                .copied()
+                .zip(solver.tensions(x, phi))
+                .collect(),
             positions: net
                 .free_ids
                 .iter()
                 .enumerate()
                 .map(|(k, &id)| (id, [x[3 * k], x[3 * k + 1], x[3 * k + 2]]))
                 .collect(),
-        });
-    }
+        })
+        .collect();
     reporter.finish();
     #[derive(Serialize)]
     struct Out {
         states: Vec<StateOut>,
     }
-    let out = Out {
-        states: states.into_iter().flatten().collect(),
-    };
+    let out = Out { states };
     emit(None, &to_json(&out)?)
 }

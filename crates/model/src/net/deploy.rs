@@ -47,9 +47,11 @@ mod step_control;
 
 use serde::{Deserialize, Serialize};
 
-use super::observe::CurveObserver;
+use std::ops::ControlFlow;
+
 #[cfg(doc)]
-use super::observe::{CurveEvent, NoObserver};
+use super::observe::NoObserver;
+use super::observe::{CurveEvent, CurveObserver};
 use super::solver::{Equilibrium, EquilibriumSolver, SolveError};
 use continuation::Continuation;
 
@@ -303,13 +305,121 @@ pub fn deployment_curve(
     Continuation::start(solver, x, options, record, observer)?.run()
 }
 
+/// The equilibria at `angles` [rad] from one continuation: [`deployment_curve`] from the
+/// design state `x` at `options.phi_end` down to the lowest of `angles`, then each angle
+/// solved warm-started from the state of that continuation nearest it (taken as it is
+/// when the continuation kept that very angle). Returns, in the order of `angles`, each
+/// angle's equilibrium and its free coordinates [m].
+///
+/// The same equilibria as a continuation that lands on every requested angle, to the
+/// solver's tolerance, at the cost of one curve and one solve per angle; the curve's
+/// tension scale (that of `options`, default the design's largest tension) is that of
+/// every solve. `observer` sees the curve and every solve, as in [`deployment_curve`].
+///
+/// ```
+/// use meshdeploy_model::net::{
+///     CurveOptions, EquilibriumSolver, GenerateSpec, NoObserver, RestLengths, SolverOptions,
+///     equilibria_at, generate_form_found,
+/// };
+/// use meshdeploy_model::truss::{Truss, TrussParams};
+///
+/// let mut params = TrussParams::paper_18_bay();
+/// params.bays = 12;
+/// params.longeron_length = 4.8 * (std::f64::consts::PI / 12.0).sin();
+/// let truss = Truss::new(params)?;
+/// let (file, _) = generate_form_found(&truss, &GenerateSpec::paper(12))?;
+/// let net = file.compile(12, RestLengths::Required)?;
+/// let mut solver = EquilibriumSolver::new(&net, &truss, SolverOptions::default())?;
+/// let x: Vec<f64> = net.free_positions.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+/// let angles = [85f64.to_radians(), 89f64.to_radians(), 30f64.to_radians()];
+/// let options = CurveOptions::default();
+/// let states = equilibria_at(&mut solver, &x, &options, &angles, &mut NoObserver)?;
+///
+/// // Each angle in equilibrium at its positions to the solver's tolerance (relative to the
+/// // larger of the design's and the state's largest tension), in the order asked; slack
+/// // at 30 deg, taut above.
+/// let design = solver.solve(options.phi_end, &mut x.clone(), &mut NoObserver)?;
+/// let relative = SolverOptions::default().residual_tolerance;
+/// for ((state, positions), &phi) in states.iter().zip(&angles) {
+///     assert_eq!(state.phi, phi);
+///     let tolerance = relative * state.max_tension.max(design.max_tension);
+///     assert!(solver.max_residual(positions, phi) <= tolerance);
+/// }
+/// assert!(states[0].0.energy > 0.0 && states[1].0.energy > 0.0);
+/// assert_eq!(states[2].0.energy, 0.0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn equilibria_at(
+    solver: &mut EquilibriumSolver,
+    x: &[f64],
+    options: &CurveOptions,
+    angles: &[f64],
+    observer: &mut dyn CurveObserver,
+) -> Result<Vec<(Equilibrium, Vec<f64>)>, CurveError> {
+    let lowest = angles.iter().copied().fold(options.phi_end, f64::min);
+    let curve_options = CurveOptions {
+        phi_start: lowest,
+        ..*options
+    };
+    let mut nearest = Nearest {
+        inner: observer,
+        angles,
+        states: vec![None; angles.len()],
+    };
+    let mut x_curve = x.to_vec();
+    deployment_curve(solver, &mut x_curve, &curve_options, &[], &mut nearest)?;
+    let Nearest { inner, states, .. } = nearest;
+    let mut out = Vec::with_capacity(angles.len());
+    for (&phi, nearest) in angles.iter().zip(states) {
+        let Some((_, state, mut positions)) = nearest else {
+            unreachable!("a curve keeps at least its first angle");
+        };
+        let state = if state.phi == phi {
+            state
+        } else {
+            solver.solve(phi, &mut positions, inner)?
+        };
+        out.push((state, positions));
+    }
+    Ok(out)
+}
+
+/// Passes everything on to `inner`, and keeps for each of `angles` the accepted state of
+/// the curve nearest it: its distance [rad], the state and its free coordinates [m].
+struct Nearest<'a> {
+    inner: &'a mut dyn CurveObserver,
+    angles: &'a [f64],
+    states: Vec<Option<(f64, Equilibrium, Vec<f64>)>>,
+}
+
+impl CurveObserver for Nearest<'_> {
+    fn check(&mut self) -> ControlFlow<()> {
+        self.inner.check()
+    }
+
+    fn observe(&mut self, event: &CurveEvent<'_>) -> ControlFlow<()> {
+        if let CurveEvent::AngleSolved {
+            point, positions, ..
+        } = event
+        {
+            for (&phi, nearest) in self.angles.iter().zip(&mut self.states) {
+                let distance = (point.state.phi - phi).abs();
+                if nearest.as_ref().is_none_or(|(best, ..)| distance < *best) {
+                    *nearest = Some((distance, point.state, positions.to_vec()));
+                }
+            }
+        }
+        self.inner.observe(event)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::predict::{affine_fit, carried_with_boundary};
     use super::step_control::quintic_defect;
     use super::*;
     use crate::elastic::HermiteCurve;
-    use crate::net::{GenerateSpec, RestLengths, generate_form_found};
+    use crate::net::{GenerateSpec, NoObserver, RestLengths, SolverOptions, generate_form_found};
     use crate::truss::{Truss, TrussParams};
 
     /// The paper's 18-bay net, form-found: its solver and design positions.
@@ -324,6 +434,59 @@ mod tests {
             .flat_map(|p| [p.x, p.y, p.z])
             .collect();
         (solver, x)
+    }
+
+    /// [`equilibria_at`] against a continuation that lands on every requested angle (a
+    /// curve from each angle down to the next lower one, warm-started from the one above):
+    /// the same equilibria, each in equilibrium to the solver's tolerance
+    /// (`residual_tolerance`, 5e-11 by default, times the larger of the design's and the
+    /// state's largest tension) and
+    /// their energies within 1e-12 of the design energy, on the paper's net at taut, nearly
+    /// slack and slack angles, asked in no order.
+    #[test]
+    fn equilibria_at_angles_are_those_of_curves_landing_on_them() {
+        let degrees = [85.0, 89.5, 80.0, 79.7, 79.65, 60.0, 82.0, 90.0];
+        let angles: Vec<f64> = degrees.iter().map(|d: &f64| d.to_radians()).collect();
+        let options = CurveOptions::default();
+        let (mut solver, x) = paper_net();
+        let new = equilibria_at(&mut solver, &x, &options, &angles, &mut NoObserver).unwrap();
+
+        let (mut solver, mut x) = paper_net();
+        let design = solver
+            .solve(options.phi_end, &mut x, &mut NoObserver)
+            .unwrap();
+        solver.set_tension_scale(design.max_tension);
+        let mut order: Vec<usize> = (0..angles.len()).collect();
+        order.sort_by(|&i, &j| angles[j].total_cmp(&angles[i]));
+        let mut old = vec![None; angles.len()];
+        let mut from = options.phi_end;
+        for &i in &order {
+            let target = angles[i];
+            old[i] = Some(if target >= from {
+                solver.solve(target, &mut x, &mut NoObserver).unwrap()
+            } else {
+                let landing = CurveOptions {
+                    phi_start: target,
+                    phi_end: from,
+                    tension_scale: Some(design.max_tension),
+                    ..options
+                };
+                let curve =
+                    deployment_curve(&mut solver, &mut x, &landing, &[], &mut NoObserver).unwrap();
+                curve.points[0].state
+            });
+            from = target;
+        }
+
+        let relative = SolverOptions::default().residual_tolerance;
+        for (((state, positions), old), &phi) in new.iter().zip(&old).zip(&angles) {
+            let old = old.unwrap();
+            let tolerance = relative * design.max_tension.max(state.max_tension);
+            assert_eq!(state.phi, phi);
+            assert!(state.max_residual <= tolerance && old.max_residual <= tolerance);
+            assert!(solver.max_residual(positions, phi) <= tolerance);
+            assert!((state.energy - old.energy).abs() <= 1e-12 * design.energy);
+        }
     }
 
     /// The carried positions: the identity for no motion. From 90 deg to 1 deg on the

@@ -24,6 +24,7 @@ pub mod solver;
 
 pub use deploy::{
     CurveError, CurveOptions, CurvePoint, DeploymentCurve, ErrorEstimate, deployment_curve,
+    equilibria_at,
 };
 pub use file::{Attach, Net, NetElement, NetFile, NetNode, NetTruss, RestLengths};
 pub use formfind::{FormFindReport, FormFound, GroupTension, form_find};

@@ -70,6 +70,8 @@ pub enum CurveEvent<'a> {
     AngleSolved {
         /// The equilibrium kept.
         point: &'a CurvePoint,
+        /// Its free coordinates [m], node by node `x, y, z`.
+        positions: &'a [f64],
         /// Fraction of the curve's angle range done, in `[0, 1]`.
         fraction: f64,
         /// Stepped onto a state solved earlier at a rejected step (no solve here).

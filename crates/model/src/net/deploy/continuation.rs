@@ -487,6 +487,7 @@ impl<'a> Continuation<'a> {
         self.tension_rows.push(row);
         let event = CurveEvent::AngleSolved {
             point: &point,
+            positions: self.x,
             fraction,
             stored,
             factorisations: self.factorisations(),
