@@ -1,12 +1,14 @@
 //! The net continuation's debug events (`meshdeploy_model::net=debug`) against the curve
-//! they describe. A binary of its own: the test sets the global subscriber.
+//! they describe. The only test of the binary that sets the global subscriber.
 
-mod net_common;
-
-use meshdeploy::model::net::{
+use meshdeploy_model::net::{
     CurveOptions, EquilibriumSolver, NoObserver, SolverOptions, deployment_curve,
 };
-use net_common::family_net;
+use tracing_subscriber::Layer;
+use tracing_subscriber::filter::{EnvFilter, FilterExt, dynamic_filter_fn};
+use tracing_subscriber::layer::SubscriberExt;
+
+use super::common::family_net;
 
 /// A `tracing` writer into a shared buffer.
 #[derive(Clone, Default)]
@@ -40,15 +42,16 @@ fn the_debug_events_account_for_the_curve() {
     let mut solver = EquilibriumSolver::new(&net, &t, SolverOptions::default()).unwrap();
     let sink = Sink::default();
     let writer = sink.clone();
-    let subscriber = tracing_subscriber::fmt()
+    // A global subscriber sees every thread's events (a thread-local one can miss callsites
+    // another test's thread registered first); it keeps this test's thread's only, as the
+    // other tests of the binary run curves of their own at the same time.
+    let test_thread = std::thread::current().id();
+    let on_this_thread = dynamic_filter_fn(move |_, _| std::thread::current().id() == test_thread);
+    let layer = tracing_subscriber::fmt::layer()
         .with_ansi(false)
         .with_writer(move || writer.clone())
-        .with_env_filter(tracing_subscriber::EnvFilter::new(
-            "meshdeploy_model::net=debug",
-        ))
-        .finish();
-    // The only test of this binary: a global subscriber sees every thread's events (a
-    // thread-local one can miss callsites another test's thread registered first).
+        .with_filter(EnvFilter::new("meshdeploy_model::net=debug").and(on_this_thread));
+    let subscriber = tracing_subscriber::registry().with(layer);
     tracing::subscriber::set_global_default(subscriber).unwrap();
     let curve = deployment_curve(
         &mut solver,

@@ -1,10 +1,10 @@
 //! Closed-form checks of the tension-only equilibrium solver: a two-segment cable and a
 //! symmetric star between moving batten ends, over taut and slack angles.
 
-use meshdeploy::model::net::{
+use meshdeploy_model::net::{
     Attach, EquilibriumSolver, NetElement, NetFile, NetNode, NoObserver, RestLengths, SolverOptions,
 };
-use meshdeploy::model::truss::{End, Truss, TrussParams};
+use meshdeploy_model::truss::{End, Truss, TrussParams};
 use nalgebra::Vector3;
 
 fn truss(bays: usize) -> Truss {
