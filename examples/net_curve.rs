@@ -12,8 +12,8 @@
 use std::time::Instant;
 
 use meshdeploy::model::net::{
-    CurveOptions, EquilibriumSolver, ErrorEstimate, GenerateSpec, RestLengths, SolverOptions,
-    deployment_curve, generate_form_found,
+    CurveOptions, EquilibriumSolver, ErrorEstimate, GenerateSpec, NoObserver, RestLengths,
+    SolverOptions, deployment_curve, generate_form_found,
 };
 use meshdeploy::model::truss::{Truss, TrussParams};
 
@@ -89,7 +89,7 @@ fn main() {
                 c
             },
             &[],
-            &mut |_, _| true,
+            &mut NoObserver,
         )
         .map_err(|e| e.to_string())?;
         let (nnz, lnnz) = solver.sparsity();

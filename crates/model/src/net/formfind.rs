@@ -31,7 +31,7 @@ use std::collections::BTreeMap;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::file::{Ix, Net};
+use super::file::{Net, NodeIndex};
 use super::generate::Paraboloid;
 use super::solver::{EquilibriumSolver, SolverOptions};
 use crate::ModelError;
@@ -217,9 +217,9 @@ impl DesignElements {
     /// at angle `phi`; an error names an element whose nodes coincide.
     fn at(net: &Net, solver: &EquilibriumSolver, phi: f64) -> Result<Self, ModelError> {
         let boundary_positions = solver.boundary_positions(phi);
-        let position = |end: Ix| match end {
-            Ix::Free(i) => net.free_positions[i],
-            Ix::Boundary(b) => boundary_positions[b],
+        let position = |end: NodeIndex| match end {
+            NodeIndex::Free(i) => net.free_positions[i],
+            NodeIndex::Boundary(b) => boundary_positions[b],
         };
         let mut units = Vec::with_capacity(net.elements.len());
         let mut lengths = Vec::with_capacity(net.elements.len());
@@ -246,12 +246,12 @@ impl DesignElements {
         let mut forces = vec![0.0; 3 * net.free_count()];
         for (e, element) in net.elements.iter().enumerate() {
             let force: Vector3<f64> = self.units[e] * t[e];
-            if let Ix::Free(a) = element.a {
+            if let NodeIndex::Free(a) = element.a {
                 for c in 0..3 {
                     forces[3 * a + c] += force[c];
                 }
             }
-            if let Ix::Free(b) = element.b {
+            if let NodeIndex::Free(b) = element.b {
                 for c in 0..3 {
                     forces[3 * b + c] -= force[c];
                 }
@@ -265,10 +265,10 @@ impl DesignElements {
         let node = |i: usize| Vector3::new(y[3 * i], y[3 * i + 1], y[3 * i + 2]);
         let element = &net.elements[e];
         let mut sum = 0.0;
-        if let Ix::Free(a) = element.a {
+        if let NodeIndex::Free(a) = element.a {
             sum += self.units[e].dot(&node(a));
         }
-        if let Ix::Free(b) = element.b {
+        if let NodeIndex::Free(b) = element.b {
             sum -= self.units[e].dot(&node(b));
         }
         sum
@@ -417,7 +417,7 @@ fn solve_at_design(
         .flat_map(|p| [p.x, p.y, p.z])
         .collect();
     let equilibrium = solver
-        .solve(phi, &mut x)
+        .solve(phi, &mut x, &mut super::observe::NoObserver)
         .map_err(|e| ModelError::new("", format!("form finding check: {e}")))?;
     let max_displacement = net
         .free_positions
@@ -439,7 +439,7 @@ fn front_rms(net: &Net, x: &[f64], surface: &Paraboloid) -> f64 {
     for (e, element) in net.elements.iter().enumerate() {
         if net.groups[e] == "front" {
             for end in [element.a, element.b] {
-                if let Ix::Free(i) = end {
+                if let NodeIndex::Free(i) = end {
                     front[i] = true;
                 }
             }
