@@ -2,7 +2,8 @@
 //! dominates their build): closed forms, generated nets, form finding, slopes, the
 //! continuation, the collapse through the interior point, and the trace.
 //!
-//! The case of about 1e5 elements (the largest benchmark net, minutes in a release build)
+//! The case of about 1e5 elements (form finding of the largest benchmark net, about 2 s in a
+//! release build and far longer in a debug one)
 //! is ignored by default; run it with
 //! `cargo test --release -p meshdeploy-model --test net -- --include-ignored`.
 
