@@ -59,6 +59,12 @@ BENCHES = {
         "nets of the paper's family (163 to 9,967 elements; 99,361 with "
         "`NET_BENCH_LARGE=1`), split nets also factorised whole (`_whole`).",
     },
+    "plan": {
+        "about": "Motion planning: the planner alone (corridor and time-optimal motion) on "
+        "the paper's 18-bay Eq. 33 case at 2,001 and 20,001 grid points, and whole jobs on "
+        "the paper's 163-element generated net (net curve, plan, evaluation) beside the same "
+        "job with its three-stage motion; 9,967 elements with `PLAN_BENCH_LARGE=1`.",
+    },
     "rest_load": {
         "about": "REST latency at a fixed request rate (10,000 requests/s over 100 "
         "keep-alive connections, open loop, the generator and the server pinned to one core "

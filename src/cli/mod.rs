@@ -1,13 +1,15 @@
 //! The `meshdeploy` command line: thin adapters over [`meshdeploy_engine`].
 //!
 //! Exit status: 0 success, 1 a failure while computing or writing, 2 bad input (the
-//! message names the file and the field).
+//! message names the file and the field), 4 `plan` found no motion that meets the limits
+//! (its report says why).
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
 pub mod net;
+pub mod plan;
 pub mod plot;
 pub mod progress;
 pub mod run;
@@ -26,6 +28,9 @@ pub struct Cli {
 pub enum Command {
     /// Run one analysis from a JSON job file.
     Run(run::RunArgs),
+    /// Plan a job's `plan` motion: the report, the motion (`--out`), the phase plane
+    /// (`--plot`).
+    Plan(plan::PlanArgs),
     /// Serve the analysis over REST and gRPC on a persisted job queue.
     Serve(serve::ServeArgs),
     /// Submit job files to a running server and collect their results.
@@ -48,6 +53,9 @@ pub enum CliError {
     /// A failure while computing or writing (exit 1).
     #[error("{0}")]
     Failure(String),
+    /// A plan with no motion that meets its limits (exit 4).
+    #[error("no motion meets the limits: {0}")]
+    NoMotion(String),
 }
 
 impl CliError {
@@ -55,6 +63,7 @@ impl CliError {
         match self {
             Self::Input(_) => ExitCode::from(2),
             Self::Failure(_) => ExitCode::from(1),
+            Self::NoMotion(_) => ExitCode::from(4),
         }
     }
 }
@@ -66,6 +75,7 @@ pub fn main() -> ExitCode {
     }
     let result = match cli.command {
         Command::Run(args) => run::run(&args),
+        Command::Plan(args) => plan::plan(&args),
         Command::Serve(args) => return serve::run(&args),
         Command::Submit(args) => return submit::submit(&args),
         Command::Jobs(args) => return submit::jobs(&args),

@@ -48,7 +48,12 @@ fn panels(out: &RunOutput) -> Result<(Vec<f64>, Vec<Panel>), String> {
         color,
     };
     let t = col("t")?;
-    let min_tension = out.summary.feasibility.min_tension;
+    let min_tension = out
+        .summary
+        .evaluated()
+        .ok_or("no motion to plot: the plan found none")?
+        .feasibility
+        .min_tension;
     let mut force = vec![
         curve("predesigned", col("driving_force")?, BLUE),
         curve("min tension", vec![min_tension; t.len()], RED),

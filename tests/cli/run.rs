@@ -203,6 +203,8 @@ fn json_csv_and_plot_outputs() {
             "drive_work",
             "generalized_moment",
             "driving_force",
+            "cable_payout",
+            "cable_speed",
             "feasible"
         ]
     );
@@ -226,7 +228,8 @@ fn json_csv_and_plot_outputs() {
     assert_eq!(
         lines.next().unwrap(),
         "t,phi,phi_dot,phi_ddot,kinetic_energy,elastic_energy,gravity_energy,\
-         dissipated_energy,drive_work,generalized_moment,driving_force,feasible"
+         dissipated_energy,drive_work,generalized_moment,driving_force,cable_payout,\
+         cable_speed,feasible"
     );
     assert_eq!(lines.count(), 201);
     let svg = std::fs::read_to_string(&svg).unwrap();

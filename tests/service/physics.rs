@@ -529,3 +529,76 @@ async fn physics_bad_input_is_refused_by_field() {
     );
     server.shutdown().await;
 }
+
+/// A planned motion through the service: a feasible plan gives the summary and series of
+/// `meshdeploy run`; an infeasible one succeeds with its verdict and an empty series that
+/// REST (JSON and CSV) and gRPC (`Analyze`) deliver as such.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn planned_motions_round_trip_feasible_or_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = physics_server(dir.path()).await;
+    let http = server.http_url();
+    let with_plan = |limits: &str| {
+        let mut v: Value = serde_json::from_str(&paper_job(201)).unwrap();
+        v["motion"] =
+            serde_json::from_str(&format!(r#"{{"plan": {{"limits": {limits}}}}}"#)).unwrap();
+        v.to_string()
+    };
+    let feasible = with_plan(r#"{"max_force": 500, "latch_speed_deg": 0.05}"#);
+    let reference = run_cli(dir.path(), &feasible);
+    let done = submit_and_wait(&http, &feasible).await;
+    assert_eq!(done["summary"], without_name(reference["summary"].clone()));
+    assert_eq!(done["summary"]["plan"]["feasible"], true);
+
+    // 50 N cannot hold the truss against the net beyond 81 deg.
+    let infeasible = with_plan(r#"{"max_force": 50, "latch_speed_deg": 0.05}"#);
+    let done = submit_and_wait(&http, &infeasible).await;
+    let id = done["id"].as_str().unwrap().to_string();
+    assert_eq!(done["summary"]["plan"]["feasible"], false, "{done}");
+    assert!(done["summary"]["plan"]["reason"].is_string());
+    assert_eq!(done["summary"]["samples"], 0);
+    let client = reqwest::Client::new();
+    let series: Value = client
+        .get(format!("{http}/v1/jobs/{id}/series"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(series["driving_force"].as_array().map(Vec::len), Some(0));
+    let csv = client
+        .get(format!("{http}/v1/jobs/{id}/series?format=csv"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(csv.status().as_u16(), 200);
+    let text = csv.text().await.unwrap();
+    assert_eq!(text.lines().count(), 1, "a header without rows: {text}");
+    let mut c = pb::meshdeploy_client::MeshdeployClient::connect(server.grpc_url())
+        .await
+        .unwrap();
+    let mut stream = c
+        .analyze(pb::AnalyzeRequest {
+            job_json: infeasible,
+            chunk_rows: 100,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut rows = 0;
+    let mut summary = None;
+    while let Some(ev) = stream.message().await.unwrap() {
+        match ev.event.unwrap() {
+            pb::job_event::Event::Chunk(chunk) => rows += chunk.rows,
+            pb::job_event::Event::Done(job) => summary = Some(job.summary_json),
+            pb::job_event::Event::Status(_) => {}
+        }
+    }
+    let summary: Value = serde_json::from_str(&summary.expect("done")).unwrap();
+    assert_eq!(
+        (rows, summary["plan"]["feasible"].clone()),
+        (0, Value::Bool(false))
+    );
+    server.shutdown().await;
+}

@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 pub mod names;
 pub mod net;
 pub mod output;
+pub mod plan;
 pub mod prepared;
 pub mod run;
 pub mod spec;
@@ -28,7 +29,7 @@ pub use spec::{JobSpec, parse_job};
 
 /// Version of the physics; part of the parameter hash, so that results computed by an
 /// older model are not served as current.
-pub const MODEL_VERSION: &str = "meshdeploy-model-1";
+pub const MODEL_VERSION: &str = "meshdeploy-model-2";
 
 crate::named_enum! {
     /// What a job is doing. Its name (`net_curve`, `time_series`, `actual_motion`) is the

@@ -474,7 +474,7 @@ pub fn geometry_truss(params: &TrussParams) -> Result<Truss, JobError> {
 
 /// First time the motion reaches `phi` (bisection on the first sample interval that
 /// crosses it).
-fn time_at(motion: &Motion, phi: f64, samples: usize) -> Option<f64> {
+pub(crate) fn time_at(motion: &Motion, phi: f64, samples: usize) -> Option<f64> {
     let (t0, t1) = (motion.t_start(), motion.t_end());
     let n = samples.max(2);
     let at = |i: usize| t0 + (t1 - t0) * i as f64 / (n - 1) as f64;

@@ -210,18 +210,10 @@ pub struct ActualSummary {
     pub integrator_steps: usize,
 }
 
-/// The summary of a run.
+/// The evaluation of a motion: force extremes, energies and feasibility (absent only for
+/// a plan that found no motion).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// The job's label, if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub name: Option<String>,
-    /// Engine model version (part of the parameter hash).
-    pub model_version: String,
-    /// Number of bays n.
-    pub bays: usize,
-    /// Number of output samples.
-    pub samples: usize,
+pub struct Evaluation {
     /// Largest and least driving force [N].
     pub peak_driving_force: Extremum,
     pub min_driving_force: Extremum,
@@ -235,6 +227,24 @@ pub struct Summary {
     pub energy_balance_relative: f64,
     /// Feasibility of the predesigned motion.
     pub feasibility: Feasibility,
+}
+
+/// The summary of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// The job's label, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Engine model version (part of the parameter hash).
+    pub model_version: String,
+    /// Number of bays n.
+    pub bays: usize,
+    /// Number of output samples (0 for a plan that found no motion).
+    pub samples: usize,
+    /// The motion's evaluation; its fields sit at the top level of the summary
+    /// (`summary.peak_driving_force`, `summary.feasibility`, ...).
+    #[serde(flatten)]
+    pub evaluation: Option<Evaluation>,
     /// The actual motion, when asked for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub actual_motion: Option<ActualSummary>,
@@ -242,8 +252,18 @@ pub struct Summary {
     /// the job has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cable_net: Option<super::net::NetSummary>,
+    /// The plan of a planned motion: corridor, least latch speed, verdict.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan: Option<super::plan::PlanSummary>,
     /// Things a designer should know (e.g. an elastic energy that jumps).
     pub warnings: Vec<String>,
+}
+
+impl Summary {
+    /// The evaluation of the motion, which every job but an infeasible plan has.
+    pub fn evaluated(&self) -> Option<&Evaluation> {
+        self.evaluation.as_ref()
+    }
 }
 
 /// What a run produces.

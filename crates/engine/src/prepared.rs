@@ -26,8 +26,9 @@ use meshdeploy_model::motion::Motion;
 /// assert_eq!(out.summary.samples, 101);
 /// // Drive work = change of kinetic energy (no net, damping or gravity here), to the
 /// // quadrature's accuracy: the residual [J] is tiny against the peak kinetic energy.
-/// let peak = out.summary.peak_kinetic_energy.value;
-/// assert!(peak > 0.05 && out.summary.energy_balance_residual.abs() < 1e-9 * peak);
+/// let evaluation = out.summary.evaluated().expect("a predesigned motion is evaluated");
+/// let peak = evaluation.peak_kinetic_energy.value;
+/// assert!(peak > 0.05 && evaluation.energy_balance_residual.abs() < 1e-9 * peak);
 /// ```
 #[derive(Debug)]
 pub struct PreparedJob {

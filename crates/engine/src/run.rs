@@ -13,9 +13,10 @@ use nalgebra::Vector3;
 
 use crate::net::PreparedNet;
 use crate::output::{
-    ActualSummary, Column, Energies, Extremum, Feasibility, Interval, RunOutput, Series, Summary,
+    ActualSummary, Column, Energies, Evaluation, Extremum, Feasibility, Interval, RunOutput,
+    Series, Summary,
 };
-use crate::spec::{JobSpec, KineticModel};
+use crate::spec::{JobSpec, KineticModel, MotionSpec};
 use crate::{EngineError, JobError, MODEL_VERSION, Phase, RunContext};
 use meshdeploy_model::actual;
 use meshdeploy_model::dynamics::Dynamics;
@@ -27,7 +28,7 @@ use meshdeploy_model::ode::{OdeError, Tolerances};
 use meshdeploy_model::truss::Truss;
 
 /// The names of the predesigned series, in output order.
-pub const SERIES: [&str; 12] = [
+pub const SERIES: [&str; 14] = [
     "t",
     "phi",
     "phi_dot",
@@ -39,6 +40,8 @@ pub const SERIES: [&str; 12] = [
     "drive_work",
     "generalized_moment",
     "driving_force",
+    "cable_payout",
+    "cable_speed",
     "feasible",
 ];
 
@@ -100,8 +103,30 @@ pub(crate) fn run_prepared(
             d.jump, d.phi
         ));
     }
+    let planned;
+    let mut plan_summary = None;
+    let motion = match &job.motion {
+        MotionSpec::Plan(spec) => {
+            let outcome = crate::plan::plan(&model, spec, &job.drive)?;
+            let Some(m) = outcome.motion else {
+                return Ok(unplanned(job, outcome.summary, net, warnings));
+            };
+            planned = m;
+            plan_summary = Some(outcome.summary);
+            if let Some(t) = net.as_mut().and_then(|n| n.tensions.as_mut()) {
+                t.t = t
+                    .phi
+                    .iter()
+                    .map(|&p| crate::net::time_at(&planned, p, job.samples))
+                    .collect();
+            }
+            &planned
+        }
+        _ => motion,
+    };
     let series = time_series(&model, motion, job, ctx)?;
     let mut summary = summarize(job, &series, warnings);
+    summary.plan = plan_summary;
     let mut net_tensions = None;
     if let Some(n) = net {
         summary.cable_net = Some(n.summary);
@@ -127,6 +152,44 @@ pub(crate) fn run_prepared(
     })
 }
 
+/// The result of a plan that found no motion: the plan's summary (corridor, reason,
+/// least latch speed), no evaluation, and the series' columns without rows.
+fn unplanned(
+    job: &JobSpec,
+    plan: crate::plan::PlanSummary,
+    net: Option<crate::net::NetCurve>,
+    warnings: Vec<String>,
+) -> RunOutput {
+    let mut series = Series::new();
+    for name in SERIES {
+        let column = if name == "feasible" {
+            Column::Bool(Vec::new())
+        } else {
+            Column::F64(Vec::new())
+        };
+        series.push(name, column);
+    }
+    let (cable_net, net_tensions) = match net {
+        Some(n) => (Some(n.summary), n.tensions),
+        None => (None, None),
+    };
+    RunOutput {
+        summary: Summary {
+            name: job.name.clone(),
+            model_version: MODEL_VERSION.to_string(),
+            bays: job.truss.bays,
+            samples: 0,
+            evaluation: None,
+            actual_motion: None,
+            cable_net,
+            plan: Some(plan),
+            warnings,
+        },
+        series,
+        net_tensions,
+    }
+}
+
 /// The predesigned series, column by column.
 struct Columns {
     t: Vec<f64>,
@@ -140,6 +203,10 @@ struct Columns {
     drive_work: Vec<f64>,
     moment: Vec<f64>,
     force: Vec<f64>,
+    /// Cable reeled in since the start, `k (L_d(phi_0) - L_d(phi))` [m].
+    payout: Vec<f64>,
+    /// Reel-in speed `k |dL_d/dphi| phidot` [m/s].
+    cable_speed: Vec<f64>,
     feasible: Vec<bool>,
 }
 
@@ -158,11 +225,13 @@ impl Columns {
             self.drive_work,
             self.moment,
             self.force,
+            self.payout,
+            self.cable_speed,
         ];
         for (name, c) in SERIES.iter().zip(cols) {
             s.push(*name, Column::F64(c));
         }
-        s.push(SERIES[11], Column::Bool(self.feasible));
+        s.push(SERIES[13], Column::Bool(self.feasible));
         s
     }
 }
@@ -232,8 +301,12 @@ fn time_series(
         drive_work: Vec::with_capacity(n),
         moment: Vec::with_capacity(n),
         force: Vec::with_capacity(n),
+        payout: Vec::with_capacity(n),
+        cable_speed: Vec::with_capacity(n),
         feasible: Vec::with_capacity(n),
     };
+    let k = model.diagonals;
+    let length_at_start = model.truss.diagonal_length(motion.eval(t0).phi);
     let time_cuts = motion.breakpoints();
     let angle_cuts = model.elastic.breakpoints();
     let jumps = model.elastic.discontinuities();
@@ -279,6 +352,10 @@ fn time_series(
         c.drive_work.push(work);
         c.moment.push(f.generalized_moment);
         c.force.push(f.driving_force);
+        c.payout
+            .push(k * (length_at_start - model.truss.diagonal_length(s.phi)));
+        c.cable_speed
+            .push(-k * model.truss.diagonal_length_rate(s.phi) * s.phi_dot);
         c.feasible.push(f.driving_force >= min_tension);
         if i % chunk == chunk - 1 {
             ctx.check()?;
@@ -352,26 +429,29 @@ fn summarize(job: &JobSpec, c: &Columns, warnings: Vec<String>) -> Summary {
         model_version: MODEL_VERSION.to_string(),
         bays: job.truss.bays,
         samples: c.t.len(),
-        peak_driving_force: extremum(c, &c.force, true),
-        min_driving_force: extremum(c, &c.force, false),
-        peak_kinetic_energy: extremum(c, &c.kinetic, true),
-        final_energies: Energies {
-            kinetic: c.kinetic[last],
-            elastic: c.elastic[last],
-            gravity: c.gravity[last],
-            dissipated: c.dissipated[last],
-            drive_work: c.drive_work[last],
-        },
-        energy_balance_residual: residual,
-        energy_balance_relative: if scale > 0.0 { residual / scale } else { 0.0 },
-        feasibility: Feasibility {
-            feasible,
-            min_tension,
-            infeasible_intervals: intervals,
-            verdict,
-        },
+        evaluation: Some(Evaluation {
+            peak_driving_force: extremum(c, &c.force, true),
+            min_driving_force: extremum(c, &c.force, false),
+            peak_kinetic_energy: extremum(c, &c.kinetic, true),
+            final_energies: Energies {
+                kinetic: c.kinetic[last],
+                elastic: c.elastic[last],
+                gravity: c.gravity[last],
+                dissipated: c.dissipated[last],
+                drive_work: c.drive_work[last],
+            },
+            energy_balance_residual: residual,
+            energy_balance_relative: if scale > 0.0 { residual / scale } else { 0.0 },
+            feasibility: Feasibility {
+                feasible,
+                min_tension,
+                infeasible_intervals: intervals,
+                verdict,
+            },
+        }),
         actual_motion: None,
         cable_net: None,
+        plan: None,
         warnings,
     }
 }

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::JobError;
 use meshdeploy_model::elastic::{ElasticCurve, HermiteCurve, OnsetPolynomial};
-use meshdeploy_model::motion::{Motion, Spline, ThreeStage};
+use meshdeploy_model::motion::{Motion, PhaseTable, Spline, ThreeStage};
 use meshdeploy_model::truss::TrussParams;
 
 /// Kinetic-energy model of the truss.
@@ -141,6 +141,17 @@ pub enum MotionSpec {
         /// Spline end conditions. Default `"natural"`.
         #[serde(default)]
         ends: SplineEnds,
+    },
+    /// The time-optimal motion within cable, speed, acceleration and latch limits,
+    /// planned on the job's dynamics (see [`crate::plan`]).
+    Plan(crate::plan::PlanSpec),
+    /// Speed over angle, constant acceleration within each cell (the form of a planned
+    /// motion, which may switch between limits abruptly).
+    Phase {
+        /// Angles [deg], strictly increasing, each in (0, 90]; at least two.
+        phi_deg: Vec<f64>,
+        /// Speeds at those angles [deg/s], >= 0, never zero at two angles in a row.
+        speed_deg: Vec<f64>,
     },
 }
 
@@ -326,6 +337,10 @@ impl JobSpec {
                     .map(Motion::Spline)
                     .map_err(|e| e.under("motion.table"))
             }
+            MotionSpec::Plan(plan) => return plan.placeholder(&self.drive),
+            MotionSpec::Phase { phi_deg, speed_deg } => PhaseTable::new(phi_deg, speed_deg)
+                .map(Motion::Phase)
+                .map_err(|e| e.under("motion.phase")),
         };
         m.map_err(JobError::from)
     }

@@ -10,6 +10,8 @@
 //!   motion under a cable that can only pull.
 //! - [`actual`]: what really happens when the predesigned motion needs the cable to push.
 //! - [`ode`]: the adaptive Dormand-Prince integrator with event location used there.
+//! - [`plan`]: motion planning in the phase plane: the feasible corridor, the least latch
+//!   speed and the time-optimal motion under cable, speed and acceleration limits.
 //! - [`net`]: cable nets (tension-only springs), their equilibrium over the deployment.
 
 pub mod actual;
@@ -20,6 +22,7 @@ pub mod inertia;
 pub mod motion;
 pub mod net;
 pub mod ode;
+pub mod plan;
 pub mod truss;
 
 /// An invalid model parameter: the JSON path of the field (relative to the object that

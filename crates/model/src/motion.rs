@@ -8,6 +8,9 @@
 //!   `ramp_fraction = 0.2` this is Eq. 32 exactly (`phi_0 = -v`).
 //! - [`Spline`]: a C2 cubic spline through a table `(t_k, phi_k)`, with natural ends
 //!   (`phiddot = 0`) or rest ends (`phidot = 0`).
+//! - [`PhaseTable`]: speed over angle, `phidot(phi_k)`, with constant acceleration within
+//!   each cell: the form of a planned motion ([`crate::plan`]), which switches between
+//!   limits (bang-bang) where a smooth spline in time could not follow.
 //!
 //! ## Reference
 //! Paper Eq. 32; `docs/model.md`, "Predesigned motion".
@@ -281,11 +284,123 @@ fn second_derivatives(t: &[f64], y: &[f64], rest_ends: bool) -> Vec<f64> {
     m
 }
 
+/// Speed over angle with constant acceleration in each cell: between `phi_k` and
+/// `phi_{k+1}` the acceleration is `(v_{k+1}^2 - v_k^2) / (2 (phi_{k+1} - phi_k))`, the cell
+/// takes `2 (phi_{k+1} - phi_k) / (v_k + v_{k+1})`, and the time of each node follows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseTable {
+    /// Angles [rad].
+    phi: Vec<f64>,
+    /// Speeds [rad/s].
+    speed: Vec<f64>,
+    /// Time of each node [s], from 0.
+    t: Vec<f64>,
+}
+
+impl PhaseTable {
+    /// `phi_deg` [deg] strictly increasing in (0, 90], at least two; `speed_deg` [deg/s]
+    /// finite and >= 0, never zero at two nodes in a row (the cell between would take for
+    /// ever). Error paths: `phi_deg[i]`, `speed_deg[i]`, `speed_deg`.
+    pub fn new(phi_deg: &[f64], speed_deg: &[f64]) -> Result<Self, ModelError> {
+        if phi_deg.len() < 2 {
+            return Err(ModelError::new("phi_deg", "needs at least two angles"));
+        }
+        if speed_deg.len() != phi_deg.len() {
+            return Err(ModelError::new(
+                "speed_deg",
+                format!(
+                    "has {} speeds for {} angles",
+                    speed_deg.len(),
+                    phi_deg.len()
+                ),
+            ));
+        }
+        check_finite("phi_deg", phi_deg)?;
+        check_finite("speed_deg", speed_deg)?;
+        for (i, &p) in phi_deg.iter().enumerate() {
+            if p <= 0.0 || p > 90.0 {
+                return Err(ModelError::new(
+                    format!("phi_deg[{i}]"),
+                    format!("must be in (0, 90] deg, got {p}"),
+                ));
+            }
+            if i > 0 && p <= phi_deg[i - 1] {
+                return Err(ModelError::new(
+                    format!("phi_deg[{i}]"),
+                    format!(
+                        "angles must be strictly increasing, got {p} after {}",
+                        phi_deg[i - 1]
+                    ),
+                ));
+            }
+        }
+        for (i, &v) in speed_deg.iter().enumerate() {
+            if v < 0.0 {
+                return Err(ModelError::new(
+                    format!("speed_deg[{i}]"),
+                    format!("must be >= 0 deg/s, got {v}"),
+                ));
+            }
+            if i > 0 && v == 0.0 && speed_deg[i - 1] == 0.0 {
+                return Err(ModelError::new(
+                    format!("speed_deg[{i}]"),
+                    "is zero after a zero speed: the cell between would take for ever",
+                ));
+            }
+        }
+        Ok(Self::from_radians(
+            phi_deg.iter().map(|p| p * DEG).collect(),
+            speed_deg.iter().map(|v| v * DEG).collect(),
+        ))
+    }
+
+    /// From angles [rad] and speeds [rad/s] already checked (the planner's output).
+    pub fn from_radians(phi: Vec<f64>, speed: Vec<f64>) -> Self {
+        let mut t = Vec::with_capacity(phi.len());
+        t.push(0.0);
+        for k in 1..phi.len() {
+            let dt = 2.0 * (phi[k] - phi[k - 1]) / (speed[k] + speed[k - 1]);
+            t.push(t[k - 1] + dt);
+        }
+        Self { phi, speed, t }
+    }
+
+    /// Angles [rad].
+    pub fn angles(&self) -> &[f64] {
+        &self.phi
+    }
+
+    /// Speeds [rad/s].
+    pub fn speeds(&self) -> &[f64] {
+        &self.speed
+    }
+
+    /// Node times [s].
+    pub fn times(&self) -> &[f64] {
+        &self.t
+    }
+
+    pub fn eval(&self, t: f64) -> MotionState {
+        let n = self.t.len();
+        let t = t.clamp(0.0, self.t[n - 1]);
+        let k = (self.t.partition_point(|&x| x <= t).clamp(1, n - 1)) - 1;
+        let (v0, v1) = (self.speed[k], self.speed[k + 1]);
+        let u = (v1 * v1 - v0 * v0) / (2.0 * (self.phi[k + 1] - self.phi[k]));
+        let tau = t - self.t[k];
+        MotionState {
+            phi: self.phi[k] + v0 * tau + 0.5 * u * tau * tau,
+            phi_dot: v0 + u * tau,
+            phi_ddot: u,
+        }
+    }
+}
+
 /// A predesigned motion.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Motion {
     ThreeStage(ThreeStage),
     Spline(Spline),
+    Phase(PhaseTable),
 }
 
 impl Motion {
@@ -294,6 +409,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => m.eval(t),
             Self::Spline(m) => m.eval(t),
+            Self::Phase(m) => m.eval(t),
         }
     }
     /// First time [s].
@@ -301,6 +417,7 @@ impl Motion {
         match self {
             Self::ThreeStage(_) => 0.0,
             Self::Spline(s) => s.t[0],
+            Self::Phase(_) => 0.0,
         }
     }
     /// Last time [s].
@@ -308,6 +425,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => m.duration,
             Self::Spline(s) => s.t[s.t.len() - 1],
+            Self::Phase(p) => p.t[p.t.len() - 1],
         }
     }
     /// The latching angle: where the motion ends [rad].
@@ -315,6 +433,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => m.phi_end,
             Self::Spline(s) => s.y[s.y.len() - 1],
+            Self::Phase(p) => p.phi[p.phi.len() - 1],
         }
     }
     /// Least and greatest angle the motion visits [rad].
@@ -322,6 +441,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => (m.phi_start, m.phi_end),
             Self::Spline(s) => s.angle_range(),
+            Self::Phase(p) => (p.phi[0], p.phi[p.phi.len() - 1]),
         }
     }
     /// Times where the motion's jerk jumps (stage boundaries, spline knots) [s].
@@ -329,6 +449,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => vec![m.tau, m.duration - m.tau],
             Self::Spline(s) => s.t.clone(),
+            Self::Phase(p) => p.t.clone(),
         }
     }
 }
@@ -412,6 +533,35 @@ mod tests {
         assert!((st.phi - 32.0 * DEG).abs() < 1e-14);
         assert!((st.phi_dot - 10.0 * DEG).abs() < 1e-14);
         assert!(st.phi_ddot.abs() < 1e-14);
+    }
+
+    #[test]
+    fn a_phase_table_keeps_constant_acceleration_in_each_cell() {
+        // Accelerate at 0.2 deg/s^2 from rest over 10 deg, then brake to rest over 10 deg.
+        let a = 0.2;
+        let speeds: Vec<f64> = [0.0, 5.0, 10.0, 15.0, 20.0]
+            .iter()
+            .map(|p: &f64| (2.0 * a * p.min(20.0 - p)).sqrt())
+            .collect();
+        let m = PhaseTable::new(&[1.0, 6.0, 11.0, 16.0, 21.0], &speeds).unwrap();
+        let half = (2.0 * 10.0 / a).sqrt();
+        assert!((m.times()[4] - 2.0 * half).abs() < 1e-12);
+        let s = m.eval(0.5 * half);
+        assert!((s.phi - (1.0 + 0.5 * a * (0.5 * half).powi(2)) * DEG).abs() < 1e-14);
+        assert!((s.phi_dot - a * 0.5 * half * DEG).abs() < 1e-14);
+        assert!((s.phi_ddot - a * DEG).abs() < 1e-14);
+        assert!((m.eval(1.5 * half).phi_ddot + a * DEG).abs() < 1e-14);
+        assert!((m.eval(2.0 * half).phi - 21.0 * DEG).abs() < 1e-14);
+        assert_eq!(
+            PhaseTable::new(&[1.0, 2.0, 3.0], &[0.0, 0.0, 1.0])
+                .unwrap_err()
+                .path,
+            "speed_deg[1]"
+        );
+        assert_eq!(
+            PhaseTable::new(&[1.0, 1.0], &[0.0, 1.0]).unwrap_err().path,
+            "phi_deg[1]"
+        );
     }
 
     #[test]

@@ -31,7 +31,10 @@ fn paper_examples_run_with_energy_balance_and_net_outputs() {
         let job = example(name);
         let out = meshdeploy_engine::run(&job, &RunContext::silent()).unwrap();
         let s = &out.summary;
-        assert!(s.energy_balance_relative.abs() <= 1e-6, "{name}: {s:?}");
+        assert!(
+            s.evaluated().unwrap().energy_balance_relative.abs() <= 1e-6,
+            "{name}: {s:?}"
+        );
         let net = s.cable_net.as_ref().unwrap();
         let onset = net.onset_angle.unwrap();
         let taut = net.fully_taut_angle.unwrap();

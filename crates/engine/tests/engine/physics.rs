@@ -220,7 +220,14 @@ fn energy_balance_holds_over_the_paper_deployments() {
                     "{name} @ {i}"
                 );
             }
-            assert!(out.summary.energy_balance_relative.abs() < 1e-6);
+            assert!(
+                out.summary
+                    .evaluated()
+                    .unwrap()
+                    .energy_balance_relative
+                    .abs()
+                    < 1e-6
+            );
         }
     }
 }
@@ -242,9 +249,14 @@ fn energy_balance_holds_with_a_table_motion_and_a_table_energy() {
     job.samples = 2001;
     let out = engine::run(&job, &RunContext::silent()).unwrap();
     assert!(
-        out.summary.energy_balance_relative.abs() < 1e-6,
+        out.summary
+            .evaluated()
+            .unwrap()
+            .energy_balance_relative
+            .abs()
+            < 1e-6,
         "{}",
-        out.summary.energy_balance_relative
+        out.summary.evaluated().unwrap().energy_balance_relative
     );
 }
 
@@ -380,7 +392,7 @@ fn a_feasible_motion_is_followed_exactly() {
     let mut job = example("paper-18-bay.json");
     job.actual_motion = true;
     let out = engine::run(&job, &RunContext::silent()).unwrap();
-    assert!(out.summary.feasibility.feasible);
+    assert!(out.summary.evaluated().unwrap().feasibility.feasible);
     let am = out.summary.actual_motion.unwrap();
     assert_eq!(am.slack_intervals.len(), 0);
     assert_eq!(am.latch_time, 10_000.0);
@@ -401,7 +413,7 @@ fn the_gravity_deployment_runs_ahead_and_latches_early() {
     let job = example("paper-18-bay-gravity.json");
     let out = engine::run(&job, &RunContext::silent()).unwrap();
     let s = &out.summary;
-    assert!(!s.feasibility.feasible);
+    assert!(!s.evaluated().unwrap().feasibility.feasible);
     // Negative at first (Sect. 4.3): gravity does the work a brake would have to take.
     let f = out.series.f64("driving_force").unwrap();
     assert!(f[0] < 0.0 && f[f.len() / 2] < 0.0);
@@ -464,8 +476,8 @@ mod properties {
                 prop_assert!((m - trans - rot).abs() <= 1e-6 * m.max(1e-9), "{} vs {}", m, trans + rot);
             }
             let out = engine::run(&job, &RunContext::silent()).unwrap();
-            prop_assert!(out.summary.energy_balance_relative.abs() < 1e-6,
-                "residual {}", out.summary.energy_balance_relative);
+            prop_assert!(out.summary.evaluated().unwrap().energy_balance_relative.abs() < 1e-6,
+                "residual {}", out.summary.evaluated().unwrap().energy_balance_relative);
         }
     }
 }
