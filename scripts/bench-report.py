@@ -6,7 +6,8 @@ Usage:
     python3 scripts/bench-report.py          # rewrites the blocks of the benches found
     python3 scripts/bench-report.py --self-test
 
-For every bench in `benches/*.rs` that has results under `target/criterion/` (each
+For every bench in `benches/*.rs` that has results under `target/criterion/` (or under
+`$CARGO_TARGET_DIR/criterion/` when that is set, as cargo does; each
 benchmark's `new/estimates.json` and `new/benchmark.json`), the block between
 `<!-- bench-report:NAME:begin -->` and `<!-- bench-report:NAME:end -->` in the report is
 replaced by a table (benchmark id, mean, 95 % interval of the mean, throughput where the
@@ -248,7 +249,8 @@ def generate(root, report, net_curve_log=None, host=None, note=None, only=None):
     """Rewrites the report's blocks of every bench with results; returns their names."""
     owner = bench_ids(os.path.join(root, "benches"))
     per_bench = {}
-    for meta, est, mtime in load_results(os.path.join(root, "target", "criterion")):
+    target = os.environ.get("CARGO_TARGET_DIR") or os.path.join(root, "target")
+    for meta, est, mtime in load_results(os.path.join(target, "criterion")):
         bench = owner.get(meta.get("group_id"))
         if bench is None:
             print("bench-report: no bench defines {}".format(meta.get("full_id")), file=sys.stderr)
@@ -257,7 +259,7 @@ def generate(root, report, net_curve_log=None, host=None, note=None, only=None):
     with open(report) as f:
         text = f.read()
     host = host or machine()
-    figures_dir = os.path.join(root, "target", "bench-figures")
+    figures_dir = os.path.join(target, "bench-figures")
     figures = {}
     if os.path.isdir(figures_dir):
         for file in sorted(os.listdir(figures_dir)):
