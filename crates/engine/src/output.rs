@@ -173,6 +173,12 @@ pub struct Interval {
     /// Least driving force inside [N] (infeasible intervals).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_driving_force: Option<f64>,
+    /// The schedule's angles at start and end [rad] (slack intervals, whose `phi_start`
+    /// and `phi_end` are the truss's actual angles).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheduled_phi_start: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheduled_phi_end: Option<f64>,
 }
 
 /// Whether a cable that can only pull can follow the predesigned motion.
@@ -202,7 +208,8 @@ pub struct ActualSummary {
     /// Largest lead over the schedule [rad] and when [s].
     pub max_lead: f64,
     pub max_lead_time: f64,
-    /// Intervals with the cable slack.
+    /// Intervals with the cable slack: the actual angles (`phi_start`, `phi_end`) and the
+    /// schedule's (`scheduled_phi_start`, `scheduled_phi_end`).
     pub slack_intervals: Vec<Interval>,
     /// The cable snapping taut on a truss slower than the schedule.
     pub snaps: Vec<meshdeploy_model::actual::Snap>,

@@ -103,6 +103,15 @@ pub(crate) fn run_prepared(
             d.jump, d.phi
         ));
     }
+    if let Some(n) = &net
+        && let (Some(onset), None) = (n.summary.onset_angle, n.summary.onset_slack_below)
+    {
+        warnings.push(format!(
+            "the net is already taut at the start angle ({:.4} deg): some of its elements \
+             carry tension there, so the antenna cannot be stowed as specified",
+            onset.to_degrees()
+        ));
+    }
     let planned;
     let mut plan_summary = None;
     let motion = match &job.motion {
@@ -410,6 +419,8 @@ fn summarize(job: &JobSpec, c: &Columns, warnings: Vec<String>) -> Summary {
             phi_start: c.phi[start],
             phi_end: c.phi[end],
             min_driving_force: Some(least),
+            scheduled_phi_start: None,
+            scheduled_phi_end: None,
         });
     }
     let feasible = intervals.is_empty();
@@ -467,12 +478,14 @@ fn actual_summary(am: &actual::ActualMotion, motion: &Motion) -> ActualSummary {
         slack_intervals: am
             .slack_intervals
             .iter()
-            .map(|&(a, b)| Interval {
-                t_start: a,
-                t_end: b,
-                phi_start: motion.eval(a).phi,
-                phi_end: motion.eval(b).phi,
+            .map(|s| Interval {
+                t_start: s.t_start,
+                t_end: s.t_end,
+                phi_start: s.phi_start,
+                phi_end: s.phi_end,
                 min_driving_force: None,
+                scheduled_phi_start: Some(motion.eval(s.t_start).phi),
+                scheduled_phi_end: Some(motion.eval(s.t_end).phi),
             })
             .collect(),
         snaps: am.snaps.clone(),

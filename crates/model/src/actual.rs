@@ -92,6 +92,21 @@ pub struct Snap {
     pub cable_impulse: f64,
 }
 
+/// An interval with the cable slack: when, and the truss's actual angles at its ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlackInterval {
+    /// [s].
+    pub t_start: f64,
+    /// [s].
+    pub t_end: f64,
+    /// Actual angle where the cable goes slack [rad] (the schedule's, which the truss
+    /// tracked until then).
+    pub phi_start: f64,
+    /// Actual angle where it is taut again, latches or comes to rest against a step of
+    /// `E_c` [rad].
+    pub phi_end: f64,
+}
+
 /// Result of the actual-motion simulation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ActualMotion {
@@ -107,8 +122,8 @@ pub struct ActualMotion {
     pub max_lead: f64,
     /// When the lead is largest [s].
     pub max_lead_time: f64,
-    /// Intervals `(start, end)` [s] with the cable slack.
-    pub slack_intervals: Vec<(f64, f64)>,
+    /// Intervals with the cable slack.
+    pub slack_intervals: Vec<SlackInterval>,
     /// Snaps of the cable.
     pub snaps: Vec<Snap>,
     /// Intervals `(start, end, phi)` in which the truss rests against a step of E_c that
@@ -441,7 +456,9 @@ impl Simulation<'_> {
             Stop::End => {
                 // The schedule ends at the latch angle, so running to its end without a
                 // latch event is a latch at t_end.
-                out.slack_intervals.push((cursor.slack_start, t_end));
+                let phi_end = self.motion.end_angle();
+                out.slack_intervals
+                    .push(self.slack_interval(cursor, t_end, phi_end));
                 let phi_dot = self.motion.eval(t_end).phi_dot.max(0.0);
                 ControlFlow::Break(Some(Latch { t: t_end, phi_dot }))
             }
@@ -450,7 +467,8 @@ impl Simulation<'_> {
                 t,
                 y,
             } => {
-                out.slack_intervals.push((cursor.slack_start, t));
+                out.slack_intervals
+                    .push(self.slack_interval(cursor, t, y[0]));
                 ControlFlow::Break(Some(Latch { t, phi_dot: y[1] }))
             }
             Stop::Event {
@@ -510,7 +528,8 @@ impl Simulation<'_> {
     /// The schedule catches up at time `t` with the truss in state `y`: the cable is taut
     /// again, with a snap if the truss is slower than the schedule.
     fn re_engage(&self, t: f64, y: State, cursor: &mut Cursor, out: &mut ActualMotion) -> Flow {
-        out.slack_intervals.push((cursor.slack_start, t));
+        out.slack_intervals
+            .push(self.slack_interval(cursor, t, y[0]));
         let schedule = self.motion.eval(t);
         if y[1] < schedule.phi_dot {
             let (inertia, _) = self.dynamics.inertia.eval(schedule.phi);
@@ -583,7 +602,8 @@ impl Simulation<'_> {
         let until = resume.unwrap_or(t_end);
         out.held.push((t, until, phi));
         self.fill_held(&mut out.samples, until, phi);
-        out.slack_intervals.push((cursor.slack_start, until));
+        out.slack_intervals
+            .push(self.slack_interval(cursor, until, phi));
         cursor.bounces = 0;
         match resume {
             Some(t_resume) => {
@@ -620,6 +640,17 @@ impl Simulation<'_> {
         }
         let (inertia, _) = self.dynamics.inertia.eval(latch_phi);
         out.latch_kinetic_energy = 0.5 * inertia * out.latch_phi_dot * out.latch_phi_dot;
+    }
+
+    /// The slack interval from the cursor's slack start to `t`, where the truss is at
+    /// `phi_end`.
+    fn slack_interval(&self, cursor: &Cursor, t: f64, phi_end: f64) -> SlackInterval {
+        SlackInterval {
+            t_start: cursor.slack_start,
+            t_end: t,
+            phi_start: self.motion.eval(cursor.slack_start).phi,
+            phi_end,
+        }
     }
 
     /// The predesigned generalised moment `Q_phi` at time `t` [N m].

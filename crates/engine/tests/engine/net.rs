@@ -281,3 +281,19 @@ fn bad_nets_in_jobs_name_the_field() {
         other => panic!("{other}"),
     }
 }
+
+/// A motion that starts where the net already carries tension gets a warning (the antenna
+/// cannot be stowed as specified); one that starts where the net is slack does not.
+#[test]
+fn a_net_taut_at_the_start_angle_is_warned_of() {
+    let taut = |warnings: &[String]| warnings.iter().any(|w| w.contains("already taut"));
+    let mut job = example("paper-12-bay-net.json");
+    let out = meshdeploy_engine::run(&job, &RunContext::silent()).unwrap();
+    assert!(!taut(&out.summary.warnings), "{:?}", out.summary.warnings);
+    let onset = out.summary.cable_net.as_ref().unwrap().onset_angle.unwrap();
+    job.motion = serde_json::from_value(serde_json::json!({"three_stage": {
+        "duration": 1000, "start_deg": onset.to_degrees() + 1.0}}))
+    .unwrap();
+    let out = meshdeploy_engine::run(&job, &RunContext::silent()).unwrap();
+    assert!(taut(&out.summary.warnings), "{:?}", out.summary.warnings);
+}

@@ -356,6 +356,14 @@ fn actual_free_fall_latches_with_the_energy_speed() {
     assert!((am.latch_kinetic_energy - drop).abs() < 1e-7 * drop);
     assert!(am.latch_time < 1000.0 && am.latch_early_by > 9000.0);
     assert_eq!(am.slack_intervals.len(), 1);
+    // The slack interval's angles are the truss's: from the start to the latch; the
+    // schedule had not got far when the truss latched.
+    let slack = &am.slack_intervals[0];
+    assert!((slack.phi_start - phi_s).abs() < 1e-12);
+    assert!((slack.phi_end - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    let scheduled_end = slack.scheduled_phi_end.unwrap();
+    assert!(scheduled_end < 0.2, "{scheduled_end}");
+    assert_eq!(slack.scheduled_phi_start, Some(slack.phi_start));
     // The actual series: the truss leads the schedule and the cable carries nothing.
     let lead = out.series.f64("actual_lead").unwrap();
     assert!(lead[10] > 0.0);
