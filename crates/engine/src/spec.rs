@@ -102,15 +102,113 @@ fn default_ramp_fraction() -> f64 {
     0.2
 }
 
-/// How a tabulated motion's spline ends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+/// How a tabulated motion's spline ends (`ends`): `"natural"` (default) or `"rest"` for
+/// both ends, or each end on its own, `{"start": END, "end": END}` with END `"rest"`
+/// (`phidot = 0`), `"free"` (`phiddot = 0`) or `{"speed_deg": v}` (`phidot = v` [deg/s]).
+/// The string forms serialise as strings, so their parameter hashes stay as they are.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(try_from = "serde_json::Value", into = "serde_json::Value")]
 pub enum SplineEnds {
     /// Zero second derivative at both ends (default).
     #[default]
     Natural,
     /// Zero first derivative at both ends: the truss starts and latches at rest.
     Rest,
+    /// Each end its own condition.
+    Each { start: SplineEnd, end: SplineEnd },
+}
+
+/// One end of a tabulated motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SplineEnd {
+    /// At rest: `phidot = 0`.
+    Rest,
+    /// Free: `phiddot = 0`.
+    Free,
+    /// At a given speed [deg/s].
+    Speed(f64),
+}
+
+const ENDS_FORMS: &str = "must be \"natural\", \"rest\" or {\"start\": END, \"end\": END} \
+                          with END \"rest\", \"free\" or {\"speed_deg\": v}";
+
+impl SplineEnd {
+    fn from_json(v: &serde_json::Value) -> Result<Self, String> {
+        match v {
+            serde_json::Value::String(s) if s == "rest" => Ok(Self::Rest),
+            serde_json::Value::String(s) if s == "free" => Ok(Self::Free),
+            serde_json::Value::Object(o) if o.len() == 1 => match o.get("speed_deg") {
+                Some(serde_json::Value::Number(n)) => n
+                    .as_f64()
+                    .filter(|v| v.is_finite())
+                    .map(Self::Speed)
+                    .ok_or_else(|| "speed_deg must be a finite speed in deg/s".to_string()),
+                _ => Err(ENDS_FORMS.to_string()),
+            },
+            _ => Err(ENDS_FORMS.to_string()),
+        }
+    }
+
+    fn to_json(self) -> serde_json::Value {
+        match self {
+            Self::Rest => "rest".into(),
+            Self::Free => "free".into(),
+            Self::Speed(v) => serde_json::json!({ "speed_deg": v }),
+        }
+    }
+
+    /// The model's end condition.
+    pub fn condition(self) -> meshdeploy_model::motion::SplineEnd {
+        use meshdeploy_model::motion::SplineEnd as End;
+        match self {
+            Self::Rest => End::Speed(0.0),
+            Self::Free => End::Natural,
+            Self::Speed(v) => End::Speed(v.to_radians()),
+        }
+    }
+}
+
+impl SplineEnds {
+    /// The start and end conditions.
+    pub fn each(self) -> (SplineEnd, SplineEnd) {
+        match self {
+            Self::Natural => (SplineEnd::Free, SplineEnd::Free),
+            Self::Rest => (SplineEnd::Rest, SplineEnd::Rest),
+            Self::Each { start, end } => (start, end),
+        }
+    }
+}
+
+impl TryFrom<serde_json::Value> for SplineEnds {
+    type Error = String;
+
+    fn try_from(v: serde_json::Value) -> Result<Self, String> {
+        match &v {
+            serde_json::Value::String(s) if s == "natural" => Ok(Self::Natural),
+            serde_json::Value::String(s) if s == "rest" => Ok(Self::Rest),
+            serde_json::Value::Object(o)
+                if o.len() == 2 && o.contains_key("start") && o.contains_key("end") =>
+            {
+                Ok(Self::Each {
+                    start: SplineEnd::from_json(&o["start"]).map_err(|e| format!("start: {e}"))?,
+                    end: SplineEnd::from_json(&o["end"]).map_err(|e| format!("end: {e}"))?,
+                })
+            }
+            _ => Err(format!("{ENDS_FORMS}, got {v}")),
+        }
+    }
+}
+
+impl From<SplineEnds> for serde_json::Value {
+    fn from(e: SplineEnds) -> Self {
+        match e {
+            SplineEnds::Natural => "natural".into(),
+            SplineEnds::Rest => "rest".into(),
+            SplineEnds::Each { start, end } => {
+                serde_json::json!({"start": start.to_json(), "end": end.to_json()})
+            }
+        }
+    }
 }
 
 /// The predesigned motion `phi(t)` (`motion`).
@@ -138,7 +236,7 @@ pub enum MotionSpec {
         t: Vec<f64>,
         /// Angles [deg], each in (0, 90].
         phi_deg: Vec<f64>,
-        /// Spline end conditions. Default `"natural"`.
+        /// Spline end conditions ([`SplineEnds`]). Default `"natural"`.
         #[serde(default)]
         ends: SplineEnds,
     },
@@ -333,9 +431,15 @@ impl JobSpec {
                 .map(Motion::ThreeStage)
                 .map_err(|e| e.under("motion.three_stage")),
             MotionSpec::Table { t, phi_deg, ends } => {
-                Spline::new(t.clone(), phi_deg.clone(), *ends == SplineEnds::Rest)
-                    .map(Motion::Spline)
-                    .map_err(|e| e.under("motion.table"))
+                let (start, end) = ends.each();
+                Spline::new(
+                    t.clone(),
+                    phi_deg.clone(),
+                    start.condition(),
+                    end.condition(),
+                )
+                .map(Motion::Spline)
+                .map_err(|e| e.under("motion.table"))
             }
             MotionSpec::Plan(plan) => return plan.placeholder(&self.drive),
             MotionSpec::Phase { phi_deg, speed_deg } => PhaseTable::new(phi_deg, speed_deg)
@@ -414,6 +518,54 @@ mod tests {
                 ..
             } => assert_eq!((start_deg, end_deg, ramp_fraction), (1.0, 90.0, 0.2)),
             _ => unreachable!("parsed a three-stage motion"),
+        }
+    }
+
+    fn table_job(ends: &str) -> String {
+        MIN.replace(
+            r#""motion": {"three_stage": {"duration": 100}}"#,
+            &format!(
+                r#""motion": {{"table": {{"t": [0, 40, 100], "phi_deg": [1, 30, 90],
+                    "ends": {ends}}}}}"#
+            ),
+        )
+    }
+
+    #[test]
+    fn each_end_of_a_table_takes_its_own_condition() {
+        // The string forms stay strings (their parameter hashes do not change).
+        let j = parse_job(&table_job(r#""rest""#)).unwrap();
+        assert_eq!(
+            serde_json::to_value(&j.motion).unwrap()["table"]["ends"],
+            "rest"
+        );
+        let j = parse_job(&table_job(
+            r#"{"start": "rest", "end": {"speed_deg": 0.5}}"#,
+        ))
+        .unwrap();
+        let m = j.build_motion().unwrap();
+        assert!(m.eval(0.0).phi_dot.abs() < 1e-15);
+        assert!((m.eval(100.0).phi_dot - 0.5f64.to_radians()).abs() < 1e-14);
+        let back = serde_json::to_string(&j.motion).unwrap();
+        assert!(
+            back.contains(r#""ends":{"end":{"speed_deg":0.5},"start":"rest"}"#),
+            "{back}"
+        );
+        let j = parse_job(&table_job(r#"{"start": "rest", "end": "free"}"#)).unwrap();
+        let m = j.build_motion().unwrap();
+        assert!(m.eval(100.0).phi_ddot.abs() < 1e-12);
+        for bad in [
+            r#""stopped""#,
+            r#"{"start": "rest"}"#,
+            r#"{"start": "rest", "end": 3}"#,
+        ] {
+            let e = parse_job(&table_job(bad)).unwrap_err();
+            assert_eq!(e.path, "motion.table.ends", "{bad}");
+            assert!(
+                e.message.contains("\"natural\", \"rest\""),
+                "{bad}: {}",
+                e.message
+            );
         }
     }
 

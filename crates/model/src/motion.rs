@@ -6,8 +6,8 @@
 //!   `v = (phi_end - phi_start) / (T - tau)`, then ramps down symmetrically; speed and
 //!   acceleration are continuous and the truss starts and latches at rest. With
 //!   `ramp_fraction = 0.2` this is Eq. 32 exactly (`phi_0 = -v`).
-//! - [`Spline`]: a C2 cubic spline through a table `(t_k, phi_k)`, with natural ends
-//!   (`phiddot = 0`) or rest ends (`phidot = 0`).
+//! - [`Spline`]: a C2 cubic spline through a table `(t_k, phi_k)`; each end natural
+//!   (`phiddot = 0`) or at a given speed (at rest: `phidot = 0`).
 //! - [`PhaseTable`]: speed over angle, `phidot(phi_k)`, with constant acceleration within
 //!   each cell: the form of a planned motion ([`crate::plan`]), which switches between
 //!   limits (bang-bang) where a smooth spline in time could not follow.
@@ -143,10 +143,14 @@ pub struct Spline {
 }
 
 impl Spline {
-    /// `t` [s] strictly increasing (>= 2 points), `phi_deg` [deg] in (0, 90]; `rest_ends`
-    /// clamps the end slopes to zero, else natural ends. Error paths: `t[i]`, `phi_deg[i]`,
-    /// `phi_deg`.
-    pub fn new(t: Vec<f64>, phi_deg: Vec<f64>, rest_ends: bool) -> Result<Self, ModelError> {
+    /// `t` [s] strictly increasing (>= 2 points), `phi_deg` [deg] in (0, 90]; `start` and
+    /// `end` are the end conditions. Error paths: `t[i]`, `phi_deg[i]`, `phi_deg`.
+    pub fn new(
+        t: Vec<f64>,
+        phi_deg: Vec<f64>,
+        start: SplineEnd,
+        end: SplineEnd,
+    ) -> Result<Self, ModelError> {
         if t.len() < 2 {
             return Err(ModelError::new("t", "needs at least two times"));
         }
@@ -177,7 +181,7 @@ impl Spline {
             }
         }
         let y: Vec<f64> = phi_deg.iter().map(|p| p * DEG).collect();
-        let m = second_derivatives(&t, &y, rest_ends);
+        let m = second_derivatives(&t, &y, start, end);
         let s = Self { t, y, m };
         let (lo, hi) = s.angle_range();
         if lo <= 0.0 || hi > 90.0 * DEG + 1e-12 {
@@ -246,8 +250,17 @@ impl Spline {
     }
 }
 
+/// The condition at one end of a [`Spline`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SplineEnd {
+    /// `phiddot = 0` there.
+    Natural,
+    /// `phidot` given there [rad/s] (0: at rest).
+    Speed(f64),
+}
+
 /// Second derivatives of the interpolating cubic spline (tridiagonal system, Thomas).
-fn second_derivatives(t: &[f64], y: &[f64], rest_ends: bool) -> Vec<f64> {
+fn second_derivatives(t: &[f64], y: &[f64], start: SplineEnd, end: SplineEnd) -> Vec<f64> {
     let n = t.len();
     let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     let slope: Vec<f64> = (0..n - 1).map(|i| (y[i + 1] - y[i]) / h[i]).collect();
@@ -262,13 +275,17 @@ fn second_derivatives(t: &[f64], y: &[f64], rest_ends: bool) -> Vec<f64> {
         sup[i] = h[i];
         rhs[i] = 6.0 * (slope[i] - slope[i - 1]);
     }
-    if rest_ends {
+    // A given end speed: the spline's slope there, 2 h m_0 + h m_1 = 6 (slope_0 - v_0) at
+    // the start and h m_{n-2} + 2 h m_{n-1} = 6 (v_n - slope_{n-2}) at the end.
+    if let SplineEnd::Speed(v) = start {
         diag[0] = 2.0 * h[0];
         sup[0] = h[0];
-        rhs[0] = 6.0 * slope[0];
+        rhs[0] = 6.0 * (slope[0] - v);
+    }
+    if let SplineEnd::Speed(v) = end {
         sub[n - 1] = h[n - 2];
         diag[n - 1] = 2.0 * h[n - 2];
-        rhs[n - 1] = -6.0 * slope[n - 2];
+        rhs[n - 1] = 6.0 * (v - slope[n - 2]);
     }
     // Forward sweep (diagonally dominant: no pivoting needed).
     for i in 1..n {
@@ -509,7 +526,12 @@ mod tests {
         let t = vec![0.0, 10.0, 25.0, 40.0, 60.0];
         let p = vec![1.0, 10.0, 40.0, 70.0, 90.0];
         for rest in [false, true] {
-            let s = Spline::new(t.clone(), p.clone(), rest).unwrap();
+            let end = if rest {
+                SplineEnd::Speed(0.0)
+            } else {
+                SplineEnd::Natural
+            };
+            let s = Spline::new(t.clone(), p.clone(), end, end).unwrap();
             for (ti, pi) in t.iter().zip(&p) {
                 assert!((s.eval(*ti).phi - pi * DEG).abs() < 1e-14);
             }
@@ -527,8 +549,27 @@ mod tests {
     }
 
     #[test]
+    fn each_end_takes_its_own_condition() {
+        let (t, p) = (vec![0.0, 10.0, 25.0, 40.0], vec![1.0, 10.0, 40.0, 80.0]);
+        let v = 2.5 * DEG;
+        let s = Spline::new(t, p, SplineEnd::Speed(0.0), SplineEnd::Speed(v)).unwrap();
+        assert!(s.eval(0.0).phi_dot.abs() < 1e-15);
+        assert!((s.eval(40.0).phi_dot - v).abs() < 1e-14);
+        let (t, p) = (vec![0.0, 10.0, 25.0, 40.0], vec![1.0, 10.0, 40.0, 80.0]);
+        let s = Spline::new(t, p, SplineEnd::Speed(0.0), SplineEnd::Natural).unwrap();
+        assert!(s.eval(0.0).phi_dot.abs() < 1e-15 && s.eval(40.0).phi_ddot.abs() < 1e-14);
+    }
+
+    #[test]
     fn a_straight_line_is_a_straight_line() {
-        let s = Spline::new(vec![0.0, 1.0, 3.0], vec![10.0, 20.0, 40.0], false).unwrap();
+        let natural = SplineEnd::Natural;
+        let s = Spline::new(
+            vec![0.0, 1.0, 3.0],
+            vec![10.0, 20.0, 40.0],
+            natural,
+            natural,
+        )
+        .unwrap();
         let st = s.eval(2.2);
         assert!((st.phi - 32.0 * DEG).abs() < 1e-14);
         assert!((st.phi_dot - 10.0 * DEG).abs() < 1e-14);
@@ -583,15 +624,25 @@ mod tests {
             "end_deg"
         );
         assert_eq!(
-            Spline::new(vec![0.0, 2.0, 1.0], vec![1.0, 2.0, 3.0], false)
-                .unwrap_err()
-                .path,
+            Spline::new(
+                vec![0.0, 2.0, 1.0],
+                vec![1.0, 2.0, 3.0],
+                SplineEnd::Natural,
+                SplineEnd::Natural
+            )
+            .unwrap_err()
+            .path,
             "t[2]"
         );
         assert_eq!(
-            Spline::new(vec![0.0, 1.0], vec![1.0, 95.0], false)
-                .unwrap_err()
-                .path,
+            Spline::new(
+                vec![0.0, 1.0],
+                vec![1.0, 95.0],
+                SplineEnd::Natural,
+                SplineEnd::Natural
+            )
+            .unwrap_err()
+            .path,
             "phi_deg[1]"
         );
     }
