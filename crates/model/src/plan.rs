@@ -29,7 +29,10 @@
 //!
 //! ## Limits of the method
 //! The force limits hold at the grid nodes; between nodes the force of the cell's
-//! constant acceleration differs from them by a term of the cell's width. A set that
+//! constant acceleration differs from them by a term of the cell's width, large where
+//! `E'` changes fast (about 1 % of the limit right after the paper's Eq. 33 onset at the
+//! default grid). Durations converge to second order where damping is stiff and to
+//! first order without it (the end-of-cell limits are a backward-Euler step). A set that
 //! splits into several intervals (a band of infeasible speeds, possible with an
 //! acceleration limit and a falling inertia) is kept as such.
 //!

@@ -2,7 +2,8 @@
 //! motion and evaluated by the engine's inverse dynamics like any other motion.
 
 use meshdeploy_engine::output::RunOutput;
-use meshdeploy_engine::{PreparedJob, RunContext, spec::JobSpec};
+use meshdeploy_engine::spec::{JobSpec, MotionSpec};
+use meshdeploy_engine::{PreparedJob, RunContext};
 use meshdeploy_model::plan::{Grid, Limits, plan_min_time};
 
 const TRUSS: &str = r#"{"bays": 18, "batten_length": 1.6, "longeron_length": 0.8335,
@@ -284,4 +285,120 @@ fn cable_payout_and_speed_follow_the_diagonal_and_meet_their_limit() {
         worst >= limit * (1.0 - 1e-6),
         "the limit is reached: {worst}"
     );
+}
+
+/// Optimality: on the paper's 18-bay case (Eq. 33 net energy, hinge damping) with a 500 N
+/// cable latching at 0.05 deg/s at most, no three-stage motion within the limits is
+/// faster than the plan. For each ramp fraction, the shortest three-stage duration whose
+/// force stays in [0, 500] N at every sample is found by bisection; the plan is faster
+/// than every one of them (to the grid's accuracy, 1e-3 of the duration; the best
+/// three-stage motion, with ramps of half the duration, takes about 204 s, the plan 71 s).
+#[test]
+fn no_three_stage_motion_within_the_limits_beats_the_plan() {
+    let base = {
+        let path = format!(
+            "{}/../../examples/paper-18-bay.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        std::fs::read_to_string(path).unwrap()
+    };
+    let with_motion = |motion: serde_json::Value| {
+        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
+        v["motion"] = motion;
+        v["samples"] = 2001.into();
+        run_json(&v.to_string())
+    };
+    let plan = with_motion(serde_json::json!({"plan": {"limits": {
+        "max_force": 500.0, "latch_speed_deg": 0.05}}}));
+    let fastest = plan
+        .summary
+        .plan
+        .as_ref()
+        .unwrap()
+        .duration
+        .expect("feasible");
+    let within = |out: &RunOutput| {
+        let e = out.summary.evaluated().unwrap();
+        e.min_driving_force.value >= 0.0 && e.peak_driving_force.value <= 500.0
+    };
+    for ramp in [0.02, 0.1, 0.2, 0.35, 0.5] {
+        let run = |duration: f64| {
+            with_motion(serde_json::json!({"three_stage": {
+                "duration": duration, "ramp_fraction": ramp}}))
+        };
+        let (mut lo, mut hi) = (1.0, 10_000.0);
+        assert!(
+            within(&run(hi)),
+            "ramp {ramp}: the slow motion is within the limits"
+        );
+        for _ in 0..30 {
+            let mid = (lo * hi as f64).sqrt();
+            if within(&run(mid)) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        assert!(
+            hi >= fastest * (1.0 - 1e-3),
+            "ramp {ramp}: {hi} s beats the plan's {fastest} s"
+        );
+    }
+}
+
+/// The plan is pointwise the fastest motion within the limits: raising its speed by 1 % at
+/// any one grid angle (a `phase` motion otherwise the plan's) makes the force leave the
+/// plan's own range around that angle (its two cells) by more than 1 N. (Between grid
+/// nodes, where the limits are not imposed, the plan itself strays from [0, 500] N by up to
+/// a few newtons where the net's energy curves fast; see the planner's docs.)
+#[test]
+fn a_plan_sped_up_anywhere_leaves_its_limits() {
+    let base = {
+        let path = format!(
+            "{}/../../examples/paper-18-bay.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        std::fs::read_to_string(path).unwrap()
+    };
+    let with_motion = |motion: serde_json::Value| {
+        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
+        v["motion"] = motion;
+        v["samples"] = 40_001.into();
+        run_json(&v.to_string())
+    };
+    // The least and greatest force of a run between two angles [deg].
+    let range = |out: &RunOutput, from: f64, to: f64| {
+        let phi = out.series.f64("phi").unwrap();
+        let force = out.series.f64("driving_force").unwrap();
+        phi.iter()
+            .zip(force)
+            .filter(|(p, _)| (from..=to).contains(&p.to_degrees()))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (_, f)| {
+                (lo.min(*f), hi.max(*f))
+            })
+    };
+    let plan = with_motion(serde_json::json!({"plan": {"limits": {
+        "max_force": 500.0, "latch_speed_deg": 0.05}, "grid": 501}}));
+    let Some(MotionSpec::Phase { phi_deg, speed_deg }) = plan.summary.plan.clone().unwrap().motion
+    else {
+        panic!("a feasible plan exports its motion");
+    };
+    let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+    for _ in 0..12 {
+        seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+        let k = 1 + (seed >> 33) as usize % (speed_deg.len() - 2);
+        let mut faster = speed_deg.clone();
+        faster[k] *= 1.01;
+        let out = with_motion(serde_json::json!({"phase": {
+            "phi_deg": phi_deg, "speed_deg": faster}}));
+        let (from, to) = (phi_deg[k - 1], phi_deg[k + 1]);
+        let (base_lo, base_hi) = range(&plan, from, to);
+        let (lo, hi) = range(&out, from, to);
+        assert!(
+            lo < base_lo - 1.0 || hi > base_hi + 1.0,
+            "node {k} at {} deg sped up stays within the plan's range: {lo} .. {hi} N \
+             against {base_lo} .. {base_hi} N",
+            phi_deg[k]
+        );
+    }
 }
