@@ -19,6 +19,7 @@ pub mod output;
 pub mod plan;
 pub mod prepared;
 pub mod run;
+pub mod sampling;
 pub mod spec;
 
 pub use names::UnknownName;

@@ -296,8 +296,8 @@ fn time_series(
     ctx: &RunContext,
 ) -> Result<Columns, EngineError> {
     let n = job.samples;
-    let (t0, t1) = (motion.t_start(), motion.t_end());
-    let dt = (t1 - t0) / (n - 1) as f64;
+    let times = crate::sampling::sample_times(job.sampling, motion, model, n);
+    let t0 = times[0];
     let mut c = Columns {
         t: Vec::with_capacity(n),
         phi: Vec::with_capacity(n),
@@ -323,8 +323,7 @@ fn time_series(
     let (mut work, mut dissipated) = (0.0, 0.0);
     let mut cuts: Vec<f64> = Vec::new();
     let chunk = (n / 100).max(1000);
-    for i in 0..n {
-        let t = if i + 1 == n { t1 } else { t0 + dt * i as f64 };
+    for (i, &t) in times.iter().enumerate() {
         let s = motion.eval(t);
         if i > 0 {
             let ta = c.t[i - 1];

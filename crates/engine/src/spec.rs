@@ -309,9 +309,13 @@ pub struct JobSpec {
     /// The drive.
     #[serde(default)]
     pub drive: DriveSpec,
-    /// Number of evenly spaced output times, >= 2. Default 1001.
+    /// Number of output times, >= 2. Default 1001.
     #[serde(default = "default_samples")]
     pub samples: usize,
+    /// Where the samples go: `"time"` (evenly in time, default), `"angle"` (evenly in
+    /// angle) or `"adaptive"` (dense where the force or the speed changes fast).
+    #[serde(default, skip_serializing_if = "crate::sampling::Sampling::is_default")]
+    pub sampling: crate::sampling::Sampling,
     /// Also compute the actual motion under a cable that cannot push. Default false.
     #[serde(default)]
     pub actual_motion: bool,

@@ -326,13 +326,13 @@ fn no_three_stage_motion_within_the_limits_beats_the_plan() {
             with_motion(serde_json::json!({"three_stage": {
                 "duration": duration, "ramp_fraction": ramp}}))
         };
-        let (mut lo, mut hi) = (1.0, 10_000.0);
+        let (mut lo, mut hi): (f64, f64) = (1.0, 10_000.0);
         assert!(
             within(&run(hi)),
             "ramp {ramp}: the slow motion is within the limits"
         );
         for _ in 0..30 {
-            let mid = (lo * hi as f64).sqrt();
+            let mid = (lo * hi).sqrt();
             if within(&run(mid)) {
                 hi = mid;
             } else {
@@ -401,4 +401,66 @@ fn a_plan_sped_up_anywhere_leaves_its_limits() {
             phi_deg[k]
         );
     }
+}
+
+/// Samples by angle are even in angle; adaptive samples gather where the planned motion
+/// changes fast (the braking at the latch), where even time samples are few; the default
+/// stays out of the job's canonical form.
+#[test]
+fn angle_and_adaptive_sampling_place_the_samples_where_asked() {
+    let path = format!(
+        "{}/../../examples/paper-18-bay.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let base: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let with = |sampling: Option<&str>| {
+        let mut v = base.clone();
+        v["motion"] = serde_json::json!({"plan": {"limits": {
+            "max_force": 500.0, "latch_speed_deg": 0.05}}});
+        v["samples"] = 2001.into();
+        if let Some(s) = sampling {
+            v["sampling"] = s.into();
+        }
+        v.to_string()
+    };
+    let last_degree = |out: &RunOutput| {
+        let phi = out.series.f64("phi").unwrap();
+        phi.iter().filter(|p| p.to_degrees() > 89.0).count()
+    };
+    let by_time = run_json(&with(None));
+    let by_angle = run_json(&with(Some("angle")));
+    let adaptive = run_json(&with(Some("adaptive")));
+    let phi = by_angle.series.f64("phi").unwrap();
+    let step = (phi[phi.len() - 1] - phi[0]) / (phi.len() - 1) as f64;
+    for w in phi.windows(2) {
+        assert!(
+            ((w[1] - w[0]) - step).abs() < 1e-9 * step,
+            "{} vs {step}",
+            w[1] - w[0]
+        );
+    }
+    for out in [&by_time, &by_angle, &adaptive] {
+        let t = out.series.f64("t").unwrap();
+        assert!(t.windows(2).all(|w| w[1] > w[0]));
+        let e = out.summary.evaluated().unwrap();
+        assert!(
+            e.energy_balance_relative.abs() < 1e-6,
+            "{}",
+            e.energy_balance_relative
+        );
+    }
+    let (few, many) = (last_degree(&by_time), last_degree(&adaptive));
+    assert!(
+        many >= 5 * few.max(1),
+        "samples in the last degree: {few} by time, {many} adaptive"
+    );
+    assert!(last_degree(&by_angle) >= 20);
+    let spec = JobSpec::from_json(&with(None)).unwrap();
+    assert!(
+        serde_json::to_value(spec.normalized())
+            .unwrap()
+            .get("sampling")
+            .is_none()
+    );
 }
