@@ -40,9 +40,11 @@
 //! `docs/model.md`, "Motion planning".
 
 mod cell;
+mod closest;
 mod sets;
 
 pub use cell::{Bounds, Node};
+pub use closest::{Closest, LEVELS};
 pub use sets::SpeedSet;
 
 use cell::Cell;
@@ -331,6 +333,28 @@ pub fn plan_min_time(
     limits: &Limits,
     grid: &Grid,
 ) -> Result<Planned, ModelError> {
+    plan(dynamics, limits, grid, None)
+}
+
+/// Plans the motion within the limits closest to a reference (least squares of the speed
+/// over the angle; see [`closest`]), no longer than `target.max_duration` when given. The
+/// errors and the infeasible answers are those of [`plan_min_time`], and a duration limit
+/// below the time-optimal motion's is infeasible too.
+pub fn plan_closest(
+    dynamics: &Dynamics,
+    limits: &Limits,
+    grid: &Grid,
+    target: &Closest<'_>,
+) -> Result<Planned, ModelError> {
+    plan(dynamics, limits, grid, Some(target))
+}
+
+fn plan(
+    dynamics: &Dynamics,
+    limits: &Limits,
+    grid: &Grid,
+    closest: Option<&Closest<'_>>,
+) -> Result<Planned, ModelError> {
     limits.validate()?;
     let increasing =
         grid.phi_start.is_finite() && grid.phi_end.is_finite() && grid.phi_start < grid.phi_end;
@@ -370,8 +394,14 @@ pub fn plan_min_time(
     }
     let corridor = corridor(&nodes, &cells, limits.latch_speed);
     let least_latch_speed = corridor.reachable[nodes.len() - 1].min().map(f64::sqrt);
-    let outcome = time_optimal(&nodes, &cells, &corridor, limits)
+    let fastest = time_optimal(&nodes, &cells, &corridor, limits)
         .map_err(|closes| explain(dynamics, &nodes, &corridor, limits, closes));
+    let outcome = match (fastest, closest) {
+        (Ok(fastest), Some(target)) => {
+            closest::closest(&nodes, &cells, &corridor, limits, target, &fastest)
+        }
+        (outcome, _) => outcome,
+    };
     Ok(Planned {
         corridor,
         least_latch_speed,

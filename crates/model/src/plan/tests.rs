@@ -239,3 +239,133 @@ fn bad_limits_name_their_field() {
         "grid"
     );
 }
+
+/// RMS distance of a motion's speed from a reference over the angle [rad/s].
+fn distance(motion: &TimeOptimal, reference: &dyn Fn(f64) -> f64) -> f64 {
+    let (mut sum, mut length) = (0.0, 0.0);
+    for i in 1..motion.phi.len() {
+        let h = motion.phi[i] - motion.phi[i - 1];
+        let d = |k: usize| (motion.speed[k] - reference(motion.phi[k])).powi(2);
+        sum += 0.5 * h * (d(i - 1) + d(i));
+        length += h;
+    }
+    (sum / length).sqrt()
+}
+
+/// Under an acceleration limit alone, the motion closest to a constant speed ramps up to it
+/// at the limit, cruises and ramps down to the latch: pointwise
+/// `min(v, sqrt(2 a (phi - phi_0)), sqrt(2 a (phi_1 - phi)))`, to a level of the corridor.
+#[test]
+fn the_closest_motion_to_a_constant_speed_ramps_cruises_and_ramps() {
+    let dynamics = paper_dynamics(0.0);
+    let a = 2e-3;
+    let v = 0.03;
+    let reference = move |_phi: f64| v;
+    let g = grid(801);
+    let plan = plan_closest(
+        &dynamics,
+        &braking_drive(a),
+        &g,
+        &Closest {
+            reference: &reference,
+            max_duration: None,
+        },
+    )
+    .unwrap();
+    let motion = plan.outcome.expect("feasible");
+    let level = v / LEVELS as f64 * 4.0;
+    for (phi, speed) in motion.phi.iter().zip(&motion.speed) {
+        let exact = v
+            .min((2.0 * a * (phi - START)).max(0.0).sqrt())
+            .min((2.0 * a * (FRAC_PI_2 - phi)).max(0.0).sqrt());
+        assert!((speed - exact).abs() < level, "{phi}: {speed} vs {exact}");
+    }
+    // The cruise takes (dphi - v^2/a) / v, each ramp v/a.
+    let exact = (FRAC_PI_2 - START - v * v / a) / v + 2.0 * v / a;
+    assert!(
+        (motion.duration() - exact).abs() < 1e-2 * exact,
+        "{} vs {exact}",
+        motion.duration()
+    );
+}
+
+/// The closest motion is no farther from its reference than other motions within the same
+/// limits (here the time-optimal one and the closest motions to other references), and a
+/// duration limit holds: below the time-optimal duration it is infeasible, with the reason.
+#[test]
+fn the_closest_motion_is_closest_and_keeps_its_duration() {
+    let mut dynamics = paper_dynamics(57.295_779_513_082_32);
+    dynamics.elastic = ElasticCurve::Polynomial(
+        crate::elastic::OnsetPolynomial::new(vec![72.0, -120.0, 50.0], 1.2)
+            .expect("a quadratic net energy"),
+    );
+    let limits = Limits {
+        max_force: 500.0,
+        min_force: 0.0,
+        latch_speed: Some(0.001),
+        max_speed: None,
+        max_accel: None,
+        max_cable_speed: None,
+    };
+    let g = grid(400);
+    let fastest = plan_min_time(&dynamics, &limits, &g)
+        .unwrap()
+        .outcome
+        .unwrap();
+    // A reference faster than anything feasible in the middle, slow at the ends.
+    let reference =
+        |phi: f64| 0.2 * ((phi - START) / (FRAC_PI_2 - START) * std::f64::consts::PI).sin();
+    let closest = |reference: &dyn Fn(f64) -> f64, max_duration| {
+        plan_closest(
+            &dynamics,
+            &limits,
+            &g,
+            &Closest {
+                reference,
+                max_duration,
+            },
+        )
+        .unwrap()
+        .outcome
+    };
+    let best = closest(&reference, None).expect("feasible");
+    let d = distance(&best, &reference);
+    assert!(d <= distance(&fastest, &reference) * (1.0 + 1e-9));
+    let mut seed: u64 = 12345;
+    for _ in 0..8 {
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1442695040888963407);
+        let (k, s) = (
+            1.0 + (seed >> 60) as f64,
+            0.01 + 0.1 * ((seed >> 20) % 1000) as f64 / 1000.0,
+        );
+        let other = move |phi: f64| s * (1.0 + (k * phi).sin());
+        let motion = closest(&other, None).expect("feasible");
+        assert!(
+            motion
+                .force
+                .iter()
+                .all(|f| *f >= -1e-6 && *f <= 500.0 * (1.0 + 1e-9))
+        );
+        assert!(
+            d <= distance(&motion, &reference) + 2e-3 * 0.2,
+            "{d} vs {}",
+            distance(&motion, &reference)
+        );
+    }
+    // A duration limit between the fastest and the free closest motion's duration is met.
+    let free = best.duration();
+    assert!(free > fastest.duration());
+    let limit = 0.5 * (free + fastest.duration());
+    let kept = closest(&reference, Some(limit)).expect("feasible");
+    assert!(
+        kept.duration() <= limit && kept.duration() > 0.9 * limit,
+        "{} vs {limit}",
+        kept.duration()
+    );
+    // No closer than the free optimum, to the levels' resolution.
+    assert!(distance(&kept, &reference) >= d - 0.2 / LEVELS as f64);
+    let why = closest(&reference, Some(0.9 * fastest.duration())).expect_err("too short");
+    assert!(why.reason.contains("keep_duration"), "{}", why.reason);
+}

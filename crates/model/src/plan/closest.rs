@@ -1,0 +1,241 @@
+//! The feasible motion closest to a reference: least squares of `phidot(phi) -
+//! phidot_ref(phi)` over the angle, optionally no longer than a given duration.
+//!
+//! Dynamic programming over the corridor: at each grid angle the corridor's speeds are
+//! divided into [`LEVELS`] levels; a level may follow a level of the previous angle where
+//! the cell's limits allow it (the least and greatest successor both rise with the
+//! predecessor, so the allowed predecessors of a level are a window that slides forward,
+//! and its least cost is kept in a monotone deque: linear time per angle). A duration
+//! limit enters as a price per second (Lagrange), bisected until the motion takes no
+//! longer. The levels' path is then made exactly feasible by a forward pass that takes,
+//! at each angle, the admissible speed nearest to it, so the result meets every limit on
+//! the grid as the time-optimal motion does; its distance from the optimum on the grid is
+//! of the order of a level.
+
+use std::collections::VecDeque;
+
+use super::cell::{Cell, Node};
+use super::{Active, Corridor, Infeasible, Limits, TimeOptimal, classify};
+
+/// Speed levels per grid angle.
+pub const LEVELS: usize = 256;
+
+/// What the closest motion follows.
+pub struct Closest<'a> {
+    /// The reference speed at an angle [rad/s].
+    pub reference: &'a dyn Fn(f64) -> f64,
+    /// Longest duration allowed [s] (the reference's, to keep it).
+    pub max_duration: Option<f64>,
+}
+
+/// The closest motion, given the time-optimal one (the fastest, which decides whether a
+/// duration limit can be met at all).
+pub(super) fn closest(
+    nodes: &[Node],
+    cells: &[Cell<'_>],
+    corridor: &Corridor,
+    limits: &Limits,
+    target: &Closest<'_>,
+    fastest: &TimeOptimal,
+) -> Result<TimeOptimal, Infeasible> {
+    let reference: Vec<f64> = nodes
+        .iter()
+        .map(|n| (target.reference)(n.phi).max(0.0))
+        .collect();
+    if let Some(limit) = target.max_duration
+        && fastest.duration() > limit * (1.0 + 1e-12)
+    {
+        return Err(Infeasible {
+            phi: nodes[nodes.len() - 1].phi,
+            reason: format!(
+                "keep_duration: the reference takes {limit:.6} s, the fastest motion within \
+                 the limits {:.6} s",
+                fastest.duration()
+            ),
+        });
+    }
+    let levels = Levels::new(corridor);
+    let solve = |price: f64| {
+        let path = levels.cheapest_path(cells, &reference, price);
+        feasible_motion(nodes, cells, corridor, limits, &path)
+    };
+    let free = solve(0.0);
+    let Some(limit) = target.max_duration else {
+        return Ok(free);
+    };
+    if free.duration() <= limit {
+        return Ok(free);
+    }
+    // The price of a second that brings the duration within the limit.
+    let scale = reference.iter().map(|v| v * v).sum::<f64>().max(1e-300) / limit;
+    let mut hi = 1e-12 * scale;
+    let mut best = None;
+    for _ in 0..200 {
+        let m = solve(hi);
+        if m.duration() <= limit {
+            best = Some(m);
+            break;
+        }
+        hi *= 4.0;
+    }
+    let Some(mut best) = best else {
+        return Ok(fastest.clone());
+    };
+    let mut lo = 0.0;
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        let m = solve(mid);
+        if m.duration() <= limit {
+            best = m;
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(best)
+}
+
+/// The speed levels of every grid angle [rad/s].
+struct Levels {
+    speed: Vec<Vec<f64>>,
+}
+
+impl Levels {
+    fn new(corridor: &Corridor) -> Self {
+        let speed = (0..corridor.phi.len())
+            .map(|i| match corridor.speed_bounds(i) {
+                Some((lo, hi)) if hi > lo => (0..=LEVELS)
+                    .map(|k| lo + (hi - lo) * k as f64 / LEVELS as f64)
+                    .collect(),
+                Some((lo, _)) => vec![lo],
+                None => Vec::new(),
+            })
+            .collect();
+        Self { speed }
+    }
+
+    /// The levels' path of least cost: `sum w_i (v_i - ref_i)^2` (`w_i` the angle each
+    /// node stands for) plus `price` times the cells' times.
+    fn cheapest_path(&self, cells: &[Cell<'_>], reference: &[f64], price: f64) -> Vec<f64> {
+        let n = self.speed.len();
+        let weight = |i: usize| {
+            let left = if i > 0 { cells[i - 1].h } else { 0.0 };
+            let right = if i < cells.len() { cells[i].h } else { 0.0 };
+            0.5 * (left + right)
+        };
+        // cost[i][k], and the predecessor level of each.
+        let mut cost: Vec<Vec<f64>> = Vec::with_capacity(n);
+        let mut from: Vec<Vec<usize>> = Vec::with_capacity(n);
+        cost.push(
+            self.speed[0]
+                .iter()
+                .map(|v| weight(0) * (v - reference[0]).powi(2))
+                .collect(),
+        );
+        from.push(vec![0; self.speed[0].len()]);
+        for i in 1..n {
+            let cell = &cells[i - 1];
+            let (prev, here) = (&self.speed[i - 1], &self.speed[i]);
+            let spacing = |v: &[f64]| if v.len() > 1 { v[1] - v[0] } else { 0.0 };
+            // Tolerance of the levels: a successor within a level of the allowed range.
+            let slack = spacing(prev).max(spacing(here));
+            let mut c = vec![f64::INFINITY; here.len()];
+            let mut f = vec![0; here.len()];
+            let (mut first, mut last) = (0usize, 0usize);
+            let mut window: VecDeque<usize> = VecDeque::new();
+            for (b, &vb) in here.iter().enumerate() {
+                let reach = |v: f64| {
+                    let x = v * v;
+                    let hi = cell.y_hi(x).map_or(f64::NEG_INFINITY, |y| y.sqrt());
+                    (cell.y_lo(x).sqrt(), hi)
+                };
+                // Predecessors whose greatest successor reaches y, and whose least does
+                // not pass it: a window rising with b.
+                while last < prev.len() && reach(prev[last]).0 <= vb + slack {
+                    while window
+                        .back()
+                        .is_some_and(|&a| cost[i - 1][a] >= cost[i - 1][last])
+                    {
+                        window.pop_back();
+                    }
+                    window.push_back(last);
+                    last += 1;
+                }
+                while first < last && reach(prev[first]).1 < vb - slack {
+                    first += 1;
+                }
+                while window.front().is_some_and(|&a| a < first) {
+                    window.pop_front();
+                }
+                let Some(&a) = window.front() else { continue };
+                let time = if price > 0.0 {
+                    let dt = 2.0 * cell.h / (prev[a] + vb);
+                    if dt.is_finite() { dt } else { f64::INFINITY }
+                } else {
+                    0.0
+                };
+                c[b] = cost[i - 1][a] + weight(i) * (vb - reference[i]).powi(2) + price * time;
+                f[b] = a;
+            }
+            cost.push(c);
+            from.push(f);
+        }
+        // Back from the cheapest last level.
+        let mut k = (0..self.speed[n - 1].len())
+            .min_by(|&a, &b| cost[n - 1][a].total_cmp(&cost[n - 1][b]))
+            .unwrap_or(0);
+        let mut path = vec![0.0; n];
+        for i in (0..n).rev() {
+            path[i] = self.speed[i].get(k).copied().unwrap_or(0.0);
+            k = from[i].get(k).copied().unwrap_or(0);
+        }
+        path
+    }
+}
+
+/// The motion nearest to `path` that meets every limit: from rest, at each angle the
+/// admissible speed (a successor of the last, within the controllable set) nearest to the
+/// path's.
+fn feasible_motion(
+    nodes: &[Node],
+    cells: &[Cell<'_>],
+    corridor: &Corridor,
+    limits: &Limits,
+    path: &[f64],
+) -> TimeOptimal {
+    let n = nodes.len();
+    let mut x = vec![0.0; n];
+    let mut time = vec![0.0; n];
+    let mut force = vec![0.0; n];
+    let mut active: Vec<Active> = Vec::with_capacity(n - 1);
+    for (i, cell) in cells.iter().enumerate() {
+        let lo = cell.y_lo(x[i]);
+        let hi = cell.y_hi(x[i]).unwrap_or(lo);
+        let controllable = &corridor.controllable[i + 1];
+        let admissible = controllable.intersect(&super::SpeedSet::interval(lo, hi));
+        let want = path[i + 1] * path[i + 1];
+        // An empty intersection is rounding (x_i is controllable): the controllable speed
+        // nearest to the successors then.
+        let mut y = admissible
+            .nearest(want)
+            .or_else(|| controllable.nearest(want.clamp(lo, hi)))
+            .unwrap_or(lo);
+        if x[i] == 0.0 && y == 0.0 {
+            // Two nodes at rest take for ever: the fastest admissible successor instead.
+            y = admissible.max().unwrap_or(hi);
+        }
+        x[i + 1] = y;
+        time[i + 1] = time[i] + 2.0 * cell.h / (x[i].sqrt() + y.sqrt());
+        force[i + 1] = cell.force(x[i], y);
+        active.push(classify(cell, x[i], y, limits));
+    }
+    force[0] = nodes[0].force_per_moment
+        * (nodes[0].inertia * cells[0].accel(0.0, x[1]) + nodes[0].potential_rate);
+    TimeOptimal {
+        phi: nodes.iter().map(|n| n.phi).collect(),
+        speed: x.iter().map(|v| v.sqrt()).collect(),
+        time,
+        force,
+        active,
+    }
+}
