@@ -1,5 +1,6 @@
 //! Motion planning: the planner alone (corridor and time-optimal motion) on the paper's
-//! 18-bay Eq. 33 case at the default grid and at finer ones, and whole plan jobs (the net
+//! 18-bay Eq. 33 case at the default grid and at finer ones, the closest motion to the
+//! paper's 180 s motion as a whole job, and whole plan jobs (the net
 //! curve, the plan and the evaluation) on the paper's 163-element generated net, beside the
 //! same job with its three-stage motion. `PLAN_BENCH_LARGE=1` adds the 9,967-element net
 //! of the same family (plan and three-stage jobs), to measure what planning adds to a job.
@@ -66,6 +67,18 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
+    // The closest motion to the paper's 180 s three-stage motion (whose end needs the cable
+    // to push), no longer than it, in a whole job.
+    let mut closest = paper.clone();
+    closest.motion = serde_json::from_str(
+        r#"{"plan": {"objective": "closest", "reference": {"three_stage": {"duration": 180}},
+            "limits": {"max_force": 500.0, "latch_speed_deg": 0.05}}}"#,
+    )
+    .expect("a closest plan");
+    let closest = engine::PreparedJob::new(closest).expect("a valid job");
+    c.bench_function("plan_18_bay_eq33_closest_180s_job", |b| {
+        b.iter(|| closest.run(&RunContext::silent()).expect("it runs"))
+    });
     let mut rings = vec![2usize];
     if std::env::var_os("PLAN_BENCH_LARGE").is_some() {
         rings.push(21);

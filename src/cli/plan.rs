@@ -105,6 +105,12 @@ pub fn report(plan: &PlanSummary, latch_limit: Option<f64>) -> String {
     if let (Some(d), Some(v)) = (plan.duration, plan.latch_speed_deg) {
         let _ = writeln!(s, "duration: {d:.6} s, latching at {v:.6} deg/s");
     }
+    if let (Some(d), Some(t)) = (plan.reference_distance_deg, plan.reference_duration) {
+        let _ = writeln!(
+            s,
+            "reference: {t:.6} s; RMS speed difference from it {d:.6} deg/s"
+        );
+    }
     if let Some(f) = &plan.peak_force {
         let _ = writeln!(s, "peak force: {:.6} N at {:.4} deg", f.value, f.phi_deg);
     }

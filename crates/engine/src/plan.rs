@@ -14,7 +14,9 @@ use crate::spec::{DriveSpec, MotionSpec};
 use meshdeploy_model::ModelError;
 use meshdeploy_model::dynamics::Dynamics;
 use meshdeploy_model::motion::{Motion, PhaseTable};
-use meshdeploy_model::plan::{Active, Grid, Limits, Planned, TimeOptimal, plan_min_time};
+use meshdeploy_model::plan::{
+    Active, Closest, Grid, Limits, Planned, TimeOptimal, plan_closest, plan_min_time,
+};
 
 fn default_start_deg() -> f64 {
     1.0
@@ -36,6 +38,10 @@ pub enum Objective {
     /// The fastest motion that meets every limit (default).
     #[default]
     MinTime,
+    /// The motion that meets every limit closest to `reference` in speed over angle
+    /// (least squares of `phidot(phi) - phidot_ref(phi)`), no longer than the reference
+    /// with `keep_duration`.
+    Closest,
 }
 
 /// The limits of a planned motion (`motion.plan.limits`).
@@ -80,6 +86,13 @@ pub struct PlanSpec {
     /// Default `"min_time"`.
     #[serde(default)]
     pub objective: Objective,
+    /// The ideal motion to stay near (`closest` only): a `three_stage`, `table` or `phase`
+    /// motion covering the plan's angles.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<Box<MotionSpec>>,
+    /// No longer than the reference (`closest` only). Default true.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keep_duration: Option<bool>,
     pub limits: PlanLimits,
     /// Grid points, uniform in angle, in [3, 1,000,000]. Default 2001.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -120,6 +133,53 @@ impl PlanSpec {
         limits.max_force -= margin * span;
         limits.min_force += margin * span;
         Ok(limits)
+    }
+
+    /// The reference motion of a `closest` plan (`None` for `min_time`), checked to cover
+    /// the plan's angles.
+    pub fn reference(&self) -> Result<Option<Motion>, JobError> {
+        let only = |field: &str| {
+            err(
+                PATH,
+                ModelError::new(field, "is only for the objective \"closest\""),
+            )
+        };
+        match self.objective {
+            Objective::MinTime => {
+                if self.reference.is_some() {
+                    return Err(only("reference"));
+                }
+                if self.keep_duration.is_some() {
+                    return Err(only("keep_duration"));
+                }
+                Ok(None)
+            }
+            Objective::Closest => {
+                let Some(reference) = &self.reference else {
+                    return Err(err(
+                        PATH,
+                        ModelError::new("reference", "is required for the objective \"closest\""),
+                    ));
+                };
+                let path = format!("{PATH}.reference");
+                let motion = reference.build(&path)?;
+                let (lo, hi) = motion.angle_range();
+                let (s, e) = (self.start_deg.to_radians(), self.end_deg.to_radians());
+                if lo > s + 1e-9 || hi < e - 1e-9 {
+                    return Err(JobError {
+                        path,
+                        message: format!(
+                            "spans {:.6} to {:.6} deg but the plan runs from {} to {} deg",
+                            lo.to_degrees(),
+                            hi.to_degrees(),
+                            self.start_deg,
+                            self.end_deg
+                        ),
+                    });
+                }
+                Ok(Some(motion))
+            }
+        }
     }
 
     /// The plan's grid.
@@ -166,6 +226,7 @@ impl PlanSpec {
         }
         self.limits(drive)?;
         self.grid()?;
+        self.reference()?;
         PhaseTable::new(&[s, e], &[1.0, 1.0])
             .map(Motion::Phase)
             .map_err(|e| err(PATH, e))
@@ -239,6 +300,13 @@ pub struct PlanSummary {
     /// Duration of the planned motion [s].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub duration: Option<f64>,
+    /// RMS difference of the planned speed from the reference's over the angle [deg/s]
+    /// (`closest`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_distance_deg: Option<f64>,
+    /// Duration of the reference [s] (`closest`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_duration: Option<f64>,
     /// Speed of the planned motion at the latch [deg/s].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latch_speed_deg: Option<f64>,
@@ -279,13 +347,52 @@ pub fn plan(
 ) -> Result<PlanOutcome, JobError> {
     let limits = spec.limits(drive)?;
     let grid = spec.grid()?;
-    let planned = plan_min_time(dynamics, &limits, &grid).map_err(|e| err(PATH, e))?;
+    let reference = spec.reference()?;
+    let speed = |phi: f64| {
+        reference.as_ref().map_or(0.0, |r| {
+            crate::net::time_at(r, phi, 1001).map_or(0.0, |t| r.eval(t).phi_dot)
+        })
+    };
+    let planned = match &reference {
+        None => plan_min_time(dynamics, &limits, &grid),
+        Some(r) => {
+            let keep = spec.keep_duration.unwrap_or(true);
+            let target = Closest {
+                reference: &speed,
+                max_duration: keep.then(|| r.t_end() - r.t_start()),
+            };
+            plan_closest(dynamics, &limits, &grid, &target)
+        }
+    }
+    .map_err(|e| err(PATH, e))?;
     let unmargined = Limits {
         max_force: spec.limits.max_force,
         min_force: spec.limits.min_force.unwrap_or(drive.min_tension),
         ..limits
     };
-    Ok(summarize(&planned, &unmargined, spec))
+    let mut outcome = summarize(&planned, &unmargined, spec);
+    if let Some(r) = &reference {
+        outcome.summary.reference_duration = Some(r.t_end() - r.t_start());
+        if let Ok(m) = &planned.outcome {
+            outcome.summary.reference_distance_deg = Some(rms_difference(m, &speed).to_degrees());
+        }
+    }
+    Ok(outcome)
+}
+
+/// RMS difference of a planned motion's speed from `reference` over the angle
+/// (trapezoidal) [rad/s].
+fn rms_difference(m: &TimeOptimal, reference: &dyn Fn(f64) -> f64) -> f64 {
+    let d: Vec<f64> = m
+        .phi
+        .iter()
+        .zip(&m.speed)
+        .map(|(&p, &v)| (v - reference(p)).powi(2))
+        .collect();
+    let sum: f64 = (1..d.len())
+        .map(|i| 0.5 * (m.phi[i] - m.phi[i - 1]) * (d[i] + d[i - 1]))
+        .sum();
+    (sum / (m.phi[m.phi.len() - 1] - m.phi[0])).sqrt()
 }
 
 fn summarize(planned: &Planned, limits: &Limits, spec: &PlanSpec) -> PlanOutcome {
@@ -304,6 +411,8 @@ fn summarize(planned: &Planned, limits: &Limits, spec: &PlanSpec) -> PlanOutcome
         closes_at_deg: None,
         least_latch_speed_deg: planned.least_latch_speed.map(f64::to_degrees),
         duration: None,
+        reference_distance_deg: None,
+        reference_duration: None,
         latch_speed_deg: None,
         peak_force: None,
         least_force_margin: None,

@@ -253,6 +253,44 @@ pub enum MotionSpec {
     },
 }
 
+impl MotionSpec {
+    /// The motion of a predesigned (not planned) motion spec; errors under `path`.
+    pub fn build(&self, path: &str) -> Result<Motion, JobError> {
+        let under = |e: meshdeploy_model::ModelError, variant: &str| {
+            JobError::from(e.under(&format!("{path}.{variant}")))
+        };
+        match self {
+            MotionSpec::ThreeStage {
+                duration,
+                start_deg,
+                end_deg,
+                ramp_fraction,
+            } => ThreeStage::new(*duration, *start_deg, *end_deg, *ramp_fraction)
+                .map(Motion::ThreeStage)
+                .map_err(|e| under(e, "three_stage")),
+            MotionSpec::Table { t, phi_deg, ends } => {
+                let (start, end) = ends.each();
+                Spline::new(
+                    t.clone(),
+                    phi_deg.clone(),
+                    start.condition(),
+                    end.condition(),
+                )
+                .map(Motion::Spline)
+                .map_err(|e| under(e, "table"))
+            }
+            MotionSpec::Phase { phi_deg, speed_deg } => PhaseTable::new(phi_deg, speed_deg)
+                .map(Motion::Phase)
+                .map_err(|e| under(e, "phase")),
+            MotionSpec::Plan(_) => Err(JobError {
+                path: path.to_string(),
+                message: "must be a predesigned motion (three_stage, table or phase), not a plan"
+                    .into(),
+            }),
+        }
+    }
+}
+
 fn default_diagonals() -> u32 {
     1
 }
@@ -425,32 +463,10 @@ impl JobSpec {
 
     /// The motion of the job (errors under `motion`).
     pub fn build_motion(&self) -> Result<Motion, JobError> {
-        let m = match &self.motion {
-            MotionSpec::ThreeStage {
-                duration,
-                start_deg,
-                end_deg,
-                ramp_fraction,
-            } => ThreeStage::new(*duration, *start_deg, *end_deg, *ramp_fraction)
-                .map(Motion::ThreeStage)
-                .map_err(|e| e.under("motion.three_stage")),
-            MotionSpec::Table { t, phi_deg, ends } => {
-                let (start, end) = ends.each();
-                Spline::new(
-                    t.clone(),
-                    phi_deg.clone(),
-                    start.condition(),
-                    end.condition(),
-                )
-                .map(Motion::Spline)
-                .map_err(|e| e.under("motion.table"))
-            }
-            MotionSpec::Plan(plan) => return plan.placeholder(&self.drive),
-            MotionSpec::Phase { phi_deg, speed_deg } => PhaseTable::new(phi_deg, speed_deg)
-                .map(Motion::Phase)
-                .map_err(|e| e.under("motion.phase")),
-        };
-        m.map_err(JobError::from)
+        match &self.motion {
+            MotionSpec::Plan(plan) => plan.placeholder(&self.drive),
+            other => other.build("motion"),
+        }
     }
 
     /// The elastic curve of the job when it needs no net solve (`None` for a net).

@@ -464,3 +464,76 @@ fn angle_and_adaptive_sampling_place_the_samples_where_asked() {
             .is_none()
     );
 }
+
+/// `closest` on the paper's 18-bay case: a reference that is feasible (the paper's Eq. 32
+/// motion over 10,000 s) is followed to a small fraction of its speed; a 180 s reference
+/// whose end needs the cable to push is followed as closely as a cable allows, never
+/// longer, and nearer than the time-optimal motion.
+#[test]
+fn a_closest_plan_follows_its_reference_within_the_limits() {
+    let base = {
+        let path = format!(
+            "{}/../../examples/paper-18-bay.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        std::fs::read_to_string(path).unwrap()
+    };
+    let with_motion = |motion: serde_json::Value| {
+        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
+        v["motion"] = motion;
+        v["samples"] = 2001.into();
+        run_json(&v.to_string())
+    };
+    let limits = serde_json::json!({"max_force": 500.0, "latch_speed_deg": 0.05});
+    for (duration, tolerance) in [(10_000.0, 0.01), (180.0, f64::INFINITY)] {
+        let reference = serde_json::json!({"three_stage": {"duration": duration}});
+        let cruise = 89.0 / (0.8 * duration);
+        let out = with_motion(serde_json::json!({"plan": {"objective": "closest",
+            "reference": reference, "limits": limits}}));
+        let plan = out.summary.plan.as_ref().unwrap();
+        assert!(plan.feasible, "{plan:?}");
+        let d = plan.reference_distance_deg.unwrap();
+        eprintln!(
+            "{duration} s: distance {d} deg/s, cruise {cruise}, plan {:?} s",
+            plan.duration
+        );
+        assert!(
+            d < tolerance * cruise,
+            "{duration} s: distance {d} deg/s, cruise {cruise}"
+        );
+        assert!(plan.duration.unwrap() <= duration * (1.0 + 1e-12));
+        assert_eq!(plan.reference_duration, Some(duration));
+        let fastest = with_motion(serde_json::json!({"plan": {"limits": limits}}));
+        let fastest = fastest.summary.plan.unwrap();
+        assert!(fastest.duration.unwrap() <= plan.duration.unwrap());
+    }
+    // Bad fields name their path.
+    let path = |plan: serde_json::Value| {
+        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
+        v["motion"] = serde_json::json!({ "plan": plan });
+        PreparedJob::from_json(&v.to_string()).unwrap_err().path
+    };
+    let three = serde_json::json!({"three_stage": {"duration": 100}});
+    assert_eq!(
+        path(serde_json::json!({"objective": "closest", "limits": limits})),
+        "motion.plan.reference"
+    );
+    assert_eq!(
+        path(serde_json::json!({"reference": three, "limits": limits})),
+        "motion.plan.reference"
+    );
+    assert_eq!(
+        path(serde_json::json!({"keep_duration": false, "limits": limits})),
+        "motion.plan.keep_duration"
+    );
+    assert_eq!(
+        path(serde_json::json!({"objective": "closest", "limits": limits,
+            "reference": {"three_stage": {"duration": 100, "end_deg": 60}}})),
+        "motion.plan.reference"
+    );
+    assert_eq!(
+        path(serde_json::json!({"objective": "closest", "limits": limits,
+            "reference": {"three_stage": {"duration": -1}}})),
+        "motion.plan.reference.three_stage.duration"
+    );
+}

@@ -18,7 +18,7 @@ use super::cell::{Cell, Node};
 use super::{Active, Corridor, Infeasible, Limits, TimeOptimal, classify};
 
 /// Speed levels per grid angle.
-pub const LEVELS: usize = 256;
+pub const LEVELS: usize = 128;
 
 /// What the closest motion follows.
 pub struct Closest<'a> {
@@ -54,7 +54,7 @@ pub(super) fn closest(
             ),
         });
     }
-    let levels = Levels::new(corridor);
+    let levels = Levels::new(corridor, &reference, cells);
     let solve = |price: f64| {
         let path = levels.cheapest_path(cells, &reference, price);
         feasible_motion(nodes, cells, corridor, limits, &path)
@@ -66,24 +66,54 @@ pub(super) fn closest(
     if free.duration() <= limit {
         return Ok(free);
     }
-    // The price of a second that brings the duration within the limit.
-    let scale = reference.iter().map(|v| v * v).sum::<f64>().max(1e-300) / limit;
-    let mut hi = 1e-12 * scale;
-    let mut best = None;
-    for _ in 0..200 {
-        let m = solve(hi);
-        if m.duration() <= limit {
-            best = Some(m);
+    // The price of a second that brings the duration within the limit: bracketed from
+    // the cost of the reference per second of the limit by factors of 4 (`lo` too cheap,
+    // `hi` within the limit), then bisected in its logarithm until the duration is within
+    // 1e-4 of the limit or the price to 1 % of itself (the duration jumps where the path
+    // changes level, so it may not come closer).
+    let weighted: f64 = (1..nodes.len())
+        .map(|i| (nodes[i].phi - nodes[i - 1].phi) * reference[i] * reference[i])
+        .sum();
+    let mut price = (weighted / limit).max(1e-300);
+    let mut motion = solve(price);
+    let (mut lo, mut hi, mut best);
+    if motion.duration() <= limit {
+        // Cheaper until too long.
+        best = motion;
+        hi = price;
+        loop {
+            price /= 4.0;
+            motion = solve(price);
+            if motion.duration() > limit || price < 1e-300 {
+                lo = price;
+                break;
+            }
+            best = motion;
+            hi = price;
+        }
+    } else {
+        lo = price;
+        let mut found = None;
+        for _ in 0..100 {
+            price *= 4.0;
+            let m = solve(price);
+            if m.duration() <= limit {
+                found = Some(m);
+                break;
+            }
+            lo = price;
+        }
+        let Some(m) = found else {
+            return Ok(fastest.clone());
+        };
+        best = m;
+        hi = price;
+    }
+    for _ in 0..20 {
+        if best.duration() >= limit * (1.0 - 1e-4) || hi < lo * (1.0 + 1e-2) {
             break;
         }
-        hi *= 4.0;
-    }
-    let Some(mut best) = best else {
-        return Ok(fastest.clone());
-    };
-    let mut lo = 0.0;
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
+        let mid = (lo * hi).sqrt();
         let m = solve(mid);
         if m.duration() <= limit {
             best = m;
@@ -95,23 +125,62 @@ pub(super) fn closest(
     Ok(best)
 }
 
-/// The speed levels of every grid angle [rad/s].
+/// The speed levels of every grid angle [rad/s], increasing: [`LEVELS`] even ones over
+/// the corridor and as many within 30 % of the reference (clamped into the corridor), so
+/// that a slow reference in a wide corridor is still resolved to 0.5 % of itself.
 struct Levels {
     speed: Vec<Vec<f64>>,
+    /// For each level of angle `i - 1`, the least and greatest successor speed at angle `i`
+    /// through cell `i - 1` (index `i`; empty at 0).
+    least: Vec<Vec<f64>>,
+    greatest: Vec<Vec<f64>>,
 }
 
 impl Levels {
-    fn new(corridor: &Corridor) -> Self {
+    fn new(corridor: &Corridor, reference: &[f64], cells: &[Cell<'_>]) -> Self {
         let speed = (0..corridor.phi.len())
-            .map(|i| match corridor.speed_bounds(i) {
-                Some((lo, hi)) if hi > lo => (0..=LEVELS)
+            .map(|i| {
+                let Some((lo, hi)) = corridor.speed_bounds(i) else {
+                    return Vec::new();
+                };
+                if hi <= lo {
+                    return vec![lo];
+                }
+                let set = corridor.reachable[i].intersect(&corridor.controllable[i]);
+                let inside = |v: f64| set.parts().iter().any(|&(a, b)| a <= v * v && v * v <= b);
+                let near = reference[i].clamp(lo, hi);
+                let mut levels: Vec<f64> = (0..=LEVELS)
                     .map(|k| lo + (hi - lo) * k as f64 / LEVELS as f64)
-                    .collect(),
-                Some((lo, _)) => vec![lo],
-                None => Vec::new(),
+                    .chain((0..=LEVELS).map(|k| {
+                        let f = 0.7 + 0.6 * k as f64 / LEVELS as f64;
+                        (near * f).clamp(lo, hi)
+                    }))
+                    .filter(|&v| inside(v))
+                    .collect();
+                levels.sort_by(f64::total_cmp);
+                levels.dedup();
+                levels
             })
-            .collect();
-        Self { speed }
+            .collect::<Vec<Vec<f64>>>();
+        let mut least = vec![Vec::new()];
+        let mut greatest = vec![Vec::new()];
+        for (cell, prev) in cells.iter().zip(&speed) {
+            let (lo, hi): (Vec<f64>, Vec<f64>) = prev
+                .iter()
+                .map(|&v| {
+                    let x = v * v;
+                    let hi = cell.y_hi(x).map_or(f64::NEG_INFINITY, f64::sqrt);
+                    (cell.y_lo(x).sqrt(), hi)
+                })
+                .unzip();
+            least.push(lo);
+            greatest.push(hi);
+        }
+        Self {
+            speed,
+            least,
+            greatest,
+        }
     }
 
     /// The levels' path of least cost: `sum w_i (v_i - ref_i)^2` (`w_i` the angle each
@@ -136,22 +205,27 @@ impl Levels {
         for i in 1..n {
             let cell = &cells[i - 1];
             let (prev, here) = (&self.speed[i - 1], &self.speed[i]);
-            let spacing = |v: &[f64]| if v.len() > 1 { v[1] - v[0] } else { 0.0 };
-            // Tolerance of the levels: a successor within a level of the allowed range.
-            let slack = spacing(prev).max(spacing(here));
+            // Tolerance of the levels: a successor within the finest spacing of the
+            // allowed range (levels are not the admissible speeds exactly; the final pass
+            // makes the path admissible).
+            let spacing = |v: &[f64]| {
+                v.windows(2)
+                    .map(|w| w[1] - w[0])
+                    .filter(|d| *d > 0.0)
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let slack = spacing(prev).min(spacing(here));
+            let slack = if slack.is_finite() { slack } else { 0.0 };
             let mut c = vec![f64::INFINITY; here.len()];
             let mut f = vec![0; here.len()];
+            let (least, greatest) = (&self.least[i], &self.greatest[i]);
             let (mut first, mut last) = (0usize, 0usize);
             let mut window: VecDeque<usize> = VecDeque::new();
+            let w = weight(i);
             for (b, &vb) in here.iter().enumerate() {
-                let reach = |v: f64| {
-                    let x = v * v;
-                    let hi = cell.y_hi(x).map_or(f64::NEG_INFINITY, |y| y.sqrt());
-                    (cell.y_lo(x).sqrt(), hi)
-                };
-                // Predecessors whose greatest successor reaches y, and whose least does
-                // not pass it: a window rising with b.
-                while last < prev.len() && reach(prev[last]).0 <= vb + slack {
+                // Predecessors whose least successor does not pass vb, and whose greatest
+                // reaches it: a window rising with b.
+                while last < prev.len() && least[last] <= vb + slack {
                     while window
                         .back()
                         .is_some_and(|&a| cost[i - 1][a] >= cost[i - 1][last])
@@ -161,7 +235,7 @@ impl Levels {
                     window.push_back(last);
                     last += 1;
                 }
-                while first < last && reach(prev[first]).1 < vb - slack {
+                while first < last && greatest[first] < vb - slack {
                     first += 1;
                 }
                 while window.front().is_some_and(|&a| a < first) {
@@ -174,7 +248,7 @@ impl Levels {
                 } else {
                     0.0
                 };
-                c[b] = cost[i - 1][a] + weight(i) * (vb - reference[i]).powi(2) + price * time;
+                c[b] = cost[i - 1][a] + w * (vb - reference[i]).powi(2) + price * time;
                 f[b] = a;
             }
             cost.push(c);
