@@ -62,7 +62,8 @@ BENCHES = {
     },
     "plan": {
         "about": "Motion planning: the planner alone (corridor and time-optimal motion) on "
-        "the paper's 18-bay Eq. 33 case at 2,001 and 20,001 grid points, and whole jobs on "
+        "the paper's 18-bay Eq. 33 case at 2,001 and 20,001 grid points, the closest motion "
+        "to the paper's 180 s motion as a whole job, and whole jobs on "
         "the paper's 163-element generated net (net curve, plan, evaluation) beside the same "
         "job with its three-stage motion; 9,967 elements with `PLAN_BENCH_LARGE=1`.",
     },
