@@ -45,6 +45,12 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
         spec.limits.max_force,
     );
     let out = run::compute(&job, args.quiet)?;
+    let reference = match &out.summary.plan {
+        Some(plan) => spec
+            .reference_speeds_deg(&plan.corridor.phi_deg)
+            .map_err(|e| CliError::Input(format!("{}: {e}", args.job.display())))?,
+        None => None,
+    };
     let plan = out
         .summary
         .plan
@@ -54,7 +60,12 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
     if let Some(p) = &args.plot {
         let force = out.series.f64("driving_force").unwrap_or_default();
         let phi = out.series.f64("phi").unwrap_or_default();
-        let svg = svg(plan, latch_limit, bounds, phi, force).map_err(CliError::Failure)?;
+        let curves = Curves {
+            reference: reference.as_deref(),
+            phi,
+            force,
+        };
+        let svg = svg(plan, latch_limit, bounds, &curves).map_err(CliError::Failure)?;
         write_atomically(p, svg.as_bytes())?;
     }
     if let (Some(p), Some(motion)) = (&args.out, &plan.motion) {
@@ -147,13 +158,22 @@ pub fn report(plan: &PlanSummary, latch_limit: Option<f64>) -> String {
 /// to whole pixels.
 const SCALE: u32 = 4;
 
+/// The series a plan's plot draws besides its summary.
+struct Curves<'a> {
+    /// The reference's speed at the corridor's angles [deg/s] (`closest`).
+    reference: Option<&'a [f64]>,
+    /// The run's angles [rad] and driving force [N].
+    phi: &'a [f64],
+    force: &'a [f64],
+}
+
 fn svg(
     plan: &PlanSummary,
     latch_limit: Option<f64>,
     (min_force, max_force): (f64, f64),
-    phi: &[f64],
-    force: &[f64],
+    curves: &Curves<'_>,
 ) -> Result<String, String> {
+    let (phi, force) = (curves.phi, curves.force);
     let (w, h) = (1000 * SCALE, 800 * SCALE);
     let px = |v: u32| v * SCALE;
     let font = |size: u32| ("sans-serif", size * SCALE);
@@ -177,6 +197,7 @@ fn svg(
             .chain(&c.speed_min_deg)
             .flatten()
             .chain(&planned)
+            .chain(curves.reference.unwrap_or_default())
             .copied()
             .filter(|v| v.is_finite());
         let top_speed = speeds.fold(0.0, f64::max).max(latch_limit.unwrap_or(0.0)) * 1.05;
@@ -223,6 +244,14 @@ fn svg(
             corridor.mix(0.3).filled(),
         )))
         .map_err(e)?;
+        let reference_color = RGBColor(60, 160, 60);
+        if let Some(reference) = curves.reference {
+            ch.draw_series(LineSeries::new(
+                c.phi_deg.iter().copied().zip(reference.iter().copied()),
+                reference_color.stroke_width(2 * SCALE),
+            ))
+            .map_err(e)?;
+        }
         if !planned.is_empty() {
             ch.draw_series(LineSeries::new(
                 c.phi_deg.iter().copied().zip(planned.iter().copied()),
@@ -246,6 +275,9 @@ fn svg(
         ];
         if latch_limit.is_some() {
             entries.push(("latch limit", RED.filled()));
+        }
+        if curves.reference.is_some() {
+            entries.push(("reference", reference_color.filled()));
         }
         legend(&top_legend, &entries, font(14)).map_err(e)?;
 

@@ -129,3 +129,30 @@ fn plan_without_a_motion_exits_4_and_bad_fields_exit_2() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_closest_plan_draws_its_reference() {
+    let file = job(
+        "closest",
+        serde_json::json!({"plan": {"objective": "closest",
+            "reference": {"three_stage": {"duration": 100}},
+            "limits": {"max_force": 1e9, "min_force": -1e9, "max_accel_deg": 0.1,
+                       "latch_speed_deg": 0}, "grid": 401}}),
+    );
+    let plot = tmp("closest.svg");
+    let o = bin()
+        .args(["plan", "-q"])
+        .arg(&file)
+        .arg("--plot")
+        .arg(&plot)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("reference: 100.000000 s"), "{stdout}");
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(
+        svg.contains(">reference<") || svg.contains("reference"),
+        "no reference in the legend"
+    );
+}

@@ -348,11 +348,7 @@ pub fn plan(
     let limits = spec.limits(drive)?;
     let grid = spec.grid()?;
     let reference = spec.reference()?;
-    let speed = |phi: f64| {
-        reference.as_ref().map_or(0.0, |r| {
-            crate::net::time_at(r, phi, 1001).map_or(0.0, |t| r.eval(t).phi_dot)
-        })
-    };
+    let speed = |phi: f64| reference.as_ref().map_or(0.0, |r| reference_speed(r, phi));
     let planned = match &reference {
         None => plan_min_time(dynamics, &limits, &grid),
         Some(r) => {
@@ -378,6 +374,24 @@ pub fn plan(
         }
     }
     Ok(outcome)
+}
+
+/// The speed of a reference motion where it first reaches `phi` [rad/s] (0 if never).
+fn reference_speed(reference: &Motion, phi: f64) -> f64 {
+    crate::net::time_at(reference, phi, 1001).map_or(0.0, |t| reference.eval(t).phi_dot)
+}
+
+impl PlanSpec {
+    /// The reference's speed at each of the angles `phi_deg` [deg/s], for a `closest`
+    /// plan (to draw it beside the plan).
+    pub fn reference_speeds_deg(&self, phi_deg: &[f64]) -> Result<Option<Vec<f64>>, JobError> {
+        Ok(self.reference()?.map(|r| {
+            phi_deg
+                .iter()
+                .map(|p| reference_speed(&r, p.to_radians()).to_degrees())
+                .collect()
+        }))
+    }
 }
 
 /// RMS difference of a planned motion's speed from `reference` over the angle

@@ -66,64 +66,74 @@ pub(super) fn closest(
     if free.duration() <= limit {
         return Ok(free);
     }
-    // The price of a second that brings the duration within the limit: bracketed from
-    // the cost of the reference per second of the limit by factors of 4 (`lo` too cheap,
-    // `hi` within the limit), then bisected in its logarithm until the duration is within
-    // 1e-4 of the limit or the price to 1 % of itself (the duration jumps where the path
-    // changes level, so it may not come closer).
+    // The price of a second that brings the duration within the limit. The duration falls
+    // about linearly in the price's logarithm, so: a bracket from the cost of the
+    // reference per second of the limit (`hi` within the limit, `lo` too long, by factors
+    // of 1000), then regula falsi in the logarithm (Illinois: a side kept twice has its
+    // weight halved) until the duration is within 1e-4 of the limit or the bracket within
+    // 1 %. The duration jumps where the path changes level, so it may not come closer.
     let weighted: f64 = (1..nodes.len())
         .map(|i| (nodes[i].phi - nodes[i - 1].phi) * reference[i] * reference[i])
         .sum();
+    let excess = |m: &TimeOptimal| m.duration() - limit;
     let mut price = (weighted / limit).max(1e-300);
-    let mut motion = solve(price);
-    let (mut lo, mut hi, mut best);
-    if motion.duration() <= limit {
-        // Cheaper until too long.
-        best = motion;
-        hi = price;
-        loop {
-            price /= 4.0;
-            motion = solve(price);
-            if motion.duration() > limit || price < 1e-300 {
-                lo = price;
+    // `lo` too long, `hi` within the limit.
+    let (mut lo, mut hi): (Option<Probe>, Option<Probe>) = (None, None);
+    let mut best = None;
+    for _ in 0..40 {
+        let m = solve(price);
+        let e = excess(&m);
+        if e <= 0.0 {
+            hi = Some((price.ln(), e));
+            best = Some(m);
+            if lo.is_some() {
                 break;
             }
-            best = motion;
-            hi = price;
-        }
-    } else {
-        lo = price;
-        let mut found = None;
-        for _ in 0..100 {
-            price *= 4.0;
-            let m = solve(price);
-            if m.duration() <= limit {
-                found = Some(m);
+            price *= 1e-3;
+        } else {
+            lo = Some((price.ln(), e));
+            if hi.is_some() {
                 break;
             }
-            lo = price;
+            price *= 1e3;
         }
-        let Some(m) = found else {
-            return Ok(fastest.clone());
-        };
-        best = m;
-        hi = price;
     }
-    for _ in 0..20 {
-        if best.duration() >= limit * (1.0 - 1e-4) || hi < lo * (1.0 + 1e-2) {
+    let (Some(mut best), Some(mut hi)) = (best, hi) else {
+        return Ok(fastest.clone());
+    };
+    let Some(mut lo) = lo else {
+        // Even the cheapest price tried keeps the limit: nothing to refine.
+        return Ok(best);
+    };
+    let mut kept = 0i32;
+    for _ in 0..16 {
+        if best.duration() >= limit * (1.0 - 1e-4) || (hi.0 - lo.0).abs() < 1e-2 {
             break;
         }
-        let mid = (lo * hi).sqrt();
-        let m = solve(mid);
-        if m.duration() <= limit {
-            best = m;
-            hi = mid;
+        let (mut wl, mut wh) = (lo.1, hi.1);
+        if kept > 1 {
+            wh *= 0.5;
+        } else if kept < -1 {
+            wl *= 0.5;
+        }
+        let t = (wl / (wl - wh)).clamp(0.05, 0.95);
+        let x = lo.0 + t * (hi.0 - lo.0);
+        let candidate = solve(x.exp());
+        let e = excess(&candidate);
+        if e <= 0.0 {
+            hi = (x, e);
+            best = candidate;
+            kept = if kept < 0 { kept - 1 } else { -1 };
         } else {
-            lo = mid;
+            lo = (x, e);
+            kept = if kept > 0 { kept + 1 } else { 1 };
         }
     }
     Ok(best)
 }
+
+/// A price tried: `(ln price, duration - limit [s])`.
+type Probe = (f64, f64);
 
 /// The speed levels of every grid angle [rad/s], increasing: [`LEVELS`] even ones over
 /// the corridor and as many within 30 % of the reference (clamped into the corridor), so
