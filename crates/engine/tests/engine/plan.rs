@@ -121,6 +121,20 @@ fn run_json(json: &str) -> RunOutput {
         .expect("it runs")
 }
 
+/// The paper's 18-bay example (Eq. 33 net energy, hinge damping) with `motion` and
+/// `samples`.
+fn paper_job(motion: serde_json::Value, samples: usize) -> serde_json::Value {
+    let path = format!(
+        "{}/../../examples/paper-18-bay.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["motion"] = motion;
+    v["samples"] = samples.into();
+    v
+}
+
 fn plan_job(limits: &str, extra: &str) -> String {
     format!(
         r#"{{"truss": {TRUSS}, "motion": {{"plan": {{"limits": {limits}{extra}}}}},
@@ -295,19 +309,7 @@ fn cable_payout_and_speed_follow_the_diagonal_and_meet_their_limit() {
 /// three-stage motion, with ramps of half the duration, takes about 204 s, the plan 71 s).
 #[test]
 fn no_three_stage_motion_within_the_limits_beats_the_plan() {
-    let base = {
-        let path = format!(
-            "{}/../../examples/paper-18-bay.json",
-            env!("CARGO_MANIFEST_DIR")
-        );
-        std::fs::read_to_string(path).unwrap()
-    };
-    let with_motion = |motion: serde_json::Value| {
-        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
-        v["motion"] = motion;
-        v["samples"] = 2001.into();
-        run_json(&v.to_string())
-    };
+    let with_motion = |motion: serde_json::Value| run_json(&paper_job(motion, 2001).to_string());
     let plan = with_motion(serde_json::json!({"plan": {"limits": {
         "max_force": 500.0, "latch_speed_deg": 0.05}}}));
     let fastest = plan
@@ -353,19 +355,7 @@ fn no_three_stage_motion_within_the_limits_beats_the_plan() {
 /// a few newtons where the net's energy curves fast; see the planner's docs.)
 #[test]
 fn a_plan_sped_up_anywhere_leaves_its_limits() {
-    let base = {
-        let path = format!(
-            "{}/../../examples/paper-18-bay.json",
-            env!("CARGO_MANIFEST_DIR")
-        );
-        std::fs::read_to_string(path).unwrap()
-    };
-    let with_motion = |motion: serde_json::Value| {
-        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
-        v["motion"] = motion;
-        v["samples"] = 40_001.into();
-        run_json(&v.to_string())
-    };
+    let with_motion = |motion: serde_json::Value| run_json(&paper_job(motion, 40_001).to_string());
     // The least and greatest force of a run between two angles [deg].
     let range = |out: &RunOutput, from: f64, to: f64| {
         let phi = out.series.f64("phi").unwrap();
@@ -408,17 +398,10 @@ fn a_plan_sped_up_anywhere_leaves_its_limits() {
 /// stays out of the job's canonical form.
 #[test]
 fn angle_and_adaptive_sampling_place_the_samples_where_asked() {
-    let path = format!(
-        "{}/../../examples/paper-18-bay.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let base: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let with = |sampling: Option<&str>| {
-        let mut v = base.clone();
-        v["motion"] = serde_json::json!({"plan": {"limits": {
+        let plan = serde_json::json!({"plan": {"limits": {
             "max_force": 500.0, "latch_speed_deg": 0.05}}});
-        v["samples"] = 2001.into();
+        let mut v = paper_job(plan, 2001);
         if let Some(s) = sampling {
             v["sampling"] = s.into();
         }
@@ -471,19 +454,7 @@ fn angle_and_adaptive_sampling_place_the_samples_where_asked() {
 /// longer, and nearer than the time-optimal motion.
 #[test]
 fn a_closest_plan_follows_its_reference_within_the_limits() {
-    let base = {
-        let path = format!(
-            "{}/../../examples/paper-18-bay.json",
-            env!("CARGO_MANIFEST_DIR")
-        );
-        std::fs::read_to_string(path).unwrap()
-    };
-    let with_motion = |motion: serde_json::Value| {
-        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
-        v["motion"] = motion;
-        v["samples"] = 2001.into();
-        run_json(&v.to_string())
-    };
+    let with_motion = |motion: serde_json::Value| run_json(&paper_job(motion, 2001).to_string());
     let limits = serde_json::json!({"max_force": 500.0, "latch_speed_deg": 0.05});
     for (duration, tolerance) in [(10_000.0, 0.01), (180.0, f64::INFINITY)] {
         let reference = serde_json::json!({"three_stage": {"duration": duration}});
@@ -509,9 +480,8 @@ fn a_closest_plan_follows_its_reference_within_the_limits() {
     }
     // Bad fields name their path.
     let path = |plan: serde_json::Value| {
-        let mut v: serde_json::Value = serde_json::from_str(&base).unwrap();
-        v["motion"] = serde_json::json!({ "plan": plan });
-        PreparedJob::from_json(&v.to_string()).unwrap_err().path
+        let job = paper_job(serde_json::json!({ "plan": plan }), 2001);
+        PreparedJob::from_json(&job.to_string()).unwrap_err().path
     };
     let three = serde_json::json!({"three_stage": {"duration": 100}});
     assert_eq!(
