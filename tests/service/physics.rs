@@ -219,6 +219,32 @@ async fn a_job_run_from_the_store_is_prepared_once_by_its_worker() {
     server.shutdown().await;
 }
 
+/// Submits `job` with gRPC `Analyze` (chunks of 100 rows) and collects its series and the
+/// finished job.
+async fn analyze(url: &str, job: String) -> (meshdeploy::client::SeriesBuilder, pb::Job) {
+    let mut c = pb::meshdeploy_client::MeshdeployClient::connect(url.to_string())
+        .await
+        .unwrap();
+    let mut stream = c
+        .analyze(pb::AnalyzeRequest {
+            job_json: job,
+            chunk_rows: 100,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut columns = meshdeploy::client::SeriesBuilder::default();
+    let mut done = None;
+    while let Some(ev) = stream.message().await.unwrap() {
+        match ev.event.unwrap() {
+            pb::job_event::Event::Chunk(chunk) => columns.append(chunk).unwrap(),
+            pb::job_event::Event::Done(job) => done = Some(job),
+            pb::job_event::Event::Status(_) => {}
+        }
+    }
+    (columns, done.expect("the stream ends with the done job"))
+}
+
 async fn physics_server(dir: &std::path::Path) -> RunningServer {
     start(test_config(dir), Arc::new(PhysicsEngine))
         .await
@@ -295,27 +321,7 @@ async fn rest_and_grpc_round_trips_match_meshdeploy_run() {
     // gRPC, with a different sample count so it computes afresh.
     let job = paper_job(333);
     let reference = run_cli(dir.path(), &job);
-    let mut c = pb::meshdeploy_client::MeshdeployClient::connect(server.grpc_url())
-        .await
-        .unwrap();
-    let mut stream = c
-        .analyze(pb::AnalyzeRequest {
-            job_json: job,
-            chunk_rows: 100,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut columns = meshdeploy::client::SeriesBuilder::default();
-    let mut done = None;
-    while let Some(ev) = stream.message().await.unwrap() {
-        match ev.event.unwrap() {
-            pb::job_event::Event::Chunk(chunk) => columns.append(chunk).unwrap(),
-            pb::job_event::Event::Done(job) => done = Some(job),
-            pb::job_event::Event::Status(_) => {}
-        }
-    }
-    let done = done.unwrap();
+    let (columns, done) = analyze(&server.grpc_url(), job).await;
     assert!(!done.cached);
     let summary: Value = serde_json::from_str(&done.summary_json).unwrap();
     assert_eq!(summary, without_name(reference["summary"].clone()));
@@ -575,27 +581,9 @@ async fn planned_motions_round_trip_feasible_or_not() {
     assert_eq!(csv.status().as_u16(), 200);
     let text = csv.text().await.unwrap();
     assert_eq!(text.lines().count(), 1, "a header without rows: {text}");
-    let mut c = pb::meshdeploy_client::MeshdeployClient::connect(server.grpc_url())
-        .await
-        .unwrap();
-    let mut stream = c
-        .analyze(pb::AnalyzeRequest {
-            job_json: infeasible,
-            chunk_rows: 100,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut rows = 0;
-    let mut summary = None;
-    while let Some(ev) = stream.message().await.unwrap() {
-        match ev.event.unwrap() {
-            pb::job_event::Event::Chunk(chunk) => rows += chunk.rows,
-            pb::job_event::Event::Done(job) => summary = Some(job.summary_json),
-            pb::job_event::Event::Status(_) => {}
-        }
-    }
-    let summary: Value = serde_json::from_str(&summary.expect("done")).unwrap();
+    let (columns, done) = analyze(&server.grpc_url(), infeasible).await;
+    let rows = columns.finish().len();
+    let summary: Value = serde_json::from_str(&done.summary_json).unwrap();
     assert_eq!(
         (rows, summary["plan"]["feasible"].clone()),
         (0, Value::Bool(false))
