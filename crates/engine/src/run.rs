@@ -296,10 +296,11 @@ fn time_series(
     ctx: &RunContext,
 ) -> Result<Columns, EngineError> {
     let n = job.samples;
+    // The sample times are the `t` column itself.
     let times = crate::sampling::sample_times(job.sampling, motion, model, n);
     let t0 = times[0];
     let mut c = Columns {
-        t: Vec::with_capacity(n),
+        t: times,
         phi: Vec::with_capacity(n),
         phi_dot: Vec::with_capacity(n),
         phi_ddot: Vec::with_capacity(n),
@@ -323,7 +324,8 @@ fn time_series(
     let (mut work, mut dissipated) = (0.0, 0.0);
     let mut cuts: Vec<f64> = Vec::new();
     let chunk = (n / 100).max(1000);
-    for (i, &t) in times.iter().enumerate() {
+    for i in 0..n {
+        let t = c.t[i];
         let s = motion.eval(t);
         if i > 0 {
             let ta = c.t[i - 1];
@@ -349,7 +351,6 @@ fn time_series(
             }
         }
         let f = model.forces(s.phi, s.phi_dot, s.phi_ddot);
-        c.t.push(t);
         c.phi.push(s.phi);
         c.phi_dot.push(s.phi_dot);
         c.phi_ddot.push(s.phi_ddot);

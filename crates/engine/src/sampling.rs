@@ -50,10 +50,7 @@ pub fn sample_times(sampling: Sampling, motion: &Motion, model: &Dynamics, n: us
     match sampling {
         Sampling::Time => even(n),
         Sampling::Angle => angle_times(motion, n),
-        Sampling::Adaptive => {
-            let fine = even((n - 1) * ADAPTIVE_OVERSAMPLING + 1);
-            equidistributed(motion, model, &fine, n)
-        }
+        Sampling::Adaptive => equidistributed(motion, model, n),
     }
 }
 
@@ -96,55 +93,74 @@ fn first_time_at(motion: &Motion, from: f64, to: f64, step: f64, target: f64) ->
     to
 }
 
-/// `n` times spread evenly along the scaled curve of (t, phi, phidot, force) over the
-/// pre-samples `fine`.
-fn equidistributed(motion: &Motion, model: &Dynamics, fine: &[f64], n: usize) -> Vec<f64> {
-    let points: Vec<[f64; 4]> = fine
-        .iter()
-        .map(|&t| {
-            let s = motion.eval(t);
-            let f = model.forces(s.phi, s.phi_dot, s.phi_ddot).driving_force;
-            [t, s.phi, s.phi_dot, if f.is_finite() { f } else { 0.0 }]
-        })
-        .collect();
-    let mut scale = [0.0f64; 4];
-    for (k, s) in scale.iter_mut().enumerate() {
-        let (lo, hi) = points
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p[k]), hi.max(p[k]))
-            });
-        *s = if hi > lo { 1.0 / (hi - lo) } else { 0.0 };
+/// `n` times spread evenly along the scaled curve of (t, phi, phidot, force) over
+/// [`ADAPTIVE_OVERSAMPLING`] even pre-samples per sample. The pre-samples are evaluated in
+/// three passes (their ranges, the curve's length, the placing) rather than kept, so that
+/// the memory stays that of the output at any number of samples.
+fn equidistributed(motion: &Motion, model: &Dynamics, n: usize) -> Vec<f64> {
+    let (t0, t1) = (motion.t_start(), motion.t_end());
+    let m = (n - 1) * ADAPTIVE_OVERSAMPLING + 1;
+    let dt = (t1 - t0) / (m - 1) as f64;
+    let time = |j: usize| if j + 1 == m { t1 } else { t0 + dt * j as f64 };
+    let point = |j: usize| {
+        let t = time(j);
+        let s = motion.eval(t);
+        let f = model.forces(s.phi, s.phi_dot, s.phi_ddot).driving_force;
+        [t, s.phi, s.phi_dot, if f.is_finite() { f } else { 0.0 }]
+    };
+    let mut lo = [f64::INFINITY; 4];
+    let mut hi = [f64::NEG_INFINITY; 4];
+    for j in 0..m {
+        let p = point(j);
+        for k in 0..4 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
     }
-    let mut length = Vec::with_capacity(points.len());
-    length.push(0.0);
-    for w in points.windows(2) {
-        let d: f64 = (0..4)
-            .map(|k| ((w[1][k] - w[0][k]) * scale[k]).powi(2))
+    let scale: [f64; 4] = std::array::from_fn(|k| {
+        if hi[k] > lo[k] {
+            1.0 / (hi[k] - lo[k])
+        } else {
+            0.0
+        }
+    });
+    let step = |a: &[f64; 4], b: &[f64; 4]| {
+        (0..4)
+            .map(|k| ((b[k] - a[k]) * scale[k]).powi(2))
             .sum::<f64>()
-            .sqrt();
-        length.push(length[length.len() - 1] + d);
+            .sqrt()
+    };
+    let mut total = 0.0;
+    let mut prev = point(0);
+    for j in 1..m {
+        let p = point(j);
+        total += step(&prev, &p);
+        prev = p;
     }
-    let total = length[length.len() - 1];
     let mut out = Vec::with_capacity(n);
-    out.push(fine[0]);
-    let mut j = 0;
+    out.push(t0);
+    // The pre-sample segment [j, j + 1] and the curve's length at its ends.
+    let (mut j, mut a, mut b) = (0, point(0), point(1));
+    let (mut l0, mut l1) = (0.0, step(&a, &b));
     for i in 1..n - 1 {
         let target = total * i as f64 / (n - 1) as f64;
-        while j + 1 < length.len() && length[j + 1] < target {
+        while j + 2 < m && l1 < target {
             j += 1;
+            a = b;
+            b = point(j + 1);
+            l0 = l1;
+            l1 += step(&a, &b);
         }
-        let (l0, l1) = (length[j], length[j + 1]);
         let w = if l1 > l0 {
             (target - l0) / (l1 - l0)
         } else {
             0.0
         };
-        let t = fine[j] + w * (fine[j + 1] - fine[j]);
+        let t = time(j) + w * (time(j + 1) - time(j));
         // Strictly increasing, even where the curve has no length.
         let floor = out[out.len() - 1];
         out.push(if t > floor { t } else { floor.next_up() });
     }
-    out.push(fine[fine.len() - 1]);
+    out.push(t1);
     out
 }

@@ -448,9 +448,6 @@ fn time_optimal(
         return Err(corridor.closes_at().unwrap_or(0));
     }
     let mut x = vec![0.0; n];
-    let mut time = vec![0.0; n];
-    let mut force = vec![0.0; n];
-    let mut active = Vec::with_capacity(n - 1);
     for (i, cell) in cells.iter().enumerate() {
         let (lo, hi) = (cell.y_lo(x[i]), cell.y_hi(x[i]).ok_or(i)?);
         let k = &corridor.controllable[i + 1];
@@ -468,6 +465,19 @@ fn time_optimal(
             return Err(i + 1);
         }
         x[i + 1] = y;
+    }
+    Ok(motion_on_grid(nodes, cells, limits, &x))
+}
+
+/// The motion through the squared speeds `x` of the grid nodes: the node times (constant
+/// acceleration in each cell), the forces at the cells' ends and the deciding limits.
+fn motion_on_grid(nodes: &[Node], cells: &[Cell<'_>], limits: &Limits, x: &[f64]) -> TimeOptimal {
+    let n = nodes.len();
+    let mut time = vec![0.0; n];
+    let mut force = vec![0.0; n];
+    let mut active = Vec::with_capacity(n - 1);
+    for (i, cell) in cells.iter().enumerate() {
+        let y = x[i + 1];
         time[i + 1] = time[i] + 2.0 * cell.h / (x[i].sqrt() + y.sqrt());
         force[i + 1] = cell.force(x[i], y);
         active.push(classify(cell, x[i], y, limits));
@@ -475,13 +485,13 @@ fn time_optimal(
     // At rest at the start: inertia and potential only.
     force[0] = nodes[0].force_per_moment
         * (nodes[0].inertia * cells[0].accel(0.0, x[1]) + nodes[0].potential_rate);
-    Ok(TimeOptimal {
+    TimeOptimal {
         phi: nodes.iter().map(|n| n.phi).collect(),
         speed: x.iter().map(|v| v.sqrt()).collect(),
         time,
         force,
         active,
-    })
+    }
 }
 
 /// Which limit decides the cell from `x` to `y`.

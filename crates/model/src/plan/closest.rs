@@ -15,7 +15,7 @@
 use std::collections::VecDeque;
 
 use super::cell::{Cell, Node};
-use super::{Active, Corridor, Infeasible, Limits, TimeOptimal, classify};
+use super::{Corridor, Infeasible, Limits, TimeOptimal, motion_on_grid};
 
 /// Speed levels per grid angle.
 pub const LEVELS: usize = 128;
@@ -287,11 +287,7 @@ fn feasible_motion(
     limits: &Limits,
     path: &[f64],
 ) -> TimeOptimal {
-    let n = nodes.len();
-    let mut x = vec![0.0; n];
-    let mut time = vec![0.0; n];
-    let mut force = vec![0.0; n];
-    let mut active: Vec<Active> = Vec::with_capacity(n - 1);
+    let mut x = vec![0.0; nodes.len()];
     for (i, cell) in cells.iter().enumerate() {
         let lo = cell.y_lo(x[i]);
         let hi = cell.y_hi(x[i]).unwrap_or(lo);
@@ -309,17 +305,6 @@ fn feasible_motion(
             y = admissible.max().unwrap_or(hi);
         }
         x[i + 1] = y;
-        time[i + 1] = time[i] + 2.0 * cell.h / (x[i].sqrt() + y.sqrt());
-        force[i + 1] = cell.force(x[i], y);
-        active.push(classify(cell, x[i], y, limits));
     }
-    force[0] = nodes[0].force_per_moment
-        * (nodes[0].inertia * cells[0].accel(0.0, x[1]) + nodes[0].potential_rate);
-    TimeOptimal {
-        phi: nodes.iter().map(|n| n.phi).collect(),
-        speed: x.iter().map(|v| v.sqrt()).collect(),
-        time,
-        force,
-        active,
-    }
+    motion_on_grid(nodes, cells, limits, &x)
 }
