@@ -131,17 +131,14 @@ async fn submit_and_wait(http: &str, job: &str) -> Value {
     wait_succeeded(http, &id).await
 }
 
+/// A GET answered with JSON.
+async fn get_json(url: String) -> Value {
+    reqwest::get(url).await.unwrap().json().await.unwrap()
+}
+
 async fn wait_succeeded(http: &str, id: &str) -> Value {
-    let client = reqwest::Client::new();
     for _ in 0..3000 {
-        let j: Value = client
-            .get(format!("{http}/v1/jobs/{id}"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let j = get_json(format!("{http}/v1/jobs/{id}")).await;
         if j["status"] == "succeeded" {
             return j;
         }
@@ -293,14 +290,7 @@ async fn rest_and_grpc_round_trips_match_meshdeploy_run() {
         without_name(reference["summary"].clone()),
         "identical summaries"
     );
-    let series: Value = client
-        .get(format!("{http}/v1/jobs/{id}/series"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let series = get_json(format!("{http}/v1/jobs/{id}/series")).await;
     let d = max_rel_diff(&series, &reference["series"]);
     assert!(
         d <= 1e-15,
@@ -563,19 +553,9 @@ async fn planned_motions_round_trip_feasible_or_not() {
     assert_eq!(done["summary"]["plan"]["feasible"], false, "{done}");
     assert!(done["summary"]["plan"]["reason"].is_string());
     assert_eq!(done["summary"]["samples"], 0);
-    let client = reqwest::Client::new();
-    let series: Value = client
-        .get(format!("{http}/v1/jobs/{id}/series"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let series = get_json(format!("{http}/v1/jobs/{id}/series")).await;
     assert_eq!(series["driving_force"].as_array().map(Vec::len), Some(0));
-    let csv = client
-        .get(format!("{http}/v1/jobs/{id}/series?format=csv"))
-        .send()
+    let csv = reqwest::get(format!("{http}/v1/jobs/{id}/series?format=csv"))
         .await
         .unwrap();
     assert_eq!(csv.status().as_u16(), 200);

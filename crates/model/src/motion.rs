@@ -382,16 +382,6 @@ impl PhaseTable {
         Self { phi, speed, t }
     }
 
-    /// Angles [rad].
-    pub fn angles(&self) -> &[f64] {
-        &self.phi
-    }
-
-    /// Speeds [rad/s].
-    pub fn speeds(&self) -> &[f64] {
-        &self.speed
-    }
-
     /// Node times [s].
     pub fn times(&self) -> &[f64] {
         &self.t
