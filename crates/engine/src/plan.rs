@@ -7,6 +7,8 @@
 //! `summary.plan.feasible = false`, the reason, the corridor up to where it closes and the
 //! least latch speed, and an empty series (no half-planned motion).
 
+use std::sync::Arc as Shared;
+
 use serde::{Deserialize, Serialize};
 
 use crate::JobError;
@@ -15,7 +17,8 @@ use meshdeploy_model::ModelError;
 use meshdeploy_model::dynamics::Dynamics;
 use meshdeploy_model::motion::{Motion, PhaseTable};
 use meshdeploy_model::plan::{
-    Active, Closest, Grid, Limits, Planned, TimeOptimal, plan_closest, plan_min_time,
+    Active, Closest, ExactMotion, Grid, Limits, Planned, TimeOptimal, exact_motion, plan_closest,
+    plan_min_time,
 };
 
 fn default_start_deg() -> f64 {
@@ -320,6 +323,11 @@ pub struct PlanSummary {
     pub arcs: Vec<Arc>,
     /// Angles where the deciding limit changes [deg].
     pub switching_deg: Vec<f64>,
+    /// The force-limited arcs are integrated along their limit (`true`), or the grid's
+    /// cells at constant acceleration stand for them because integrating failed (`false`,
+    /// with a warning); absent for an infeasible plan.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exact_arcs: Option<bool>,
     /// Grid points: the job's `grid`, and the geometric division of the first and last
     /// cell (see [`meshdeploy_model::plan::Grid`]).
     pub grid: usize,
@@ -337,6 +345,8 @@ pub struct PlanSummary {
 pub struct PlanOutcome {
     pub summary: PlanSummary,
     pub motion: Option<Motion>,
+    /// What the job's warnings gain.
+    pub warnings: Vec<String>,
 }
 
 /// Plans the job's motion on its dynamics.
@@ -366,7 +376,10 @@ pub fn plan(
         min_force: spec.limits.min_force.unwrap_or(drive.min_tension),
         ..limits
     };
-    let mut outcome = summarize(&planned, &unmargined, spec);
+    let exact = planned.outcome.as_ref().ok().map(|m| {
+        exact_motion(&Shared::new(dynamics.clone()), &limits, m).map_err(|e| e.under(PATH))
+    });
+    let mut outcome = summarize(&planned, exact, &unmargined, spec);
     if let Some(r) = &reference {
         outcome.summary.reference_duration = Some(r.t_end() - r.t_start());
         if let Ok(m) = &planned.outcome {
@@ -409,7 +422,12 @@ fn rms_difference(m: &TimeOptimal, reference: &dyn Fn(f64) -> f64) -> f64 {
     (sum / (m.phi[m.phi.len() - 1] - m.phi[0])).sqrt()
 }
 
-fn summarize(planned: &Planned, limits: &Limits, spec: &PlanSpec) -> PlanOutcome {
+fn summarize(
+    planned: &Planned,
+    exact: Option<Result<ExactMotion, ModelError>>,
+    limits: &Limits,
+    spec: &PlanSpec,
+) -> PlanOutcome {
     let corridor = &planned.corridor;
     let bounds: Vec<Option<(f64, f64)>> = (0..corridor.phi.len())
         .map(|i| corridor.speed_bounds(i))
@@ -432,26 +450,45 @@ fn summarize(planned: &Planned, limits: &Limits, spec: &PlanSpec) -> PlanOutcome
         least_force_margin: None,
         arcs: Vec::new(),
         switching_deg: Vec::new(),
+        exact_arcs: None,
         grid: corridor.phi.len(),
         corridor: corridor_summary,
         motion: None,
         table: None,
     };
-    let motion = match &planned.outcome {
-        Err(why) => {
+    let mut warnings = Vec::new();
+    let motion = match (&planned.outcome, exact) {
+        (Err(why), _) => {
             summary.reason = Some(why.reason.clone());
             summary.closes_at_deg = Some(why.phi.to_degrees());
             None
         }
-        Ok(m) => {
-            describe(&mut summary, m, limits, grid_degrees(spec, &m.phi));
+        (Ok(m), Some(Ok(exact))) => {
+            describe(&mut summary, m, limits);
+            describe_exact(&mut summary, &exact, m, spec);
+            Some(Motion::Phase(exact.table))
+        }
+        (Ok(m), failed) => {
+            if let Some(Err(e)) = failed {
+                warnings.push(format!(
+                    "the plan's force-limited arcs could not be integrated ({e}); its grid \
+                     cells at constant acceleration stand for them, so the force meets its \
+                     limits at the grid's angles only"
+                ));
+            }
+            describe(&mut summary, m, limits);
+            describe_grid(&mut summary, m, grid_degrees(spec, &m.phi));
             Some(Motion::Phase(PhaseTable::from_radians(
                 m.phi.clone(),
                 m.speed.clone(),
             )))
         }
     };
-    PlanOutcome { summary, motion }
+    PlanOutcome {
+        summary,
+        motion,
+        warnings,
+    }
 }
 
 /// The grid's angles [deg], with the ends the job's own numbers (an exported motion
@@ -464,17 +501,16 @@ fn grid_degrees(spec: &PlanSpec, phi: &[f64]) -> Vec<f64> {
     deg
 }
 
-/// The feasible plan's figures, its arcs and its motion in both exported forms.
-fn describe(summary: &mut PlanSummary, m: &TimeOptimal, limits: &Limits, deg: Vec<f64>) {
+/// The feasible plan's figures at the grid's nodes.
+fn describe(summary: &mut PlanSummary, m: &TimeOptimal, limits: &Limits) {
     summary.feasible = true;
-    summary.duration = Some(m.duration());
-    summary.latch_speed_deg = m.speed.last().map(|v| v.to_degrees());
+    let deg = |i: usize| m.phi[i].to_degrees();
     let peak = (0..m.force.len())
         .max_by(|&a, &b| m.force[a].total_cmp(&m.force[b]))
         .unwrap_or(0);
     summary.peak_force = Some(ForceAt {
         value: m.force[peak],
-        phi_deg: deg[peak],
+        phi_deg: deg(peak),
     });
     let span = limits.max_force - limits.min_force;
     let margin = |f: f64| (limits.max_force - f).min(f - limits.min_force);
@@ -484,21 +520,60 @@ fn describe(summary: &mut PlanSummary, m: &TimeOptimal, limits: &Limits, deg: Ve
     summary.least_force_margin = Some(ForceMargin {
         value: margin(m.force[tight]),
         fraction: margin(m.force[tight]) / span,
-        phi_deg: deg[tight],
+        phi_deg: deg(tight),
     });
-    let arcs = m.arcs();
+}
+
+/// The arcs as the summary lists them, and the angles between them.
+fn arcs_of(summary: &mut PlanSummary, arcs: &[(f64, f64, Active)]) {
     summary.switching_deg = arcs.iter().skip(1).map(|a| a.0.to_degrees()).collect();
     summary.arcs = arcs
         .iter()
-        .map(|&(from, to, limit): &(f64, f64, Active)| Arc {
+        .map(|&(from, to, limit)| Arc {
             from_deg: from.to_degrees(),
             to_deg: to.to_degrees(),
             limit: limit.name().to_string(),
         })
         .collect();
+}
+
+/// The motion with its force-limited arcs integrated: its duration, latch speed, arcs,
+/// and both exported forms (the table in time at the grid's angles).
+fn describe_exact(
+    summary: &mut PlanSummary,
+    exact: &ExactMotion,
+    grid: &TimeOptimal,
+    spec: &PlanSpec,
+) {
+    let table = &exact.table;
+    summary.exact_arcs = Some(true);
+    summary.duration = Some(table.times()[table.times().len() - 1]);
+    summary.latch_speed_deg = table.speeds().last().map(|v| v.to_degrees());
+    arcs_of(summary, &exact.arcs());
+    let mut phi_deg: Vec<f64> = table.angles().iter().map(|p| p.to_degrees()).collect();
+    let last = phi_deg.len() - 1;
+    (phi_deg[0], phi_deg[last]) = (spec.start_deg, spec.end_deg);
+    summary.motion = Some(MotionSpec::Phase {
+        phi_deg,
+        speed_deg: table.speeds().iter().map(|v| v.to_degrees()).collect(),
+        force_n: table.forces().map(<[Option<f64>]>::to_vec),
+    });
+    summary.table = Some(TimeTable {
+        t: table.times_at(&grid.phi),
+        phi_deg: grid_degrees(spec, &grid.phi),
+    });
+}
+
+/// The grid's motion as the plan's: its duration, latch speed, arcs and exported forms.
+fn describe_grid(summary: &mut PlanSummary, m: &TimeOptimal, deg: Vec<f64>) {
+    summary.exact_arcs = Some(false);
+    summary.duration = Some(m.duration());
+    summary.latch_speed_deg = m.speed.last().map(|v| v.to_degrees());
+    arcs_of(summary, &m.arcs());
     summary.motion = Some(MotionSpec::Phase {
         phi_deg: deg.clone(),
         speed_deg: m.speed.iter().map(|v| v.to_degrees()).collect(),
+        force_n: None,
     });
     summary.table = Some(TimeTable {
         t: m.time.clone(),

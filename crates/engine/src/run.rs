@@ -9,6 +9,8 @@
 //! polynomial not zero at its onset) is work the drive must deliver as an impulse; it is
 //! added to `drive_work` where the motion crosses it, and a warning says so.
 
+use std::sync::Arc;
+
 use nalgebra::Vector3;
 
 use crate::net::PreparedNet;
@@ -117,6 +119,7 @@ pub(crate) fn run_prepared(
     let motion = match &job.motion {
         MotionSpec::Plan(spec) => {
             let outcome = crate::plan::plan(&model, spec, &job.drive)?;
+            warnings.extend(outcome.warnings);
             let Some(m) = outcome.motion else {
                 return Ok(unplanned(job, outcome.summary, net, warnings));
             };
@@ -131,8 +134,13 @@ pub(crate) fn run_prepared(
             }
             &planned
         }
+        spec if spec.holds_forces() => {
+            planned = spec.build_on("motion", &Arc::new(model.clone()))?;
+            &planned
+        }
         _ => motion,
     };
+    let tolerance = force_tolerance(&job.motion);
     let series = time_series(&model, motion, job, ctx)?;
     let mut summary = summarize(job, &series, warnings);
     summary.plan = plan_summary;
@@ -145,10 +153,13 @@ pub(crate) fn run_prepared(
     if job.actual_motion {
         ctx.report(Phase::ActualMotion, 0.5);
         let times = series.f64("t").map(<[f64]>::to_vec).unwrap_or_default();
-        let am = actual::simulate(&model, motion, &times, &Tolerances::default(), ctx.cancel)
-            .map_err(|e| match e {
-                OdeError::Cancelled => EngineError::Cancelled,
-                e => EngineError::Numerical(format!("actual motion: {e}")),
+        let tol = Tolerances::default();
+        let am =
+            actual::simulate(&model, motion, &times, &tol, tolerance, ctx.cancel).map_err(|e| {
+                match e {
+                    OdeError::Cancelled => EngineError::Cancelled,
+                    e => EngineError::Numerical(format!("actual motion: {e}")),
+                }
             })?;
         summary.actual_motion = Some(actual_summary(&am, motion));
         push_actual(&mut series, &am, &model);
@@ -159,6 +170,25 @@ pub(crate) fn run_prepared(
         series,
         net_tensions,
     })
+}
+
+/// Share of the largest force a motion is held at [-] by which its force may fall below
+/// `drive.min_tension` and still count as feasible and taut: the rounding of an arc held
+/// at the least force.
+const HELD_FORCE_TOLERANCE: f64 = 1e-9;
+
+/// How far below `drive.min_tension` a motion's force may be and count as at it [N]: for
+/// a planned motion or a table with held cells, [`HELD_FORCE_TOLERANCE`] of the largest
+/// force it holds; zero otherwise.
+fn force_tolerance(motion: &MotionSpec) -> f64 {
+    let largest = match motion {
+        MotionSpec::Plan(p) => p.limits.max_force.abs(),
+        MotionSpec::Phase {
+            force_n: Some(f), ..
+        } => f.iter().flatten().fold(0.0, |m: f64, f| m.max(f.abs())),
+        _ => 0.0,
+    };
+    HELD_FORCE_TOLERANCE * largest
 }
 
 /// The result of a plan that found no motion: the plan's summary (corridor, reason,
@@ -320,7 +350,8 @@ fn time_series(
     let time_cuts = motion.breakpoints();
     let angle_cuts = model.elastic.breakpoints();
     let jumps = model.elastic.discontinuities();
-    let min_tension = job.drive.min_tension;
+    // A force held at `min_tension` by a plan is there to rounding.
+    let min_tension = job.drive.min_tension - force_tolerance(&job.motion);
     let (mut work, mut dissipated) = (0.0, 0.0);
     let mut cuts: Vec<f64> = Vec::new();
     let chunk = (n / 100).max(1000);

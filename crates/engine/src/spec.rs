@@ -7,9 +7,12 @@
 //! value, and [`crate::PreparedJob::new`] checks them and prepares the job's net in one
 //! go. [`parse_job`] is parsing and validation together.
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use crate::JobError;
+use meshdeploy_model::dynamics::Dynamics;
 use meshdeploy_model::elastic::{ElasticCurve, HermiteCurve, OnsetPolynomial};
 use meshdeploy_model::motion::{Motion, PhaseTable, Spline, ThreeStage};
 use meshdeploy_model::truss::TrussParams;
@@ -243,13 +246,20 @@ pub enum MotionSpec {
     /// The time-optimal motion within cable, speed, acceleration and latch limits,
     /// planned on the job's dynamics (see [`crate::plan`]).
     Plan(crate::plan::PlanSpec),
-    /// Speed over angle, constant acceleration within each cell (the form of a planned
-    /// motion, which may switch between limits abruptly).
+    /// Speed over angle, each cell at constant acceleration or held at a cable force (the
+    /// form of a planned motion, which may switch between limits abruptly).
     Phase {
         /// Angles [deg], strictly increasing, each in (0, 90]; at least two.
         phi_deg: Vec<f64>,
-        /// Speeds at those angles [deg/s], >= 0, never zero at two angles in a row.
+        /// Speeds at those angles [deg/s], >= 0, never zero at two angles in a row (but
+        /// across a held cell).
         speed_deg: Vec<f64>,
+        /// Per cell (one fewer than the angles): the cable force [N] the cell is held at,
+        /// its motion the equation of motion's under that force from the cell's first
+        /// speed (its last speed must agree to 1e-6); `null` for constant acceleration.
+        /// Default: every cell at constant acceleration.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        force_n: Option<Vec<Option<f64>>>,
     },
 }
 
@@ -279,7 +289,13 @@ impl MotionSpec {
                 .map(Motion::Spline)
                 .map_err(|e| under(e, "table"))
             }
-            MotionSpec::Phase { phi_deg, speed_deg } => PhaseTable::new(phi_deg, speed_deg)
+            // Held cells need the dynamics ([`Self::build_on`]); until then they stand at
+            // constant acceleration, for the table's angles and its checks.
+            MotionSpec::Phase {
+                phi_deg,
+                speed_deg,
+                force_n,
+            } => PhaseTable::checked(phi_deg, speed_deg, force_n.as_deref())
                 .map(Motion::Phase)
                 .map_err(|e| under(e, "phase")),
             MotionSpec::Plan(_) => Err(JobError {
@@ -288,6 +304,28 @@ impl MotionSpec {
                     .into(),
             }),
         }
+    }
+}
+
+impl MotionSpec {
+    /// The motion on the job's dynamics: a `phase` motion's held cells integrated on
+    /// them, any other motion as [`Self::build`] gives it.
+    pub fn build_on(&self, path: &str, dynamics: &Arc<Dynamics>) -> Result<Motion, JobError> {
+        match self {
+            MotionSpec::Phase {
+                phi_deg,
+                speed_deg,
+                force_n: Some(force_n),
+            } => PhaseTable::with_forces(phi_deg, speed_deg, force_n, Arc::clone(dynamics))
+                .map(Motion::Phase)
+                .map_err(|e| JobError::from(e.under(&format!("{path}.phase")))),
+            other => other.build(path),
+        }
+    }
+
+    /// Whether the motion holds cells at a force (and so needs [`Self::build_on`]).
+    pub fn holds_forces(&self) -> bool {
+        matches!(self, MotionSpec::Phase { force_n: Some(f), .. } if f.iter().any(Option::is_some))
     }
 }
 

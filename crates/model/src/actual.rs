@@ -133,8 +133,9 @@ pub struct ActualMotion {
     pub steps: usize,
 }
 
-/// Integrates the free motion (cable slack, Eq. 30 with `Q_phi = 0`) like
-/// [`ode::integrate`], but restarts the integrator wherever `phi` crosses a breakpoint of
+/// Integrates the motion with the cable at a constant `force` [N] (0: slack, Eq. 30 with
+/// `Q_phi = 0`; a planned arc along a force limit otherwise) like [`ode::integrate`], but
+/// restarts the integrator wherever `phi` crosses a breakpoint of
 /// the elastic curve (a table knot, where `E_c''` jumps), so that the method keeps its order
 /// there. `events` and `on_step` are as for [`ode::integrate`]; `cancel` is checked at
 /// every restart. Steps of `E_c` (its discontinuities) are not breakpoints here: the
@@ -148,7 +149,7 @@ pub struct ActualMotion {
 /// ```
 /// use std::sync::atomic::AtomicBool;
 ///
-/// use meshdeploy_model::actual::integrate_free;
+/// use meshdeploy_model::actual::integrate_at_force;
 /// use meshdeploy_model::dynamics::Dynamics;
 /// use meshdeploy_model::elastic::ElasticCurve;
 /// use meshdeploy_model::gravity::Gravity;
@@ -167,8 +168,8 @@ pub struct ActualMotion {
 ///     truss,
 /// };
 /// let passes = |_t: f64, y: &[f64; 2], g: &mut [f64]| g[0] = 1.2 - y[0];
-/// let (stop, _) = integrate_free(
-///     &dynamics, 0.0, [0.3, 0.0], 1e3, 1e-2, &Tolerances::default(), 1, passes, |_| {},
+/// let (stop, _) = integrate_at_force(
+///     &dynamics, 0.0, 0.0, [0.3, 0.0], 1e3, 1e-2, &Tolerances::default(), 1, passes, |_| {},
 ///     &AtomicBool::new(false),
 /// )
 /// .expect("a smooth fall integrates");
@@ -179,8 +180,9 @@ pub struct ActualMotion {
 /// # Ok::<(), meshdeploy_model::ModelError>(())
 /// ```
 #[expect(clippy::too_many_arguments, reason = "mirrors ode::integrate")]
-pub fn integrate_free<G, S>(
+pub fn integrate_at_force<G, S>(
     d: &Dynamics,
+    force: f64,
     t0: f64,
     y0: State,
     t_end: f64,
@@ -196,7 +198,7 @@ where
     S: FnMut(&Step),
 {
     let knots = smooth_knots(d);
-    let free_motion = |_t: f64, y: &State| [y[1], d.free_acceleration(y[0], y[1])];
+    let motion = |_t: f64, y: &State| [y[1], d.acceleration_under(y[0], y[1], force)];
     let (mut t, mut y) = (t0, y0);
     let mut h = h0;
     loop {
@@ -206,7 +208,7 @@ where
         let (below, above) = knots_around(&knots, y[0]);
         let mut last_h = h;
         let (stop, t_stop) = ode::integrate(
-            free_motion,
+            motion,
             t,
             y,
             t_end,
@@ -262,8 +264,9 @@ fn knots_around(knots: &[f64], phi: f64) -> (f64, f64) {
 /// motion). The truss tracks the schedule while the predesigned cable force is
 /// non-negative, runs free while the cable is slack, re-engages when the schedule catches
 /// up (with a snap if the truss is slower), crosses or rests against the steps of `E_c`,
-/// and latches at the end angle. `cancel` is checked at every change of regime and every
-/// restart of the integrator.
+/// and latches at the end angle. A predesigned force above `-slack_tolerance` [N] counts
+/// as non-negative (a planned arc held at zero force is zero only to rounding). `cancel`
+/// is checked at every change of regime and every restart of the integrator.
 ///
 /// # Example
 ///
@@ -296,7 +299,7 @@ fn knots_around(knots: &[f64], phi: f64) -> (f64, f64) {
 /// let motion = Motion::ThreeStage(ThreeStage::new(10_000.0, 1.0, 90.0, 0.2)?);
 /// let times: Vec<f64> = (0..=100).map(|i| 100.0 * i as f64).collect();
 /// let cancel = AtomicBool::new(false);
-/// let actual = simulate(&dynamics, &motion, &times, &Tolerances::default(), &cancel)
+/// let actual = simulate(&dynamics, &motion, &times, &Tolerances::default(), 0.0, &cancel)
 ///     .expect("a free fall integrates");
 ///
 /// let fall = dynamics.gravity.eval(1f64.to_radians()).0
@@ -313,6 +316,7 @@ pub fn simulate(
     motion: &Motion,
     times: &[f64],
     tol: &Tolerances,
+    slack_tolerance: f64,
     cancel: &AtomicBool,
 ) -> Result<ActualMotion, OdeError> {
     let simulation = Simulation {
@@ -320,6 +324,7 @@ pub fn simulate(
         motion,
         times,
         tol,
+        slack_tolerance,
         cancel,
         steps: dynamics.elastic.discontinuities(),
     };
@@ -336,6 +341,9 @@ struct Simulation<'a> {
     times: &'a [f64],
     /// Tolerances of the slack integration.
     tol: &'a Tolerances,
+    /// The cable goes slack where the schedule needs a force below `-slack_tolerance` [N]
+    /// (a motion held at zero force needs zero only to rounding).
+    slack_tolerance: f64,
     /// Set to stop the simulation at its next check.
     cancel: &'a AtomicBool,
     /// The steps of `E_c`.
@@ -505,8 +513,9 @@ impl Simulation<'_> {
             max_lead_time: out.max_lead_time,
             steps: 0,
         };
-        let (stop, _) = integrate_free(
+        let (stop, _) = integrate_at_force(
             self.dynamics,
+            0.0,
             cursor.t,
             cursor.y,
             t_end,
@@ -653,20 +662,21 @@ impl Simulation<'_> {
         }
     }
 
-    /// The predesigned generalised moment `Q_phi` at time `t` [N m].
-    fn moment(&self, t: f64) -> f64 {
+    /// The cable force the schedule needs at time `t` [N].
+    fn required_force(&self, t: f64) -> f64 {
         let state = self.motion.eval(t);
         self.dynamics
             .forces(state.phi, state.phi_dot, state.phi_ddot)
-            .generalized_moment
+            .driving_force
     }
 
-    /// First time in `[t, t_end]` where the predesigned moment is negative.
+    /// First time in `[t, t_end]` where the schedule needs the cable to push.
     fn next_slack(&self, t: f64) -> Option<f64> {
-        if self.moment(t) < 0.0 {
+        let pushes = |t: f64| self.required_force(t) < -self.slack_tolerance;
+        if pushes(t) {
             return Some(t);
         }
-        self.first_time_where(t, |t| self.moment(t) < 0.0)
+        self.first_time_where(t, pushes)
     }
 
     /// First time after `from` at which the schedule reaches `phi`.

@@ -122,6 +122,21 @@ impl Dynamics {
         -(0.5 * dm * phi_dot * phi_dot + dec + deg + self.damping_coefficient() * phi_dot) / m
     }
 
+    /// Angular acceleration with the cable at `force` [N]: Eq. 30 solved for `phiddot`
+    /// with `Q_phi = force k |dL_d/dphi|` (zero force is [`Self::free_acceleration`]).
+    #[inline]
+    pub fn acceleration_under(&self, phi: f64, phi_dot: f64, force: f64) -> f64 {
+        if force == 0.0 {
+            return self.free_acceleration(phi, phi_dot);
+        }
+        let (s, c) = phi.sin_cos();
+        let (m, dm) = self.inertia.eval_sc(s, c);
+        let (_, dec) = self.elastic.eval(phi);
+        let (_, deg) = self.gravity.eval_sc(s, c);
+        let q0 = 0.5 * dm * phi_dot * phi_dot + dec + deg + self.damping_coefficient() * phi_dot;
+        (force / self.force_per_moment_sc(s, c) - q0) / m
+    }
+
     /// Potential energy `E_c + E_g` [J].
     pub fn potential(&self, phi: f64) -> f64 {
         self.elastic.eval(phi).0 + self.gravity.eval(phi).0

@@ -8,12 +8,17 @@
 //!   `ramp_fraction = 0.2` this is Eq. 32 exactly (`phi_0 = -v`).
 //! - [`Spline`]: a C2 cubic spline through a table `(t_k, phi_k)`; each end natural
 //!   (`phiddot = 0`) or at a given speed (at rest: `phidot = 0`).
-//! - [`PhaseTable`]: speed over angle, `phidot(phi_k)`, with constant acceleration within
-//!   each cell: the form of a planned motion ([`crate::plan`]), which switches between
-//!   limits (bang-bang) where a smooth spline in time could not follow.
+//! - [`PhaseTable`]: speed over angle, `phidot(phi_k)`, each cell at constant acceleration
+//!   or held at a cable force (the equation of motion integrated along it): the form of a
+//!   planned motion ([`crate::plan`]), which switches between limits (bang-bang) where a
+//!   smooth spline in time could not follow.
 //!
 //! ## Reference
 //! Paper Eq. 32; `docs/model.md`, "Predesigned motion".
+
+pub(crate) mod phase;
+
+pub use phase::PhaseTable;
 
 use super::{ModelError, check_finite};
 
@@ -301,107 +306,6 @@ fn second_derivatives(t: &[f64], y: &[f64], start: SplineEnd, end: SplineEnd) ->
     m
 }
 
-/// Speed over angle with constant acceleration in each cell: between `phi_k` and
-/// `phi_{k+1}` the acceleration is `(v_{k+1}^2 - v_k^2) / (2 (phi_{k+1} - phi_k))`, the cell
-/// takes `2 (phi_{k+1} - phi_k) / (v_k + v_{k+1})`, and the time of each node follows.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PhaseTable {
-    /// Angles [rad].
-    phi: Vec<f64>,
-    /// Speeds [rad/s].
-    speed: Vec<f64>,
-    /// Time of each node [s], from 0.
-    t: Vec<f64>,
-}
-
-impl PhaseTable {
-    /// `phi_deg` [deg] strictly increasing in (0, 90], at least two; `speed_deg` [deg/s]
-    /// finite and >= 0, never zero at two nodes in a row (the cell between would take for
-    /// ever). Error paths: `phi_deg[i]`, `speed_deg[i]`, `speed_deg`.
-    pub fn new(phi_deg: &[f64], speed_deg: &[f64]) -> Result<Self, ModelError> {
-        if phi_deg.len() < 2 {
-            return Err(ModelError::new("phi_deg", "needs at least two angles"));
-        }
-        if speed_deg.len() != phi_deg.len() {
-            return Err(ModelError::new(
-                "speed_deg",
-                format!(
-                    "has {} speeds for {} angles",
-                    speed_deg.len(),
-                    phi_deg.len()
-                ),
-            ));
-        }
-        check_finite("phi_deg", phi_deg)?;
-        check_finite("speed_deg", speed_deg)?;
-        for (i, &p) in phi_deg.iter().enumerate() {
-            if p <= 0.0 || p > 90.0 {
-                return Err(ModelError::new(
-                    format!("phi_deg[{i}]"),
-                    format!("must be in (0, 90] deg, got {p}"),
-                ));
-            }
-            if i > 0 && p <= phi_deg[i - 1] {
-                return Err(ModelError::new(
-                    format!("phi_deg[{i}]"),
-                    format!(
-                        "angles must be strictly increasing, got {p} after {}",
-                        phi_deg[i - 1]
-                    ),
-                ));
-            }
-        }
-        for (i, &v) in speed_deg.iter().enumerate() {
-            if v < 0.0 {
-                return Err(ModelError::new(
-                    format!("speed_deg[{i}]"),
-                    format!("must be >= 0 deg/s, got {v}"),
-                ));
-            }
-            if i > 0 && v == 0.0 && speed_deg[i - 1] == 0.0 {
-                return Err(ModelError::new(
-                    format!("speed_deg[{i}]"),
-                    "is zero after a zero speed: the cell between would take for ever",
-                ));
-            }
-        }
-        Ok(Self::from_radians(
-            phi_deg.iter().map(|p| p * DEG).collect(),
-            speed_deg.iter().map(|v| v * DEG).collect(),
-        ))
-    }
-
-    /// From angles [rad] and speeds [rad/s] already checked (the planner's output).
-    pub fn from_radians(phi: Vec<f64>, speed: Vec<f64>) -> Self {
-        let mut t = Vec::with_capacity(phi.len());
-        t.push(0.0);
-        for k in 1..phi.len() {
-            let dt = 2.0 * (phi[k] - phi[k - 1]) / (speed[k] + speed[k - 1]);
-            t.push(t[k - 1] + dt);
-        }
-        Self { phi, speed, t }
-    }
-
-    /// Node times [s].
-    pub fn times(&self) -> &[f64] {
-        &self.t
-    }
-
-    pub fn eval(&self, t: f64) -> MotionState {
-        let n = self.t.len();
-        let t = t.clamp(0.0, self.t[n - 1]);
-        let k = (self.t.partition_point(|&x| x <= t).clamp(1, n - 1)) - 1;
-        let (v0, v1) = (self.speed[k], self.speed[k + 1]);
-        let u = (v1 * v1 - v0 * v0) / (2.0 * (self.phi[k + 1] - self.phi[k]));
-        let tau = t - self.t[k];
-        MotionState {
-            phi: self.phi[k] + v0 * tau + 0.5 * u * tau * tau,
-            phi_dot: v0 + u * tau,
-            phi_ddot: u,
-        }
-    }
-}
-
 /// A predesigned motion.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Motion {
@@ -432,7 +336,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => m.duration,
             Self::Spline(s) => s.t[s.t.len() - 1],
-            Self::Phase(p) => p.t[p.t.len() - 1],
+            Self::Phase(p) => p.t_end(),
         }
     }
     /// The latching angle: where the motion ends [rad].
@@ -440,7 +344,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => m.phi_end,
             Self::Spline(s) => s.y[s.y.len() - 1],
-            Self::Phase(p) => p.phi[p.phi.len() - 1],
+            Self::Phase(p) => p.end_angle(),
         }
     }
     /// Least and greatest angle the motion visits [rad].
@@ -448,7 +352,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => (m.phi_start, m.phi_end),
             Self::Spline(s) => s.angle_range(),
-            Self::Phase(p) => (p.phi[0], p.phi[p.phi.len() - 1]),
+            Self::Phase(p) => (p.start_angle(), p.end_angle()),
         }
     }
     /// Times where the motion's jerk jumps (stage boundaries, spline knots) [s].
@@ -456,7 +360,7 @@ impl Motion {
         match self {
             Self::ThreeStage(m) => vec![m.tau, m.duration - m.tau],
             Self::Spline(s) => s.t.clone(),
-            Self::Phase(p) => p.t.clone(),
+            Self::Phase(p) => p.breakpoints(),
         }
     }
 }

@@ -36,7 +36,7 @@ impl Default for Tolerances {
 }
 
 /// One accepted step with its continuous extension.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Step {
     pub t0: f64,
     pub h: f64,

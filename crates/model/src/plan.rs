@@ -41,10 +41,12 @@
 
 mod cell;
 mod closest;
+mod exact;
 mod sets;
 
 pub use cell::{Bounds, Node};
 pub use closest::{Closest, LEVELS};
+pub use exact::{ExactMotion, exact_motion};
 pub use sets::SpeedSet;
 
 use cell::Cell;

@@ -289,8 +289,9 @@ fn free_motion_drift(elastic: ElasticCurve, tol: &Tolerances) -> (f64, f64) {
     let y0 = [0.3, 0.0];
     let e0 = energy(&y0);
     let mut worst: f64 = 0.0;
-    let (stop, _) = actual::integrate_free(
+    let (stop, _) = actual::integrate_at_force(
         &d,
+        0.0,
         0.0,
         y0,
         200.0,
@@ -390,6 +391,7 @@ fn a_cancelled_run_stops() {
         &motion,
         &[0.0, 1.0],
         &Tolerances::default(),
+        0.0,
         &cancel,
     );
     assert_eq!(r.unwrap_err(), meshdeploy_model::ode::OdeError::Cancelled);

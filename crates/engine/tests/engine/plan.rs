@@ -2,7 +2,7 @@
 //! motion and evaluated by the engine's inverse dynamics like any other motion.
 
 use meshdeploy_engine::output::RunOutput;
-use meshdeploy_engine::spec::{JobSpec, MotionSpec};
+use meshdeploy_engine::spec::JobSpec;
 use meshdeploy_engine::{PreparedJob, RunContext};
 use meshdeploy_model::plan::{Grid, Limits, plan_min_time};
 
@@ -348,11 +348,12 @@ fn no_three_stage_motion_within_the_limits_beats_the_plan() {
     }
 }
 
-/// The plan is pointwise the fastest motion within the limits: raising its speed by 1 % at
-/// any one grid angle (a `phase` motion otherwise the plan's) makes the force leave the
-/// plan's own range around that angle (its two cells) by more than 1 N. (Between grid
-/// nodes, where the limits are not imposed, the plan itself strays from [0, 500] N by up to
-/// a few newtons where the net's energy curves fast; see the planner's docs.)
+/// The plan is pointwise the fastest motion within the limits: its grid motion (the
+/// corridor's upper speeds, a `phase` motion at constant acceleration) raised by 1 % at any
+/// one grid angle makes the force leave that motion's own range around the angle (its two
+/// cells) by more than 1 N. (Between grid nodes, where the grid imposes no limit, cells at
+/// constant acceleration stray from [0, 500] N by a few newtons where the net's energy
+/// curves fast: the plan's own motion integrates those arcs instead.)
 #[test]
 fn a_plan_sped_up_anywhere_leaves_its_limits() {
     let with_motion = |motion: serde_json::Value| run_json(&paper_job(motion, 40_001).to_string());
@@ -369,10 +370,11 @@ fn a_plan_sped_up_anywhere_leaves_its_limits() {
     };
     let plan = with_motion(serde_json::json!({"plan": {"limits": {
         "max_force": 500.0, "latch_speed_deg": 0.05}, "grid": 501}}));
-    let Some(MotionSpec::Phase { phi_deg, speed_deg }) = plan.summary.plan.clone().unwrap().motion
-    else {
-        panic!("a feasible plan exports its motion");
-    };
+    let corridor = plan.summary.plan.clone().unwrap().corridor;
+    let phi_deg = corridor.phi_deg;
+    let speed_deg: Vec<f64> = corridor.speed_max_deg.iter().map(|v| v.unwrap()).collect();
+    let grid_motion = with_motion(serde_json::json!({"phase": {
+        "phi_deg": phi_deg, "speed_deg": speed_deg}}));
     let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
     for _ in 0..12 {
         seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
@@ -382,11 +384,11 @@ fn a_plan_sped_up_anywhere_leaves_its_limits() {
         let out = with_motion(serde_json::json!({"phase": {
             "phi_deg": phi_deg, "speed_deg": faster}}));
         let (from, to) = (phi_deg[k - 1], phi_deg[k + 1]);
-        let (base_lo, base_hi) = range(&plan, from, to);
+        let (base_lo, base_hi) = range(&grid_motion, from, to);
         let (lo, hi) = range(&out, from, to);
         assert!(
             lo < base_lo - 1.0 || hi > base_hi + 1.0,
-            "node {k} at {} deg sped up stays within the plan's range: {lo} .. {hi} N \
+            "node {k} at {} deg sped up stays within the grid motion's range: {lo} .. {hi} N \
              against {base_lo} .. {base_hi} N",
             phi_deg[k]
         );
