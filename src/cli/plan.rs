@@ -60,9 +60,11 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
     if let Some(p) = &args.plot {
         let force = out.series.f64("driving_force").unwrap_or_default();
         let phi = out.series.f64("phi").unwrap_or_default();
+        let speed = out.series.f64("phi_dot").unwrap_or_default();
         let curves = Curves {
             reference: reference.as_deref(),
             phi,
+            speed,
             force,
         };
         let svg = svg(plan, latch_limit, bounds, &curves).map_err(CliError::Failure)?;
@@ -162,8 +164,9 @@ const SCALE: u32 = 4;
 struct Curves<'a> {
     /// The reference's speed at the corridor's angles [deg/s] (`closest`).
     reference: Option<&'a [f64]>,
-    /// The run's angles [rad] and driving force [N].
+    /// The run's angles [rad], speeds [rad/s] and driving force [N].
     phi: &'a [f64],
+    speed: &'a [f64],
     force: &'a [f64],
 }
 
@@ -187,16 +190,18 @@ fn svg(
         let (bottom_chart, bottom_legend) = bottom.split_horizontally(px(800));
         let c = &plan.corridor;
         let (a0, a1) = (c.phi_deg[0], c.phi_deg[c.phi_deg.len() - 1]);
-        let planned: Vec<f64> = match &plan.motion {
-            Some(MotionSpec::Phase { speed_deg, .. }) => speed_deg.clone(),
-            _ => Vec::new(),
-        };
+        // The planned motion as evaluated: its arcs between the table's nodes too.
+        let planned: Vec<(f64, f64)> = phi
+            .iter()
+            .zip(curves.speed)
+            .map(|(p, v)| (p.to_degrees(), v.to_degrees()))
+            .collect();
         let speeds = c
             .speed_max_deg
             .iter()
             .chain(&c.speed_min_deg)
             .flatten()
-            .chain(&planned)
+            .chain(planned.iter().map(|p| &p.1))
             .chain(curves.reference.unwrap_or_default())
             .copied()
             .filter(|v| v.is_finite());
@@ -254,7 +259,7 @@ fn svg(
         }
         if !planned.is_empty() {
             ch.draw_series(LineSeries::new(
-                c.phi_deg.iter().copied().zip(planned.iter().copied()),
+                planned.iter().copied(),
                 BLUE.stroke_width(2 * SCALE),
             ))
             .map_err(e)?;

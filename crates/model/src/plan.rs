@@ -27,14 +27,17 @@
 //! infimum over all motions within the other limits, so a designer sees whether planning
 //! alone can latch slowly enough or the net must change.
 //!
+//! The grid's motion then decides the structure of the planned one: [`exact_motion`]
+//! integrates its force-limited arcs along their limits (see [`exact`]).
+//!
 //! ## Limits of the method
-//! The force limits hold at the grid nodes; between nodes the force of the cell's
+//! On the grid the force limits hold at the nodes; between nodes the force of the cell's
 //! constant acceleration differs from them by a term of the cell's width, large where
 //! `E'` changes fast (about 1 % of the limit right after the paper's Eq. 33 onset at the
-//! default grid). Durations converge to second order where damping is stiff and to
-//! first order without it (the end-of-cell limits are a backward-Euler step). A set that
-//! splits into several intervals (a band of infeasible speeds, possible with an
-//! acceleration limit and a falling inertia) is kept as such.
+//! default grid): hence the exact arcs. Durations converge to second order where damping
+//! is stiff and to first order without it (the end-of-cell limits are a backward-Euler
+//! step). A set that splits into several intervals (a band of infeasible speeds, possible
+//! with an acceleration limit and a falling inertia) is kept as such.
 //!
 //! ## Reference
 //! `docs/model.md`, "Motion planning".

@@ -82,9 +82,10 @@ fn a_planned_bang_bang_motion_runs_as_a_phase_job() {
     );
 }
 
-/// The damped truss pulled at its cable capacity: the inverse dynamics of the planned
-/// motion stays at the capacity to the grid's accuracy between the nodes, and never
-/// needs the cable to push.
+/// The damped truss pulled at its cable capacity: the inverse dynamics of the grid's
+/// motion (constant acceleration in each cell) stays at the capacity to the grid's
+/// accuracy between the nodes, and never needs the cable to push. (The plan's own motion
+/// integrates the arc instead: see `a_planned_motion_meets_its_limits_everywhere`.)
 #[test]
 fn a_planned_full_force_motion_holds_its_force_between_nodes() {
     let max_force = 2.0;
@@ -203,6 +204,113 @@ fn a_plan_job_plans_evaluates_and_exports_its_motion() {
     let table = plan.table.as_ref().expect("a time table");
     assert_eq!(table.t.len(), plan.grid);
     assert!((table.t[plan.grid - 1] - duration).abs() < 1e-12 * duration);
+}
+
+/// The least and greatest driving force of a run's series [N].
+fn force_range(out: &RunOutput) -> (f64, f64) {
+    let force = out.series.f64("driving_force").unwrap();
+    force
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), f| {
+            (lo.min(*f), hi.max(*f))
+        })
+}
+
+/// A planned motion meets its force limits at every sample, not only at the grid's nodes
+/// (to 1e-6 of `max_force`; the arcs along the limits are integrated), on the paper's
+/// Eq. 33 case with a 500 N cable, fastest and closest to a too-fast reference, sampled
+/// evenly in time and adaptively; and its actual motion is the plan: the cable, held at
+/// zero force while braking, never goes slack, and the truss latches when and as fast as
+/// planned.
+#[test]
+fn a_planned_motion_meets_its_limits_everywhere() {
+    let max_force = 500.0;
+    let min_time = serde_json::json!({"plan": {"limits": {
+        "max_force": max_force, "latch_speed_deg": 0.05}}});
+    let closest = serde_json::json!({"plan": {"objective": "closest",
+        "reference": {"three_stage": {"duration": 80.0}},
+        "limits": {"max_force": max_force, "latch_speed_deg": 0.05}}});
+    for (motion, sampling) in [
+        (&min_time, "time"),
+        (&min_time, "adaptive"),
+        (&closest, "time"),
+    ] {
+        let mut job = paper_job(motion.clone(), 20_001);
+        job["sampling"] = sampling.into();
+        job["actual_motion"] = true.into();
+        let out = run_json(&job.to_string());
+        let plan = out.summary.plan.as_ref().unwrap();
+        assert_eq!(plan.exact_arcs, Some(true));
+        let (lo, hi) = force_range(&out);
+        assert!(
+            lo >= -1e-9 * max_force && hi <= max_force * (1.0 + 1e-6),
+            "{sampling}: the force spans {lo} .. {hi} N"
+        );
+        assert!(
+            hi >= max_force * (1.0 - 1e-12),
+            "the cable capacity is used: {hi} N"
+        );
+        let e = out.summary.evaluated().unwrap();
+        assert!(e.feasibility.feasible, "{:?}", e.feasibility);
+        let actual = out.summary.actual_motion.as_ref().unwrap();
+        let duration = plan.duration.unwrap();
+        assert!(actual.slack_intervals.is_empty() && actual.snaps.is_empty());
+        assert!(actual.latch_early_by.abs() <= 1e-9 * duration);
+        let latch = plan.latch_speed_deg.unwrap();
+        assert!(latch <= 0.05 * (1.0 + 1e-9), "latches at {latch} deg/s");
+        assert!(
+            (actual.latch_phi_dot.to_degrees() - latch).abs() <= 1e-9 * latch,
+            "{} against {latch} deg/s",
+            actual.latch_phi_dot.to_degrees()
+        );
+    }
+}
+
+/// A plan's exported motion, its arcs held at their forces (`force_n`), pasted into a job
+/// gives the plan's series; a table whose held cell does not end at its own speed is
+/// refused with the field named.
+#[test]
+fn an_exported_plan_with_held_cells_reproduces_its_series() {
+    let plan = run_json(
+        &paper_job(
+            serde_json::json!({"plan": {"limits": {
+                "max_force": 500.0, "latch_speed_deg": 0.05}}}),
+            4001,
+        )
+        .to_string(),
+    );
+    let summary = plan.summary.plan.as_ref().unwrap();
+    let motion = serde_json::to_value(summary.motion.as_ref().unwrap()).unwrap();
+    let forces = motion["phase"]["force_n"].as_array().expect("held cells");
+    assert_eq!(forces, &[serde_json::json!(500.0), serde_json::json!(0.0)]);
+    let again = run_json(&paper_job(motion.clone(), 4001).to_string());
+    for name in ["t", "phi", "phi_dot", "driving_force", "kinetic_energy"] {
+        let (a, b) = (
+            plan.series.f64(name).unwrap(),
+            again.series.f64(name).unwrap(),
+        );
+        let scale = a.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let diff = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(diff <= 1e-9 * scale, "{name}: {diff} of {scale}");
+    }
+    let mut wrong = motion.clone();
+    wrong["phase"]["speed_deg"][1] = 4.0.into();
+    let err = PreparedJob::from_json(&paper_job(wrong, 101).to_string())
+        .expect("a well-formed table")
+        .run(&RunContext::silent())
+        .unwrap_err();
+    let meshdeploy_engine::EngineError::Invalid(err) = err else {
+        panic!("refused as invalid: {err:?}");
+    };
+    assert_eq!(err.path, "motion.phase.speed_deg[1]", "{}", err.message);
+    let mut short = motion;
+    short["phase"]["force_n"] = serde_json::json!([500.0]);
+    let err = PreparedJob::from_json(&paper_job(short, 101).to_string()).unwrap_err();
+    assert_eq!(err.path, "motion.phase.force_n", "{}", err.message);
 }
 
 /// Infeasible limits are an answer: the job succeeds with the verdict, the reason, the

@@ -364,7 +364,9 @@ pub(crate) fn held_arc(
             phi_to / DEG
         )),
         Stop::End => Err(format!(
-            "the arc from {} deg does not reach {} deg with the cable at {force} N",
+            "the arc from {} deg does not reach {} deg with the cable at {force} N within \
+             {HELD_DURATION_FACTOR} times the cell's duration at constant acceleration \
+             ({estimate} s): the table's speeds do not fit the force",
             phi / DEG,
             phi_to / DEG
         )),
@@ -443,4 +445,87 @@ fn check_table(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+
+    use super::*;
+    use crate::elastic::ElasticCurve;
+    use crate::gravity::Gravity;
+    use crate::inertia::{Inertia, Kinetics};
+    use crate::truss::{Truss, TrussParams};
+
+    fn paper_dynamics(xi: f64) -> Arc<Dynamics> {
+        let truss = Truss::new(TrussParams::paper_18_bay()).expect("the paper's truss");
+        Arc::new(Dynamics {
+            inertia: Inertia::new(&truss, Kinetics::RigidRod),
+            gravity: Gravity::new(&truss, Vector3::zeros()),
+            elastic: ElasticCurve::None,
+            xi,
+            diagonals: 1.0,
+            truss,
+        })
+    }
+
+    /// Without damping, net or gravity a cable at force `F` does the work `F` times the
+    /// cable reeled in: `1/2 M(phi_1) v_1^2 = 1/2 M(phi_0) v_0^2 + F (L_d(phi_0) -
+    /// L_d(phi_1))`. A held cell ends at that speed, its inverse dynamics gives back `F`
+    /// at every time, and the node times match the cell's own.
+    #[test]
+    fn a_held_cell_does_the_work_of_its_force() {
+        let d = paper_dynamics(0.0);
+        let (f, phi0, phi1, v0) = (2.0, 10f64.to_radians(), 60f64.to_radians(), 0.01);
+        let energy = |phi: f64, v: f64| 0.5 * d.inertia.eval(phi).0 * v * v;
+        let work = f * (d.truss.diagonal_length(phi0) - d.truss.diagonal_length(phi1));
+        let v1 = ((energy(phi0, v0) + work) / (0.5 * d.inertia.eval(phi1).0)).sqrt();
+        let table = PhaseTable::with_forces(
+            &[10.0, 60.0, 70.0],
+            &[v0 / DEG, v1 / DEG, v1 / DEG],
+            &[Some(f), None],
+            Arc::clone(&d),
+        )
+        .expect("a consistent table");
+        assert!(
+            (table.speeds()[1] - v1).abs() < 1e-9 * v1,
+            "{} against {v1}",
+            table.speeds()[1]
+        );
+        let t1 = table.times()[1];
+        for i in 0..200 {
+            let s = table.eval(t1 * i as f64 / 200.0);
+            let force = d.forces(s.phi, s.phi_dot, s.phi_ddot).driving_force;
+            assert!((force - f).abs() < 1e-12 * f, "{force} N at step {i}");
+        }
+        // The time at an angle inverts the angle at a time.
+        let t = t1 * 0.37;
+        let phi = table.eval(t).phi;
+        assert!((table.times_at(&[phi])[0] - t).abs() < 1e-9 * t1);
+        // After the held cell, constant acceleration (here none) from its end speed.
+        let s = table.eval(table.times()[2]);
+        assert!((s.phi - 70f64.to_radians()).abs() < 1e-12 && s.phi_ddot.abs() < 1e-9);
+    }
+
+    #[test]
+    fn inconsistent_held_cells_name_their_field() {
+        let d = paper_dynamics(1.0);
+        let path = |phi: &[f64], v: &[f64], f: &[Option<f64>]| {
+            PhaseTable::with_forces(phi, v, f, Arc::clone(&d))
+                .unwrap_err()
+                .path
+        };
+        assert_eq!(path(&[1.0, 2.0], &[0.0, 1.0], &[]), "force_n");
+        assert_eq!(
+            path(&[1.0, 2.0], &[0.0, 1.0], &[Some(f64::NAN)]),
+            "force_n[0]"
+        );
+        // Far too slow for 2 N.
+        assert_eq!(
+            path(&[1.0, 2.0, 3.0], &[0.0, 1e-3, 1e-3], &[Some(2.0), None]),
+            "speed_deg[1]"
+        );
+        // No force: the damped truss stops before the cell's end.
+        assert_eq!(path(&[10.0, 80.0], &[0.1, 0.1], &[Some(0.0)]), "force_n[0]");
+    }
 }
