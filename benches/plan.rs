@@ -1,5 +1,6 @@
-//! Motion planning: the planner alone (corridor and time-optimal motion) on the paper's
-//! 18-bay Eq. 33 case at the default grid and at finer ones, the closest motion to the
+//! Motion planning: the planner alone (corridor, time-optimal motion on the grid and its
+//! force-limited arcs integrated) on the paper's 18-bay Eq. 33 case at the default grid and
+//! at finer ones, the closest motion to the
 //! paper's 180 s motion as a whole job, and whole plan jobs (the net
 //! curve, the plan and the evaluation) on the paper's 163-element generated net, beside the
 //! same job with its three-stage motion. `PLAN_BENCH_LARGE=1` adds the 9,967-element net
@@ -10,7 +11,9 @@ use std::time::Duration;
 use criterion::{BenchmarkId, Criterion, SamplingMode, criterion_group, criterion_main};
 use meshdeploy::engine::{self, JobSpec, RunContext, parse_job};
 use meshdeploy::model::elastic::ElasticCurve;
-use meshdeploy::model::plan::{Grid, Limits, plan_min_time};
+use std::sync::Arc;
+
+use meshdeploy::model::plan::{Grid, Limits, exact_motion, plan_min_time};
 
 fn example(name: &str) -> JobSpec {
     let path = format!("{}/examples/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -46,9 +49,9 @@ fn bench(c: &mut Criterion) {
         .simple_elastic_curve()
         .expect("valid")
         .unwrap_or(ElasticCurve::None);
-    let dynamics = engine::run::dynamics(&paper, elastic).expect("the paper's truss");
+    let dynamics = Arc::new(engine::run::dynamics(&paper, elastic).expect("the paper's truss"));
     let limits = Limits {
-        max_force: 50.0,
+        max_force: 500.0,
         min_force: 0.0,
         latch_speed: Some(0.05f64.to_radians()),
         max_speed: None,
@@ -63,7 +66,12 @@ fn bench(c: &mut Criterion) {
             cells: points - 1,
         };
         g.bench_with_input(BenchmarkId::from_parameter(points), &grid, |b, grid| {
-            b.iter(|| plan_min_time(&dynamics, &limits, grid).expect("valid limits"))
+            b.iter(|| {
+                let plan = plan_min_time(&dynamics, &limits, grid).expect("valid limits");
+                let grid_motion = plan.outcome.as_ref().expect("feasible");
+                let exact = exact_motion(&dynamics, &limits, grid_motion).expect("exact arcs");
+                (plan, exact)
+            })
         });
     }
     g.finish();

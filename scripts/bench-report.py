@@ -61,8 +61,9 @@ BENCHES = {
         "`NET_BENCH_LARGE=1`), split nets also factorised whole (`_whole`).",
     },
     "plan": {
-        "about": "Motion planning: the planner alone (corridor and time-optimal motion) on "
-        "the paper's 18-bay Eq. 33 case at 2,001 and 20,001 grid points, the closest motion "
+        "about": "Motion planning: the planner alone (corridor, time-optimal motion and its "
+        "force-limited arcs integrated) on the paper's 18-bay Eq. 33 case with a 500 N cable "
+        "at 2,001 and 20,001 grid points, the closest motion "
         "to the paper's 180 s motion as a whole job, and whole jobs on "
         "the paper's 163-element generated net (net curve, plan, evaluation) beside the same "
         "job with its three-stage motion; 9,967 elements with `PLAN_BENCH_LARGE=1`.",

@@ -55,8 +55,9 @@ pub(super) fn closest(
         });
     }
     let levels = Levels::new(corridor, &reference, cells);
+    let scratch = std::cell::RefCell::new(Scratch::default());
     let solve = |price: f64| {
-        let path = levels.cheapest_path(cells, &reference, price);
+        let path = levels.cheapest_path(cells, &reference, price, &mut scratch.borrow_mut());
         feasible_motion(nodes, cells, corridor, limits, &path)
     };
     let free = solve(0.0);
@@ -144,6 +145,14 @@ struct Levels {
     /// through cell `i - 1` (index `i`; empty at 0).
     least: Vec<Vec<f64>>,
     greatest: Vec<Vec<f64>>,
+    /// Per angle `i >= 1`: the tolerance of a successor, the finest level spacing of
+    /// angles `i - 1` and `i` (levels are not the admissible speeds exactly; the final
+    /// pass makes the path admissible).
+    slack: Vec<f64>,
+    /// Per angle: the angle its node stands for (half of each neighbouring cell) [rad].
+    weight: Vec<f64>,
+    /// Where each angle's levels start in a flat array of all levels.
+    offset: Vec<usize>,
 }
 
 impl Levels {
@@ -186,60 +195,85 @@ impl Levels {
             least.push(lo);
             greatest.push(hi);
         }
+        let spacing = |v: &[f64]| {
+            v.windows(2)
+                .map(|w| w[1] - w[0])
+                .filter(|d| *d > 0.0)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let spacings: Vec<f64> = speed.iter().map(|v| spacing(v)).collect();
+        let slack = std::iter::once(0.0)
+            .chain(spacings.windows(2).map(|w| {
+                let s = w[0].min(w[1]);
+                if s.is_finite() { s } else { 0.0 }
+            }))
+            .collect();
+        let n = speed.len();
+        let weight = (0..n)
+            .map(|i| {
+                let left = if i > 0 { cells[i - 1].h } else { 0.0 };
+                let right = if i < cells.len() { cells[i].h } else { 0.0 };
+                0.5 * (left + right)
+            })
+            .collect();
+        let mut offset = Vec::with_capacity(n + 1);
+        offset.push(0);
+        for v in &speed {
+            offset.push(offset[offset.len() - 1] + v.len());
+        }
         Self {
             speed,
             least,
             greatest,
+            slack,
+            weight,
+            offset,
         }
     }
 
     /// The levels' path of least cost: `sum w_i (v_i - ref_i)^2` (`w_i` the angle each
-    /// node stands for) plus `price` times the cells' times.
-    fn cheapest_path(&self, cells: &[Cell<'_>], reference: &[f64], price: f64) -> Vec<f64> {
+    /// node stands for) plus `price` times the cells' times. `scratch` keeps its buffers
+    /// from one pass to the next.
+    fn cheapest_path(
+        &self,
+        cells: &[Cell<'_>],
+        reference: &[f64],
+        price: f64,
+        scratch: &mut Scratch,
+    ) -> Vec<f64> {
         let n = self.speed.len();
-        let weight = |i: usize| {
-            let left = if i > 0 { cells[i - 1].h } else { 0.0 };
-            let right = if i < cells.len() { cells[i].h } else { 0.0 };
-            0.5 * (left + right)
-        };
-        // cost[i][k], and the predecessor level of each.
-        let mut cost: Vec<Vec<f64>> = Vec::with_capacity(n);
-        let mut from: Vec<Vec<usize>> = Vec::with_capacity(n);
-        cost.push(
+        let Scratch {
+            cost,
+            next,
+            from,
+            window,
+        } = scratch;
+        // The cost of each level of the current angle, and the predecessor level of every
+        // level of every angle (flat, by `offset`).
+        cost.clear();
+        cost.extend(
             self.speed[0]
                 .iter()
-                .map(|v| weight(0) * (v - reference[0]).powi(2))
-                .collect(),
+                .map(|v| self.weight[0] * (v - reference[0]).powi(2)),
         );
-        from.push(vec![0; self.speed[0].len()]);
+        from.clear();
+        from.resize(self.offset[n], 0);
         for i in 1..n {
             let cell = &cells[i - 1];
             let (prev, here) = (&self.speed[i - 1], &self.speed[i]);
-            // Tolerance of the levels: a successor within the finest spacing of the
-            // allowed range (levels are not the admissible speeds exactly; the final pass
-            // makes the path admissible).
-            let spacing = |v: &[f64]| {
-                v.windows(2)
-                    .map(|w| w[1] - w[0])
-                    .filter(|d| *d > 0.0)
-                    .fold(f64::INFINITY, f64::min)
-            };
-            let slack = spacing(prev).min(spacing(here));
-            let slack = if slack.is_finite() { slack } else { 0.0 };
-            let mut c = vec![f64::INFINITY; here.len()];
-            let mut f = vec![0; here.len()];
+            let slack = self.slack[i];
+            next.clear();
+            next.resize(here.len(), f64::INFINITY);
+            let f = &mut from[self.offset[i]..self.offset[i + 1]];
             let (least, greatest) = (&self.least[i], &self.greatest[i]);
             let (mut first, mut last) = (0usize, 0usize);
-            let mut window: VecDeque<usize> = VecDeque::new();
-            let w = weight(i);
+            window.clear();
+            let w = self.weight[i];
             for (b, &vb) in here.iter().enumerate() {
                 // Predecessors whose least successor does not pass vb, and whose greatest
                 // reaches it: a window rising with b.
                 while last < prev.len() && least[last] <= vb + slack {
-                    while window
-                        .back()
-                        .is_some_and(|&a| cost[i - 1][a] >= cost[i - 1][last])
-                    {
+                    while window.back().is_some_and(|&a| cost[a] >= cost[last]) {
                         window.pop_back();
                     }
                     window.push_back(last);
@@ -258,23 +292,34 @@ impl Levels {
                 } else {
                     0.0
                 };
-                c[b] = cost[i - 1][a] + w * (vb - reference[i]).powi(2) + price * time;
+                next[b] = cost[a] + w * (vb - reference[i]).powi(2) + price * time;
                 f[b] = a;
             }
-            cost.push(c);
-            from.push(f);
+            std::mem::swap(cost, next);
         }
         // Back from the cheapest last level.
         let mut k = (0..self.speed[n - 1].len())
-            .min_by(|&a, &b| cost[n - 1][a].total_cmp(&cost[n - 1][b]))
+            .min_by(|&a, &b| cost[a].total_cmp(&cost[b]))
             .unwrap_or(0);
         let mut path = vec![0.0; n];
         for i in (0..n).rev() {
             path[i] = self.speed[i].get(k).copied().unwrap_or(0.0);
-            k = from[i].get(k).copied().unwrap_or(0);
+            k = from[self.offset[i]..self.offset[i + 1]]
+                .get(k)
+                .copied()
+                .unwrap_or(0);
         }
         path
     }
+}
+
+/// The buffers of a dynamic-programming pass, kept across the passes of one plan.
+#[derive(Default)]
+struct Scratch {
+    cost: Vec<f64>,
+    next: Vec<f64>,
+    from: Vec<usize>,
+    window: VecDeque<usize>,
 }
 
 /// The motion nearest to `path` that meets every limit: from rest, at each angle the
