@@ -266,6 +266,68 @@ fn a_planned_motion_meets_its_limits_everywhere() {
     }
 }
 
+/// Every limit holds at every sample when several take turns: a speed limit (the plan
+/// leaves it where holding the speed needs more than the cable's capacity, rides the
+/// capacity through the net's stiff stretch and returns to it), an acceleration limit
+/// (into and out of the force limit), a least force above zero, and a margin; the
+/// constant-acceleration cells along a reel-in speed limit exceed it by the grid's
+/// curvature only (1e-6). Each plan's actual motion is the plan.
+#[test]
+fn every_limit_holds_at_every_sample() {
+    let cases = [
+        (r#"{"max_speed_deg": 2.0}"#, "max_speed_deg"),
+        (r#"{"max_accel_deg": 0.05}"#, "max_accel_deg"),
+        (r#"{"max_cable_speed": 0.01}"#, "max_cable_speed"),
+        (r#"{"min_force": 20.0}"#, "min_force"),
+        (r#"{"margin": 0.1}"#, "margin"),
+    ];
+    for (extra, name) in cases {
+        let mut limits: serde_json::Value =
+            serde_json::json!({"max_force": 500.0, "latch_speed_deg": 0.05});
+        let extra: serde_json::Value = serde_json::from_str(extra).unwrap();
+        for (k, v) in extra.as_object().unwrap() {
+            limits[k] = v.clone();
+        }
+        let mut job = paper_job(serde_json::json!({"plan": {"limits": limits}}), 20_001);
+        job["actual_motion"] = true.into();
+        let out = run_json(&job.to_string());
+        let plan = out.summary.plan.as_ref().unwrap();
+        assert!(
+            plan.feasible && plan.exact_arcs == Some(true),
+            "{name}: {plan:?}"
+        );
+        // The force range, tightened by the margin where there is one.
+        let margin = extra.get("margin").and_then(|m| m.as_f64()).unwrap_or(0.0);
+        let min_force = extra
+            .get("min_force")
+            .and_then(|m| m.as_f64())
+            .unwrap_or(0.0);
+        let span = 500.0 - min_force;
+        let (lo_limit, hi_limit) = (min_force + margin * span, 500.0 - margin * span);
+        let (lo, hi) = force_range(&out);
+        assert!(
+            lo >= lo_limit - 1e-9 * 500.0 && hi <= hi_limit + 1e-6 * 500.0,
+            "{name}: the force spans {lo} .. {hi} N within [{lo_limit}, {hi_limit}]"
+        );
+        let top = |column: &str| {
+            out.series
+                .f64(column)
+                .unwrap()
+                .iter()
+                .fold(0.0, |m: f64, v| m.max(v.abs()))
+        };
+        match name {
+            "max_speed_deg" => assert!(top("phi_dot").to_degrees() <= 2.0 * (1.0 + 1e-9)),
+            "max_accel_deg" => assert!(top("phi_ddot").to_degrees() <= 0.05 * (1.0 + 1e-9)),
+            "max_cable_speed" => assert!(top("cable_speed") <= 0.01 * (1.0 + 1e-6)),
+            _ => {}
+        }
+        let actual = out.summary.actual_motion.as_ref().unwrap();
+        assert!(actual.slack_intervals.is_empty(), "{name}: {actual:?}");
+        assert!(actual.latch_early_by.abs() <= 1e-9 * plan.duration.unwrap());
+    }
+}
+
 /// A plan's exported motion, its arcs held at their forces (`force_n`), pasted into a job
 /// gives the plan's series; a table whose held cell does not end at its own speed is
 /// refused with the field named.

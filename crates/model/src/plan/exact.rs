@@ -1,25 +1,30 @@
-//! The planned motion with its force-limited arcs exact: the grid's solution decides the
+//! The planned motion with its limited arcs exact: the grid's solution decides the
 //! structure (which limit holds where), the equation of motion decides the arcs.
 //!
 //! On the grid a cell's force limit holds at the cell's end only; between nodes the force
 //! of a constant acceleration differs from it by a term of the cell's width. Here every
 //! maximal run of cells at `max_force` or `min_force` becomes one cell of a
 //! [`PhaseTable`] *held* at that force: the equation of motion integrated along it, so the
-//! force is the limit everywhere on the arc. The switching angles follow from the arcs:
+//! force is the limit everywhere on the arc. Runs at the acceleration limit and at the
+//! speed limit become single cells of constant acceleration (zero at the speed limit),
+//! exact as they are. Each arc starts from the state the motion has where the previous
+//! one ends, and ends where the next limit takes over:
 //!
-//! - **into `max_force`**: the arc starts where the grid's run starts, from the speed
-//!   the motion has there;
-//! - **`max_force` into `max_speed_deg`**: where the arc reaches the speed limit (a root
-//!   along the arc);
+//! - **onto the force limit** from an acceleration or speed limit: where following that
+//!   limit would need more than `max_force`;
+//! - **onto the acceleration limit** from the force limit: where the force limit would
+//!   allow more than `max_accel_deg`;
+//! - **onto the speed limit**: where the arc reaches it;
 //! - **into `min_force`** (braking): the switching angle `s` is shot for so that the
 //!   braking arc from the preceding arc's state at `s` ends at the grid's speed at the end
 //!   of the braking run (the latch speed at the latch): regula falsi on `s` within a few
-//!   cells of the grid's switch;
-//! - **out of `min_force`**: at the grid's node where the run ends, whose speed the shot
-//!   arc meets;
-//! - every other cell (acceleration and speed limits, free cells of a `closest` plan)
-//!   keeps the grid's nodes at constant acceleration; the first such cell after an arc
-//!   starts from the arc's end state.
+//!   cells of the grid's switch; the braking run ends at that grid node;
+//! - **onto the grid's own cells** (a reel-in speed limit, the free cells of a `closest`
+//!   plan): where the arc meets their path, or at the grid's node when it does not within
+//!   a few cells.
+//!
+//! Each switch is searched for near the grid's (within [`WINDOW_CELLS`] cells before it,
+//! and up to twenty after it), probed and bisected to adjacent doubles.
 
 use std::sync::Arc;
 
@@ -90,10 +95,14 @@ impl Builder {
     }
 }
 
-/// A stretch of the motion before a braking arc, as speed over angle.
+/// A stretch of the motion as speed over angle: an arc followed from a known state, or
+/// the grid's own path.
 enum Before<'a> {
     /// A held arc's steps.
     Held(&'a [Step]),
+    /// Constant acceleration `u` [rad/s^2] from `x0` [rad^2/s^2] at `phi0` [rad] (an
+    /// acceleration limit, or a speed limit at `u = 0`).
+    Accel { phi0: f64, x0: f64, u: f64 },
     /// Constant acceleration between the grid's nodes.
     Grid(&'a TimeOptimal),
 }
@@ -103,6 +112,7 @@ impl Before<'_> {
     fn speed_at(&self, phi: f64) -> f64 {
         match self {
             Self::Held(steps) => speed_on_steps(steps, phi),
+            Self::Accel { phi0, x0, u } => (x0 + 2.0 * u * (phi - phi0)).max(0.0).sqrt(),
             Self::Grid(grid) => {
                 let n = grid.phi.len();
                 let k = grid.phi.partition_point(|&p| p <= phi).clamp(1, n - 1) - 1;
@@ -139,6 +149,37 @@ fn speed_on_steps(steps: &[Step], phi: f64) -> f64 {
     s.at(0.5 * (lo + hi))[1]
 }
 
+/// Probes of a switch search over its window.
+const SWITCH_PROBES: usize = 256;
+
+/// The first angle in `[lo, hi]` where `holds` turns true after having been false
+/// (probed, then bisected to adjacent doubles).
+fn first_switch(lo: f64, hi: f64, holds: impl Fn(f64) -> bool) -> Option<f64> {
+    let mut armed = false;
+    let mut prev = lo;
+    for k in 0..=SWITCH_PROBES {
+        let phi = lo + (hi - lo) * k as f64 / SWITCH_PROBES as f64;
+        let now = holds(phi);
+        if now && armed {
+            let (mut a, mut b) = (prev, phi);
+            loop {
+                let mid = 0.5 * (a + b);
+                if mid <= a || mid >= b {
+                    return Some(b);
+                }
+                if holds(mid) {
+                    b = mid;
+                } else {
+                    a = mid;
+                }
+            }
+        }
+        armed |= !now;
+        prev = phi;
+    }
+    None
+}
+
 /// The grid motion `grid` with its force-limited runs made exact on `dynamics`.
 pub fn exact_motion(
     dynamics: &Arc<Dynamics>,
@@ -148,63 +189,106 @@ pub fn exact_motion(
     let n = grid.phi.len();
     let h = (grid.phi[n - 1] - grid.phi[0]) / (n - 1) as f64;
     let window = WINDOW_CELLS * h;
+    let phi_end = grid.phi[n - 1];
     let runs = runs(&grid.active);
     let mut out = Builder {
         phi: vec![grid.phi[0]],
         speed: vec![grid.speed[0]],
         ..Builder::default()
     };
+    let max_accel = limits.max_accel.unwrap_or(f64::INFINITY);
     let mut r = 0;
     while r < runs.len() {
         let (a, b, active) = runs[r];
         let next = runs.get(r + 1).copied();
-        match active {
-            Active::MaxForce => {
-                let (phi0, v0) = out.last();
-                let braking = next.filter(|n| n.2 == Active::MinForce);
-                let speed_limit = next.filter(|n| n.2 == Active::MaxSpeed);
-                let reach = match braking.or(speed_limit) {
-                    Some((_, e, _)) => (grid.phi[b] + window).min(grid.phi[e]),
-                    None => grid.phi[b],
-                };
-                let arc = held_arc(
-                    dynamics,
-                    limits.max_force,
-                    (phi0, v0, 0.0),
-                    (reach, grid.speed[b].max(v0)),
-                )
-                .map_err(|why| ModelError::new("max_force", why))?;
-                let before = Before::Held(&arc.steps);
-                if let Some((_, e, _)) = braking {
-                    let lo = phi0.max(grid.phi[b] - window);
-                    let (s, v_end) = shoot(dynamics, limits, grid, &before, (lo, reach), e)?;
-                    out.push(s, before.speed_at(s), Some(limits.max_force), active);
-                    out.push(grid.phi[e], v_end, Some(limits.min_force), Active::MinForce);
-                    r += 2;
-                    continue;
-                }
-                let v = grid.speed[b];
-                match speed_limit.and_then(|_| speed_crossing(&arc.steps, v)) {
-                    Some(s) => out.push(s, v, Some(limits.max_force), active),
-                    None => out.push(
-                        grid.phi[b],
-                        before.speed_at(grid.phi[b]),
-                        Some(limits.max_force),
-                        active,
-                    ),
-                }
-            }
+        let next_limit = next.map(|n| n.2);
+        let (phi0, v0) = out.last();
+        let (force, u) = match active {
+            Active::MaxForce => (Some(limits.max_force), 0.0),
+            Active::MaxAccel => (None, max_accel),
+            Active::MaxSpeed => (None, 0.0),
             Active::MinForce => {
                 // Braking after free cells: shot from the grid's path.
-                let (phi0, _) = out.last();
                 let before = Before::Grid(grid);
                 let (s, v_end) = shoot(dynamics, limits, grid, &before, (phi0, grid.phi[b]), b)?;
                 push_grid_cells(&mut out, grid, a, s);
                 out.push(s, before.speed_at(s), None, Active::None);
                 out.push(grid.phi[b], v_end, Some(limits.min_force), active);
+                r += 1;
+                continue;
             }
-            _ => push_grid_cells(&mut out, grid, a, grid.phi[b]),
-        }
+            _ => {
+                push_grid_cells(&mut out, grid, a, grid.phi[b]);
+                r += 1;
+                continue;
+            }
+        };
+        // The arc from the current state, far enough for its end to be found.
+        let reach = match next {
+            Some((_, e, Active::MinForce)) => (grid.phi[b] + window).min(grid.phi[e]),
+            Some((_, e, _)) => (grid.phi[b] + 20.0 * h).min(grid.phi[e]),
+            None => phi_end,
+        };
+        let held;
+        let arc = match force {
+            Some(f) => {
+                held = held_arc(dynamics, f, (phi0, v0, 0.0), (reach, grid.speed[b].max(v0)))
+                    .map_err(|why| ModelError::new("max_force", why))?;
+                Before::Held(&held.steps)
+            }
+            None => Before::Accel {
+                phi0,
+                x0: v0 * v0,
+                u,
+            },
+        };
+        // The force of following the arc at `phi` [N].
+        let force_on = |phi: f64| {
+            let w = arc.speed_at(phi);
+            let accel = match force {
+                Some(f) => dynamics.acceleration_under(phi, w, f),
+                None => u,
+            };
+            dynamics.forces(phi, w, accel).driving_force
+        };
+        let lo = phi0.max(grid.phi[b] - window);
+        let end = match next_limit {
+            Some(Active::MinForce) => {
+                let e = next.map_or(n - 1, |n| n.1);
+                let (s, v_end) = shoot(dynamics, limits, grid, &arc, (lo, reach), e)?;
+                out.push(s, arc.speed_at(s), force, active);
+                out.push(grid.phi[e], v_end, Some(limits.min_force), Active::MinForce);
+                r += 2;
+                continue;
+            }
+            None => Some(phi_end),
+            // Off a speed or acceleration limit onto the force limit: where following it
+            // needs more than max_force.
+            Some(Active::MaxForce) if force.is_none() => {
+                first_switch(lo, reach, |phi| force_on(phi) > limits.max_force)
+            }
+            // Off the force limit onto the acceleration limit.
+            Some(Active::MaxAccel) if force.is_some() => first_switch(lo, reach, |phi| {
+                let w = arc.speed_at(phi);
+                dynamics.acceleration_under(phi, w, limits.max_force) > max_accel
+            }),
+            // Onto the speed limit.
+            Some(Active::MaxSpeed) => {
+                let v = limits.max_speed.unwrap_or(f64::INFINITY);
+                first_switch(lo, reach, |phi| arc.speed_at(phi) >= v)
+            }
+            // Onto the grid's own cells: where the arc meets their path.
+            Some(_) => {
+                let path = Before::Grid(grid);
+                first_switch(lo, reach, |phi| arc.speed_at(phi) >= path.speed_at(phi))
+            }
+        };
+        let s = end.unwrap_or(grid.phi[b]).max(phi0);
+        let v = match next_limit {
+            Some(Active::MaxSpeed) if end.is_some() => limits.max_speed.unwrap_or(0.0),
+            _ => arc.speed_at(s),
+        };
+        out.push(s, v, force, active);
         r += 1;
     }
     let (phi, speed, force, active) = (out.phi, out.speed, out.force, out.active);
@@ -251,24 +335,6 @@ fn runs(active: &[Active]) -> Vec<(usize, usize, Active)> {
         }
     }
     merged
-}
-
-/// The first angle where a held arc reaches the speed `v` [rad].
-fn speed_crossing(steps: &[Step], v: f64) -> Option<f64> {
-    let s = steps.iter().find(|s| s.at(s.t_last)[1] >= v)?;
-    let (mut lo, mut hi) = (s.t0, s.t_last);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if mid <= lo || mid >= hi {
-            break;
-        }
-        if s.at(mid)[1] < v {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Some(s.at(hi)[0])
 }
 
 /// The switching angle in `[lo, hi]` from which braking at `min_force` after `before`
