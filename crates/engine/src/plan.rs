@@ -376,9 +376,12 @@ pub fn plan(
         min_force: spec.limits.min_force.unwrap_or(drive.min_tension),
         ..limits
     };
-    let exact = planned.outcome.as_ref().ok().map(|m| {
-        exact_motion(&Shared::new(dynamics.clone()), &limits, m).map_err(|e| e.under(PATH))
-    });
+    let shared = Shared::new(dynamics.clone());
+    let exact = planned
+        .outcome
+        .as_ref()
+        .ok()
+        .map(|m| exact_motion(&shared, &limits, m).map_err(|e| e.under(PATH)));
     let mut outcome = summarize(&planned, exact, &unmargined, spec);
     if let Some(r) = &reference {
         outcome.summary.reference_duration = Some(r.t_end() - r.t_start());

@@ -223,22 +223,7 @@ impl PhaseTable {
         if let Some(held) = &self.held
             && held.force[k].is_some()
         {
-            let steps = &held.steps[k];
-            let j = steps
-                .partition_point(|s| s.at(s.t0)[0] <= p)
-                .clamp(1, steps.len())
-                - 1;
-            let step = &steps[j];
-            let (mut lo, mut hi) = (step.t0, step.t_last);
-            while hi - lo > 4.0 * f64::EPSILON * hi.abs().max(1.0) {
-                let mid = 0.5 * (lo + hi);
-                if step.at(mid)[0] < p {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            return 0.5 * (lo + hi);
+            return passing(&held.steps[k], p).0;
         }
         // phi_k + v0 tau + u tau^2 / 2 = p, without cancellation.
         let (v0, v1) = (self.speed[k], self.speed[k + 1]);
@@ -296,6 +281,32 @@ impl PhaseTable {
             phi_ddot: u,
         }
     }
+}
+
+/// Where the held arc of `steps` passes the angle `phi` (clamped to the arc): the time
+/// [s] and the speed [rad/s] there, bisected on the dense output to adjacent doubles.
+pub(crate) fn passing(steps: &[Step], phi: f64) -> (f64, f64) {
+    let j = steps
+        .partition_point(|s| s.at(s.t0)[0] <= phi)
+        .clamp(1, steps.len())
+        - 1;
+    let step = &steps[j];
+    let (mut lo, mut hi) = (step.t0, step.t_last);
+    if step.at(hi)[0] <= phi {
+        return (hi, step.at(hi)[1]);
+    }
+    loop {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if step.at(mid)[0] < phi {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (hi, step.at(hi)[1])
 }
 
 /// The duration of cell `k` at constant acceleration [s].

@@ -32,7 +32,7 @@ use super::{Active, Limits, TimeOptimal};
 use crate::ModelError;
 use crate::dynamics::Dynamics;
 use crate::motion::PhaseTable;
-use crate::motion::phase::held_arc;
+use crate::motion::phase::{held_arc, passing};
 use crate::ode::Step;
 
 /// A planned motion with exact arcs: its table and the limit deciding each of its cells.
@@ -111,7 +111,7 @@ impl Before<'_> {
     /// The speed at `phi` [rad/s].
     fn speed_at(&self, phi: f64) -> f64 {
         match self {
-            Self::Held(steps) => speed_on_steps(steps, phi),
+            Self::Held(steps) => passing(steps, phi).1,
             Self::Accel { phi0, x0, u } => (x0 + 2.0 * u * (phi - phi0)).max(0.0).sqrt(),
             Self::Grid(grid) => {
                 let n = grid.phi.len();
@@ -122,31 +122,6 @@ impl Before<'_> {
             }
         }
     }
-}
-
-/// The speed of a held arc where it passes `phi` (clamped to the arc) [rad/s].
-fn speed_on_steps(steps: &[Step], phi: f64) -> f64 {
-    let j = steps
-        .partition_point(|s| s.at(s.t0)[0] <= phi)
-        .clamp(1, steps.len())
-        - 1;
-    let s = &steps[j];
-    let (mut lo, mut hi) = (s.t0, s.t_last);
-    if s.at(hi)[0] <= phi {
-        return s.at(hi)[1];
-    }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if mid <= lo || mid >= hi {
-            break;
-        }
-        if s.at(mid)[0] < phi {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    s.at(0.5 * (lo + hi))[1]
 }
 
 /// Probes of a switch search over its window.
