@@ -672,3 +672,107 @@ fn a_closest_plan_follows_its_reference_within_the_limits() {
         "motion.plan.reference.three_stage.duration"
     );
 }
+
+/// The RMS difference of a run's speed from the reference run's over the angle [deg/s]
+/// (both as series; the reference's speed interpolated linearly in angle, trapezoidal
+/// over the run's samples).
+fn distance_over_angle(run: &RunOutput, reference: &RunOutput) -> f64 {
+    let (rp, rv) = (
+        reference.series.f64("phi").unwrap(),
+        reference.series.f64("phi_dot").unwrap(),
+    );
+    let speed_ref = |phi: f64| {
+        let k = rp.partition_point(|&p| p <= phi).clamp(1, rp.len() - 1) - 1;
+        let f = ((phi - rp[k]) / (rp[k + 1] - rp[k])).clamp(0.0, 1.0);
+        rv[k] + f * (rv[k + 1] - rv[k])
+    };
+    let (p, v) = (
+        run.series.f64("phi").unwrap(),
+        run.series.f64("phi_dot").unwrap(),
+    );
+    let d: Vec<f64> = p
+        .iter()
+        .zip(v)
+        .map(|(&p, &v)| (v - speed_ref(p)).powi(2))
+        .collect();
+    let sum: f64 = (1..p.len())
+        .map(|i| 0.5 * (p[i] - p[i - 1]) * (d[i] + d[i - 1]))
+        .sum();
+    (sum / (p[p.len() - 1] - p[0])).sqrt().to_degrees()
+}
+
+/// Optimality against random motions: spline tables through perturbed three-stage motions
+/// (random durations, ramps and knot angles, at rest at both ends) that stay within the
+/// limits at every sample are none faster than the `min_time` plan, and none closer to the
+/// paper's 180 s motion (which the limits do not allow) than the `closest` plan, to the
+/// levels' resolution (1 % of the plan's distance).
+#[test]
+fn no_random_motion_within_the_limits_beats_the_plans() {
+    let samples = 4001;
+    let with_motion = |motion: serde_json::Value| run_json(&paper_job(motion, samples).to_string());
+    let limits = serde_json::json!({"max_force": 500.0, "latch_speed_deg": 0.05});
+    let reference_motion = serde_json::json!({"three_stage": {"duration": 180.0}});
+    let reference = with_motion(reference_motion.clone());
+    let fastest = with_motion(serde_json::json!({"plan": {"limits": limits}}));
+    let fastest = fastest.summary.plan.unwrap().duration.unwrap();
+    let closest = with_motion(serde_json::json!({"plan": {"objective": "closest",
+        "reference": reference_motion, "keep_duration": false, "limits": limits}}));
+    let best = distance_over_angle(&closest, &reference);
+    let mut seed: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut uniform = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut within = 0;
+    for _ in 0..80 {
+        let duration = 150.0 * (20.0f64).powf(uniform());
+        let ramp = 0.1 + 0.4 * uniform();
+        let base = meshdeploy_model::motion::ThreeStage::new(duration, 1.0, 90.0, ramp).unwrap();
+        let knots = 12;
+        let t: Vec<f64> = (0..=knots)
+            .map(|k| duration * k as f64 / knots as f64)
+            .collect();
+        let mut phi: Vec<f64> = t.iter().map(|&t| base.eval(t).phi.to_degrees()).collect();
+        for k in 1..knots {
+            // Up to a twentieth of the way to either neighbour.
+            let (lo, hi) = (phi[k - 1], phi[k + 1]);
+            let shift = (uniform() - 0.5) * 0.1;
+            phi[k] += shift
+                * if shift < 0.0 {
+                    phi[k] - lo
+                } else {
+                    hi - phi[k]
+                };
+        }
+        let Ok(job) = PreparedJob::from_json(
+            &paper_job(
+                serde_json::json!({"table": {"t": t, "phi_deg": phi, "ends": "rest"}}),
+                samples,
+            )
+            .to_string(),
+        ) else {
+            continue;
+        };
+        let out = job.run(&RunContext::silent()).expect("it runs");
+        let e = out.summary.evaluated().unwrap();
+        if e.min_driving_force.value < 0.0 || e.peak_driving_force.value > 500.0 {
+            continue;
+        }
+        within += 1;
+        assert!(
+            duration >= fastest,
+            "{duration} s beats the plan's {fastest} s"
+        );
+        let d = distance_over_angle(&out, &reference);
+        assert!(
+            d >= best * (1.0 - 1e-2),
+            "a {duration} s table is {d} deg/s from the reference, the plan {best}"
+        );
+    }
+    assert!(
+        within >= 8,
+        "only {within} random motions stay within the limits"
+    );
+}
