@@ -247,11 +247,12 @@ def replace_block(text, name, body):
     return text[: i + len(begin)] + "\n" + "\n".join(body) + "\n" + text[j:]
 
 
-def generate(root, report, net_curve_log=None, host=None, note=None, only=None):
-    """Rewrites the report's blocks of every bench with results; returns their names."""
+def generate(root, report, net_curve_log=None, host=None, note=None, only=None, target=None):
+    """Rewrites the report's blocks of every bench with results; returns their names.
+    `target` is cargo's target directory (default: `$CARGO_TARGET_DIR`, else `root/target`)."""
     owner = bench_ids(os.path.join(root, "benches"))
     per_bench = {}
-    target = os.environ.get("CARGO_TARGET_DIR") or os.path.join(root, "target")
+    target = target or os.environ.get("CARGO_TARGET_DIR") or os.path.join(root, "target")
     for meta, est, mtime in load_results(os.path.join(target, "criterion")):
         bench = owner.get(meta.get("group_id"))
         if bench is None:
@@ -324,7 +325,7 @@ def self_test():
                                BEGIN.format("net_curve"), "untouched", END.format("net_curve"),
                                BEGIN.format("rest_load"), END.format("rest_load"),
                                ""]))
-        done = generate(tmp, report, host="test machine")
+        done = generate(tmp, report, host="test machine", target=os.path.join(tmp, "target"))
         with open(report) as f:
             out = f.read()
     checks = [
