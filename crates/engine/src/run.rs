@@ -121,7 +121,9 @@ pub(crate) fn run_prepared(
             let outcome = crate::plan::plan(&model, spec, &job.drive)?;
             warnings.extend(outcome.warnings);
             let Some(m) = outcome.motion else {
-                return Ok(unplanned(job, outcome.summary, net, warnings));
+                let out = unplanned(job, outcome.summary, net, warnings);
+                finite_or_failed(&out)?;
+                return Ok(out);
             };
             planned = m;
             plan_summary = Some(outcome.summary);
@@ -165,11 +167,39 @@ pub(crate) fn run_prepared(
         push_actual(&mut series, &am, &model);
     }
     ctx.report(Phase::TimeSeries, 1.0);
-    Ok(RunOutput {
+    let out = RunOutput {
         summary,
         series,
         net_tensions,
-    })
+    };
+    finite_or_failed(&out)?;
+    Ok(out)
+}
+
+/// Fails a run with a non-finite number anywhere in its result: the first sample of the
+/// series with one (the quantity, time and angle named), else the first in the summary or
+/// the net's tension histories (named by its path).
+fn finite_or_failed(out: &RunOutput) -> Result<(), EngineError> {
+    use crate::finite::{first_non_finite, first_non_finite_sample};
+    if let Some((column, i)) = first_non_finite_sample(&out.series) {
+        let at = |name: &str| out.series.f64(name).map_or(f64::NAN, |c| c[i]);
+        return Err(EngineError::Numerical(format!(
+            "the result is not finite: {column} = {} at t = {} s, phi = {} deg (sample {i}); \
+             the job's inputs are at the edge of what the model can represent",
+            at(column),
+            at("t"),
+            at("phi").to_degrees()
+        )));
+    }
+    let summary = first_non_finite(&out.summary).map(|p| format!("summary.{p}"));
+    let tensions = || first_non_finite(&out.net_tensions).map(|p| format!("net_tensions.{p}"));
+    match summary.or_else(tensions) {
+        Some(path) => Err(EngineError::Numerical(format!(
+            "the result is not finite: {path}; the job's inputs are at the edge of what the \
+             model can represent"
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Share of the largest force a motion is held at [-] by which its force may fall below
@@ -555,4 +585,52 @@ fn push_actual(series: &mut Series, am: &actual::ActualMotion, model: &Dynamics)
         "latched",
         Column::Bool(s.iter().map(|x| x.latched).collect()),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::Column;
+
+    fn paper_run() -> RunOutput {
+        let path = format!(
+            "{}/../../examples/paper-18-bay.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        crate::PreparedJob::from_json(&std::fs::read_to_string(path).unwrap())
+            .unwrap()
+            .run(&RunContext::silent())
+            .unwrap()
+    }
+
+    #[test]
+    fn a_non_finite_result_fails_with_its_first_quantity_named() {
+        let out = paper_run();
+        assert_eq!(finite_or_failed(&out), Ok(()));
+        // A series: the first sample in time, its time and angle.
+        let mut bad = out.clone();
+        let mut column = vec![0.0; out.series.len()];
+        (column[5], column[9]) = (f64::NAN, f64::INFINITY);
+        bad.series.push("bad", Column::F64(column));
+        let Err(EngineError::Numerical(why)) = finite_or_failed(&bad) else {
+            panic!("a NaN fails the run");
+        };
+        let t = out.series.f64("t").unwrap()[5];
+        assert!(
+            why.contains("bad = NaN") && why.contains(&format!("t = {t} s")),
+            "{why}"
+        );
+        assert!(why.contains("(sample 5)"), "{why}");
+        // The summary: by its path.
+        let mut bad = out;
+        bad.summary
+            .evaluation
+            .as_mut()
+            .unwrap()
+            .energy_balance_residual = f64::NAN;
+        let Err(EngineError::Numerical(why)) = finite_or_failed(&bad) else {
+            panic!("a NaN fails the run");
+        };
+        assert!(why.contains("summary.energy_balance_residual"), "{why}");
+    }
 }

@@ -400,6 +400,15 @@ pub struct JobSpec {
 /// Largest number of output samples a job may ask for.
 pub const MAX_SAMPLES: usize = 10_000_000;
 
+/// Largest magnitude of a gravity component [m/s^2]: a hundred times the Earth's.
+pub const MAX_GRAVITY: f64 = 1e3;
+
+/// Largest hinge damping coefficient [N m s/rad].
+pub const MAX_HINGE_DAMPING: f64 = 1e9;
+
+/// Largest magnitude of a force a job names [N] (a tension, a force limit).
+pub const MAX_FORCE: f64 = 1e12;
+
 /// Parses and validates a JSON job. Type errors and unknown fields name their JSON path.
 pub fn parse_job(json: &str) -> Result<JobSpec, JobError> {
     let spec = JobSpec::from_json(json)?;
@@ -445,30 +454,40 @@ impl JobSpec {
             .validate()
             .map_err(|e| JobError::from(e.under("truss")))?;
         for (i, g) in self.gravity.iter().enumerate() {
-            if !g.is_finite() {
+            if !(-MAX_GRAVITY..=MAX_GRAVITY).contains(g) {
                 return Err(err(
                     format!("gravity[{i}]"),
-                    format!("must be a finite acceleration in m/s^2, got {g}"),
+                    format!(
+                        "must be an acceleration from -{MAX_GRAVITY} to {MAX_GRAVITY} m/s^2, got {g:?}"
+                    ),
                 ));
             }
         }
-        if !self.damping.hinge.is_finite() || self.damping.hinge < 0.0 {
+        let xi = self.damping.xi_si();
+        if !(0.0..=MAX_HINGE_DAMPING).contains(&xi) {
             return Err(err(
                 "damping.hinge",
                 format!(
-                    "must be a finite coefficient >= 0, got {}",
-                    self.damping.hinge
+                    "must be a coefficient from 0 to {MAX_HINGE_DAMPING} N*m*s/rad, got {xi:?} \
+                     N*m*s/rad"
                 ),
             ));
         }
-        if self.drive.diagonals == 0 {
-            return Err(err("drive.diagonals", "must be at least 1"));
+        let diagonals = self.truss.bays;
+        if self.drive.diagonals == 0 || self.drive.diagonals as usize > diagonals {
+            return Err(err(
+                "drive.diagonals",
+                format!(
+                    "must be from 1 to the truss's {diagonals} diagonals (one per bay), got {}",
+                    self.drive.diagonals
+                ),
+            ));
         }
-        if !self.drive.min_tension.is_finite() || self.drive.min_tension < 0.0 {
+        if !(0.0..=MAX_FORCE).contains(&self.drive.min_tension) {
             return Err(err(
                 "drive.min_tension",
                 format!(
-                    "must be a finite force >= 0 N, got {}",
+                    "must be a force from 0 to {MAX_FORCE} N, got {}",
                     self.drive.min_tension
                 ),
             ));

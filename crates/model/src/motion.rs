@@ -45,6 +45,12 @@ pub struct ThreeStage {
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
+/// Range of a motion's duration [s]: a millisecond to some thirty years.
+pub const DURATION_RANGE: (f64, f64) = (1e-3, 1e9);
+
+/// Largest magnitude of a tabulated time [s].
+pub const MAX_TIME: f64 = 1e9;
+
 impl ThreeStage {
     /// `duration` [s] > 0; angles [deg] with `0 < start < end <= 90`; `0 < ramp_fraction <=
     /// 0.5`. Error paths: `duration`, `start_deg`, `end_deg`, `ramp_fraction`.
@@ -54,10 +60,11 @@ impl ThreeStage {
         end_deg: f64,
         ramp_fraction: f64,
     ) -> Result<Self, ModelError> {
-        if !duration.is_finite() || duration <= 0.0 {
+        let (shortest, longest) = DURATION_RANGE;
+        if !(shortest..=longest).contains(&duration) {
             return Err(ModelError::new(
                 "duration",
-                format!("must be a finite time > 0 s, got {duration}"),
+                format!("must be a time from {shortest} to {longest} s, got {duration:?}"),
             ));
         }
         if !start_deg.is_finite() || start_deg <= 0.0 {
@@ -167,6 +174,25 @@ impl Spline {
         }
         check_finite("t", &t)?;
         check_finite("phi_deg", &phi_deg)?;
+        if let Some(i) = t.iter().position(|v| v.abs() > MAX_TIME) {
+            return Err(ModelError::new(
+                format!("t[{i}]"),
+                format!(
+                    "must be a time from -{MAX_TIME} to {MAX_TIME} s, got {:?}",
+                    t[i]
+                ),
+            ));
+        }
+        let span = t[t.len() - 1] - t[0];
+        if span < DURATION_RANGE.0 {
+            return Err(ModelError::new(
+                "t",
+                format!(
+                    "spans {span:?} s; a motion takes at least {} s",
+                    DURATION_RANGE.0
+                ),
+            ));
+        }
         if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
             return Err(ModelError::new(
                 format!("t[{}]", i + 1),

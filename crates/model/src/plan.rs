@@ -75,43 +75,80 @@ pub struct Limits {
 }
 
 impl Limits {
-    /// Checks every limit; paths are the job's field names.
+    /// Checks every limit against its range ([`MAX_FORCE`], [`MAX_SPEED`], [`MAX_ACCEL`],
+    /// [`MAX_CABLE_SPEED`]); paths are the job's field names, values in the job's units.
     pub fn validate(&self) -> Result<(), ModelError> {
-        let positive = |path: &str, v: Option<f64>, unit: &str| match v {
-            Some(v) if !v.is_finite() || v <= 0.0 => Err(ModelError::new(
-                path,
-                format!("must be a finite value > 0 {unit}, got {v}"),
-            )),
-            _ => Ok(()),
+        // A limit in (0, max]; `deg` for a field the job gives in degrees.
+        let positive = |path: &str, v: Option<f64>, max: f64, deg: bool| {
+            let (scale, unit) = match (deg, path.ends_with("accel_deg")) {
+                (true, true) => (1f64.to_degrees(), "deg/s^2"),
+                (true, false) => (1f64.to_degrees(), "deg/s"),
+                _ => (1.0, "m/s"),
+            };
+            match v {
+                Some(v) if v <= 0.0 || v > max || v.is_nan() => Err(ModelError::new(
+                    path,
+                    format!(
+                        "must be above 0 and at most {} {unit}, got {:?}",
+                        (max * scale).round(),
+                        v * scale
+                    ),
+                )),
+                _ => Ok(()),
+            }
         };
-        if !self.max_force.is_finite() {
+        if !(-MAX_FORCE..=MAX_FORCE).contains(&self.max_force) {
             return Err(ModelError::new(
                 "max_force",
-                format!("must be a finite force in N, got {}", self.max_force),
+                format!(
+                    "must be a force from -{MAX_FORCE} to {MAX_FORCE} N, got {:?}",
+                    self.max_force
+                ),
             ));
         }
-        if !self.min_force.is_finite() || self.min_force >= self.max_force {
+        if !(-MAX_FORCE..=MAX_FORCE).contains(&self.min_force) || self.min_force >= self.max_force {
             return Err(ModelError::new(
                 "min_force",
                 format!(
-                    "must be a finite force below max_force ({} N), got {}",
+                    "must be a force from -{MAX_FORCE} N up to below max_force ({} N), got {:?}",
                     self.max_force, self.min_force
                 ),
             ));
         }
         if let Some(v) = self.latch_speed
-            && (!v.is_finite() || v < 0.0)
+            && !(0.0..=MAX_SPEED).contains(&v)
         {
             return Err(ModelError::new(
                 "latch_speed_deg",
-                format!("must be a finite speed >= 0, got {v}"),
+                format!(
+                    "must be a speed from 0 to {} deg/s, got {:?}",
+                    MAX_SPEED.to_degrees().round(),
+                    v.to_degrees()
+                ),
             ));
         }
-        positive("max_speed_deg", self.max_speed, "rad/s")?;
-        positive("max_accel_deg", self.max_accel, "rad/s^2")?;
-        positive("max_cable_speed", self.max_cable_speed, "m/s")
+        positive("max_speed_deg", self.max_speed, MAX_SPEED, true)?;
+        positive("max_accel_deg", self.max_accel, MAX_ACCEL, true)?;
+        positive(
+            "max_cable_speed",
+            self.max_cable_speed,
+            MAX_CABLE_SPEED,
+            false,
+        )
     }
 }
+
+/// Largest magnitude of a force limit [N].
+pub const MAX_FORCE: f64 = 1e12;
+
+/// Largest speed limit [rad/s] (10^6 deg/s).
+pub const MAX_SPEED: f64 = 1e6 * std::f64::consts::PI / 180.0;
+
+/// Largest acceleration limit [rad/s^2] (10^8 deg/s^2).
+pub const MAX_ACCEL: f64 = 1e8 * std::f64::consts::PI / 180.0;
+
+/// Largest reel-in speed limit [m/s].
+pub const MAX_CABLE_SPEED: f64 = 1e6;
 
 /// The angle grid of a plan: uniform, with its first and last cell divided geometrically
 /// ([`END_HALVINGS`] times) where the speed changes fastest. Starting from rest, a damped

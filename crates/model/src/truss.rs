@@ -70,16 +70,20 @@ impl TrussParams {
         }
     }
 
-    /// Checks every field; errors name the field by its JSON path below `truss`.
+    /// Checks every field against its physical range ([`MAX_BAYS`], [`LENGTH_RANGE`],
+    /// [`MAX_PART_MASS`]); errors name the field by its JSON path below `truss`.
     pub fn validate(&self) -> Result<(), ModelError> {
-        if self.bays < 4 || !self.bays.is_multiple_of(2) {
+        if self.bays < 4 || !self.bays.is_multiple_of(2) || self.bays > MAX_BAYS {
             return Err(ModelError::new(
                 "bays",
-                format!("must be an even number >= 4, got {}", self.bays),
+                format!(
+                    "must be an even number from 4 to {MAX_BAYS}, got {}",
+                    self.bays
+                ),
             ));
         }
-        positive("batten_length", self.batten_length)?;
-        positive("longeron_length", self.longeron_length)?;
+        length("batten_length", self.batten_length)?;
+        length("longeron_length", self.longeron_length)?;
         let m = &self.masses;
         for (name, v) in [
             ("masses.batten", m.batten),
@@ -89,10 +93,10 @@ impl TrussParams {
             ("masses.hinge_5d", m.hinge_5d),
             ("masses.sleeve", m.sleeve),
         ] {
-            if !v.is_finite() || v < 0.0 {
+            if !(0.0..=MAX_PART_MASS).contains(&v) {
                 return Err(ModelError::new(
                     name,
-                    format!("must be a finite mass >= 0 kg, got {v}"),
+                    format!("must be a mass from 0 to {MAX_PART_MASS} kg, got {v:?}"),
                 ));
             }
         }
@@ -100,13 +104,24 @@ impl TrussParams {
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<(), ModelError> {
-    if v.is_finite() && v > 0.0 {
+/// Most bays of a truss [-]: far beyond any ring truss built (tens of bays), and small
+/// enough that every per-bay quantity stays cheap.
+pub const MAX_BAYS: usize = 10_000;
+
+/// Range of the batten and longeron lengths [m]: a millimetre to a kilometre.
+pub const LENGTH_RANGE: (f64, f64) = (1e-3, 1e3);
+
+/// Largest mass of one part of a bay [kg].
+pub const MAX_PART_MASS: f64 = 1e4;
+
+fn length(field: &str, v: f64) -> Result<(), ModelError> {
+    let (lo, hi) = LENGTH_RANGE;
+    if (lo..=hi).contains(&v) {
         Ok(())
     } else {
         Err(ModelError::new(
             field,
-            format!("must be a finite length > 0 m, got {v}"),
+            format!("must be a length from {lo} to {hi} m, got {v:?}"),
         ))
     }
 }

@@ -1,8 +1,10 @@
 //! The engine's tests, as one test binary (they build without the service): the physics
 //! core against independent computations ([`physics`]), jobs with a cable net ([`net`])
-//! and planned motions run as jobs ([`plan`]).
+//! planned motions run as jobs ([`plan`]) and the physical ranges of a job's fields
+//! ([`ranges`]).
 //! `cargo test --release -p meshdeploy-engine --test engine`.
 
 mod net;
 mod physics;
 mod plan;
+mod ranges;

@@ -28,6 +28,12 @@ use crate::{ModelError, check_finite};
 /// to the integrator's tolerance, far inside this.
 pub const HELD_SPEED_TOLERANCE: f64 = 1e-6;
 
+/// Largest magnitude of a held cell's force [N].
+pub const MAX_FORCE: f64 = 1e12;
+
+/// Largest speed in a table [deg/s].
+pub const MAX_SPEED_DEG: f64 = 1e6;
+
 /// A held cell may take at most this many times the duration of the same cell at constant
 /// acceleration [-] before the table counts as inconsistent (the truss stalls in it).
 const HELD_DURATION_FACTOR: f64 = 100.0;
@@ -416,10 +422,13 @@ fn check_table(
                 ),
             ));
         }
-        if let Some(k) = force.iter().position(|f| f.is_some_and(|f| !f.is_finite())) {
+        if let Some(k) = force
+            .iter()
+            .position(|f| f.is_some_and(|f| !(-MAX_FORCE..=MAX_FORCE).contains(&f)))
+        {
             return Err(ModelError::new(
                 format!("force_n[{k}]"),
-                "must be a finite force in N or null",
+                format!("must be a force from -{MAX_FORCE} to {MAX_FORCE} N, or null"),
             ));
         }
     }
@@ -442,10 +451,10 @@ fn check_table(
         }
     }
     for (i, &v) in speed_deg.iter().enumerate() {
-        if v < 0.0 {
+        if !(0.0..=MAX_SPEED_DEG).contains(&v) {
             return Err(ModelError::new(
                 format!("speed_deg[{i}]"),
-                format!("must be >= 0 deg/s, got {v}"),
+                format!("must be a speed from 0 to {MAX_SPEED_DEG} deg/s, got {v}"),
             ));
         }
         if i > 0 && v == 0.0 && speed_deg[i - 1] == 0.0 && !held(i - 1) {
