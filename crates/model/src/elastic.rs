@@ -11,7 +11,10 @@
 //!   cable-net solver produces such a table with exact derivatives (the envelope result of
 //!   `docs/model.md`, "Cable net"), so it serves both user tables and nets.
 
-use super::{ModelError, check_finite};
+use std::f64::consts::TAU;
+
+use super::ModelError;
+use super::ranges::{MAX_COEFFICIENTS, MAX_ENERGY, all_within, within};
 
 /// A cubic Hermite curve through `(phi_k, E_k)` with slopes `E'_k`: C1, exact for cubics on
 /// every interval. Outside the table it is extended linearly with the end slope.
@@ -40,8 +43,8 @@ impl HermiteCurve {
                 format!("has {} values for {} angles", energy.len(), phi.len()),
             ));
         }
-        check_finite("phi", &phi)?;
-        check_finite("energy", &energy)?;
+        all_within("phi", &phi, (-TAU, TAU), "rad")?;
+        all_within("energy", &energy, (-MAX_ENERGY, MAX_ENERGY), "J")?;
         if let Some(i) = phi.windows(2).position(|w| w[1] <= w[0]) {
             return Err(ModelError::new(
                 format!("phi[{}]", i + 1),
@@ -56,7 +59,7 @@ impl HermiteCurve {
                         format!("has {} values for {} angles", d.len(), phi.len()),
                     ));
                 }
-                check_finite("derivative", &d)?;
+                all_within("derivative", &d, (-MAX_ENERGY, MAX_ENERGY), "J/rad")?;
                 d
             }
             None => estimate_slopes(&phi, &energy),
@@ -151,13 +154,22 @@ impl OnsetPolynomial {
         if coefficients.is_empty() {
             return Err(ModelError::new("coefficients", "needs at least one value"));
         }
-        check_finite("coefficients", &coefficients)?;
-        if !onset.is_finite() {
+        if coefficients.len() > MAX_COEFFICIENTS {
             return Err(ModelError::new(
-                "onset",
-                format!("must be a finite angle in rad, got {onset}"),
+                "coefficients",
+                format!(
+                    "has {} values; at most {MAX_COEFFICIENTS}",
+                    coefficients.len()
+                ),
             ));
         }
+        all_within(
+            "coefficients",
+            &coefficients,
+            (-MAX_ENERGY, MAX_ENERGY),
+            "J/rad^i",
+        )?;
+        within("onset", onset, (-1e3, 1e3), "rad")?;
         Ok(Self {
             coefficients,
             onset,

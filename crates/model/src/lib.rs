@@ -23,6 +23,7 @@ pub mod motion;
 pub mod net;
 pub mod ode;
 pub mod plan;
+pub mod ranges;
 pub mod truss;
 
 /// An invalid model parameter: the JSON path of the field (relative to the object that

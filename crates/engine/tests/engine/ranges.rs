@@ -87,6 +87,24 @@ fn inputs_beyond_their_physical_range_are_refused_with_the_range() {
             "motion.plan.limits.max_force",
             "N",
         ),
+        (
+            Box::new(|v| v["elastic"]["polynomial"]["coefficients"][1] = 1e300.into()),
+            "elastic.polynomial.coefficients[1]",
+            "1000000000000 J/rad^i",
+        ),
+        (
+            Box::new(|v| v["elastic"]["polynomial"]["onset"] = 1e300.into()),
+            "elastic.polynomial.onset",
+            "from -1000 to 1000 rad",
+        ),
+        (
+            Box::new(|v| {
+                v["elastic"] = serde_json::json!({"cable_net": {"generate": {
+                    "rings": 2, "focal_length": 3.0, "stiffness": 1e300}}})
+            }),
+            "elastic.cable_net.generate.stiffness",
+            "at most 1000000000000 N/m",
+        ),
     ];
     for (edit, path, range) in cases {
         let (p, message) = refused(edit);

@@ -17,6 +17,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::ModelError;
+use crate::ranges::{MAX_NET_LENGTH, MAX_STIFFNESS, MAX_TENSION, all_within};
 use crate::truss::{End, Masses, NodeRef, Truss, TrussParams};
 
 /// A cable net as stored in a file or inlined in a job.
@@ -173,13 +174,7 @@ pub enum RestLengths {
 }
 
 fn finite3(path: String, v: &[f64; 3]) -> Result<(), ModelError> {
-    match v.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(ModelError::new(
-            format!("{path}[{i}]"),
-            format!("must be a finite coordinate in m, got {}", v[i]),
-        )),
-        None => Ok(()),
-    }
+    all_within(&path, v, (-MAX_NET_LENGTH, MAX_NET_LENGTH), "m")
 }
 
 impl NetFile {
@@ -331,21 +326,26 @@ impl Net {
                     format!("element {} joins node {} to itself", el.id, el.nodes[0]),
                 ));
             }
-            if !(el.stiffness.is_finite() && el.stiffness > 0.0) {
+            if !(el.stiffness > 0.0 && el.stiffness <= MAX_STIFFNESS) {
                 return Err(ModelError::new(
                     format!("elements[{i}].stiffness"),
                     format!(
-                        "element {}: must be a finite spring constant > 0 N/m, got {}",
+                        "element {}: must be a spring constant above 0 and at most \
+                         {MAX_STIFFNESS} N/m, got {:?}",
                         el.id, el.stiffness
                     ),
                 ));
             }
             let rest_length = match (el.rest_length, rest) {
-                (Some(l), _) if l.is_finite() && l > 0.0 => l,
+                (Some(l), _) if l > 0.0 && l <= MAX_NET_LENGTH => l,
                 (Some(l), RestLengths::Required) => {
                     return Err(ModelError::new(
                         format!("elements[{i}].rest_length"),
-                        format!("element {}: must be a finite length > 0 m, got {l}", el.id),
+                        format!(
+                            "element {}: must be a length above 0 and at most \
+                             {MAX_NET_LENGTH} m, got {l:?}",
+                            el.id
+                        ),
                     ));
                 }
                 (None, RestLengths::Required) => {
@@ -360,11 +360,15 @@ impl Net {
                 (_, RestLengths::Optional) => f64::NAN,
             };
             if let Some(t) = el.target_tension
-                && !(t.is_finite() && t > 0.0)
+                && !(t > 0.0 && t <= MAX_TENSION)
             {
                 return Err(ModelError::new(
                     format!("elements[{i}].target_tension"),
-                    format!("element {}: must be a finite tension > 0 N, got {t}", el.id),
+                    format!(
+                        "element {}: must be a tension above 0 and at most {MAX_TENSION} N, \
+                         got {t:?}",
+                        el.id
+                    ),
                 ));
             }
             for ix in ends {

@@ -44,6 +44,7 @@ use serde::{Deserialize, Serialize};
 use self::lattice::{Hex, Lattice, LatticeEnd, Rim, hex_ring};
 use super::file::{Attach, NetElement, NetFile, NetNode, NetTruss};
 use crate::ModelError;
+use crate::ranges::{MAX_NET_LENGTH, MAX_STIFFNESS, MAX_TENSION};
 use crate::truss::{End, Truss};
 
 /// Largest ring count the generator accepts (about 1.3e6 elements).
@@ -244,14 +245,15 @@ fn check_rings(rings: usize, bays: usize) -> Result<(), ModelError> {
     Ok(())
 }
 
-/// `value` if it is finite and positive, else an error at `name` that states the `unit`.
-fn positive(name: &str, value: f64, unit: &str) -> Result<f64, ModelError> {
-    if value.is_finite() && value > 0.0 {
+/// `value` if it is positive and at most `max`, else an error at `name` that states the
+/// range in `unit`.
+fn positive(name: &str, value: f64, max: f64, unit: &str) -> Result<f64, ModelError> {
+    if value > 0.0 && value <= max {
         Ok(value)
     } else {
         Err(ModelError::new(
             name,
-            format!("must be a finite value > 0 {unit}, got {value}"),
+            format!("must be above 0 and at most {max} {unit}, got {value:?}"),
         ))
     }
 }
@@ -281,15 +283,15 @@ impl Design {
     /// Validates `spec` on `truss` (the ring count is checked before) and fills in the
     /// defaults of the rear depth and tension.
     fn new(truss: &Truss, spec: &GenerateSpec) -> Result<Self, ModelError> {
-        let focal_length = positive("focal_length", spec.focal_length, "m")?;
-        let stiffness = positive("stiffness", spec.stiffness, "N/m")?;
-        let front_tension = positive("front_tension", spec.front_tension, "N")?;
+        let focal_length = positive("focal_length", spec.focal_length, MAX_NET_LENGTH, "m")?;
+        let stiffness = positive("stiffness", spec.stiffness, MAX_STIFFNESS, "N/m")?;
+        let front_tension = positive("front_tension", spec.front_tension, MAX_TENSION, "N")?;
         let (centre, rim_radius) = centre_and_radius(truss);
         let batten_length = truss.r1();
         let front_depth = front_depth(rim_radius, batten_length, focal_length)?;
         let rear_depth = rear_depth(spec.rear_depth, front_depth, batten_length)?;
         let rear_tension = match spec.rear_tension {
-            Some(t) => positive("rear_tension", t, "N")?,
+            Some(t) => positive("rear_tension", t, MAX_TENSION, "N")?,
             None => front_tension * front_depth / rear_depth,
         };
         Ok(Self {
@@ -326,7 +328,7 @@ fn front_depth(rim_radius: f64, r1: f64, focal_length: f64) -> Result<f64, Model
 /// more than `1e-3 R1` between them at the centre (the shortest tie).
 fn rear_depth(given: Option<f64>, front_depth: f64, r1: f64) -> Result<f64, ModelError> {
     let depth = match given {
-        Some(d) => positive("rear_depth", d, "m")?,
+        Some(d) => positive("rear_depth", d, MAX_NET_LENGTH, "m")?,
         None => (0.5 * front_depth).min(0.5 * (r1 - front_depth)),
     };
     let gap = r1 - front_depth - depth;
