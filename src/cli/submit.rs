@@ -34,13 +34,11 @@ pub enum Format {
 /// Options of `meshdeploy submit`.
 #[derive(Debug, Clone, Args)]
 pub struct SubmitArgs {
-    /// Server URL: the REST base URL, or with `--grpc` the gRPC one.
-    #[arg(
-        long,
-        env = "MESHDEPLOY_SERVER",
-        default_value = "http://127.0.0.1:8080"
-    )]
-    pub server: String,
+    /// Server URL: the REST base URL, or with `--grpc` the gRPC one. Default
+    /// `http://127.0.0.1:8080`, with `--grpc` `http://127.0.0.1:50051` (the ports
+    /// `meshdeploy serve` listens on by default).
+    #[arg(long, env = "MESHDEPLOY_SERVER")]
+    pub server: Option<String>,
     /// Use gRPC (`Analyze`) instead of REST.
     #[arg(long)]
     pub grpc: bool,
@@ -57,15 +55,26 @@ pub struct SubmitArgs {
     pub jobs: Vec<PathBuf>,
 }
 
+/// The default REST and gRPC addresses of `meshdeploy serve`.
+const DEFAULT_REST: &str = "http://127.0.0.1:8080";
+const DEFAULT_GRPC: &str = "http://127.0.0.1:50051";
+
+impl SubmitArgs {
+    /// The server to submit to: `--server`, else the default of the transport.
+    pub fn server_url(&self) -> &str {
+        match (&self.server, self.grpc) {
+            (Some(url), _) => url,
+            (None, true) => DEFAULT_GRPC,
+            (None, false) => DEFAULT_REST,
+        }
+    }
+}
+
 /// Options of `meshdeploy jobs`.
 #[derive(Debug, Clone, Args)]
 pub struct JobsArgs {
     /// REST base URL of the server.
-    #[arg(
-        long,
-        env = "MESHDEPLOY_SERVER",
-        default_value = "http://127.0.0.1:8080"
-    )]
+    #[arg(long, env = "MESHDEPLOY_SERVER", default_value = DEFAULT_REST)]
     pub server: String,
     #[command(subcommand)]
     pub action: JobsAction,
@@ -280,7 +289,7 @@ async fn run_rest(
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let client = RestClient::new(&args.server)
+    let client = RestClient::new(args.server_url())
         .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?
         .with_poll_interval(POLL);
     let submitted = match client.submit(&text).await {
@@ -348,7 +357,7 @@ async fn run_grpc(
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let client = GrpcClient::connect(&args.server)
+    let client = GrpcClient::connect(args.server_url())
         .await
         .map_err(server_error)?;
     let mut events = match client.analyze(&text, 0).await {
@@ -471,5 +480,35 @@ async fn jobs_command(args: &JobsArgs) -> Result<ExitCode, Fatal> {
     match printed {
         Ok(()) => Ok(ExitCode::SUCCESS),
         Err(e) => Err(request_error(e)),
+    }
+}
+
+#[cfg(test)]
+mod default_server {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Probe {
+        #[command(flatten)]
+        args: SubmitArgs,
+    }
+
+    /// `--grpc` talks to the gRPC port unless a server is named.
+    #[test]
+    fn each_transport_has_its_own_default_address() {
+        let parse = |argv: &[&str]| Probe::try_parse_from(argv).expect("valid arguments").args;
+        // The variable would override the defaults this test checks.
+        if std::env::var_os("MESHDEPLOY_SERVER").is_some() {
+            return;
+        }
+        assert_eq!(parse(&["x", "job.json"]).server_url(), DEFAULT_REST);
+        assert_eq!(
+            parse(&["x", "--grpc", "job.json"]).server_url(),
+            DEFAULT_GRPC
+        );
+        let named = parse(&["x", "--grpc", "--server", "http://h:1", "job.json"]);
+        assert_eq!(named.server_url(), "http://h:1");
     }
 }

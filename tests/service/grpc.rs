@@ -189,6 +189,14 @@ async fn errors_map_to_codes_with_the_rest_text() {
     assert!(t.is_empty() && done.is_none());
     assert_eq!(*statuses.last().unwrap(), pb::JobStatus::Cancelled as i32);
     assert_eq!(error.unwrap().grpc_code(), Some(Code::Cancelled));
+    // A finished job cannot be cancelled again.
+    s.wait_status(&spin.id, JobStatus::Cancelled).await;
+    let again = c.cancel(&spin.id).await.unwrap_err();
+    assert_eq!(
+        again.grpc_code(),
+        Some(Code::FailedPrecondition),
+        "{again:?}"
+    );
     s.stop().await;
 }
 

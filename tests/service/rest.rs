@@ -246,6 +246,11 @@ async fn cancellation_of_running_and_queued_jobs() {
     let e = s.rest.series(&running).await.unwrap_err();
     let p = e.problem().expect("a problem");
     assert_eq!((p.status, p.code()), (409, Some("no-result")));
+    // Cancelling a finished job is a conflict, not a silent success.
+    let e = s.rest.cancel(&running).await.unwrap_err();
+    let p = e.problem().expect("a problem");
+    assert_eq!((p.status, p.code()), (409, Some("conflict")));
+    assert!(p.detail.contains("already cancelled"), "{}", p.detail);
     s.stop().await;
 }
 
@@ -470,6 +475,13 @@ async fn batches_listing_and_cursor_pages() {
         .post("/v1/batches", json!({"jobs": jobs}).to_string())
         .await;
     assert_eq!(code, 202);
+    // An empty batch is refused: it would get an id that names nothing.
+    let (empty, problem) = s.post("/v1/batches", json!({"jobs": []}).to_string()).await;
+    assert_eq!(
+        (empty, problem["field"].as_str()),
+        (422, Some("jobs")),
+        "{problem}"
+    );
     let batch_id = batch["batch_id"].as_str().unwrap().to_string();
     let ids: Vec<String> = batch["jobs"]
         .as_array()

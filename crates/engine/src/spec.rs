@@ -416,6 +416,60 @@ pub fn parse_job(json: &str) -> Result<JobSpec, JobError> {
     Ok(spec)
 }
 
+/// The identifier `s` starts with.
+fn leading_word(s: &str) -> &str {
+    let end = s
+        .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+        .unwrap_or(s.len());
+    &s[..end]
+}
+
+/// A parser's message in the job's own terms: the Rust types serde names (`expected struct
+/// TrussParams`, `expected u32`) said as JSON values.
+pub fn plain_words(message: &str) -> String {
+    const TYPES: [(&str, &str); 14] = [
+        ("f64", "a number"),
+        ("f32", "a number"),
+        ("usize", "a whole number >= 0"),
+        ("u64", "a whole number >= 0"),
+        ("u32", "a whole number >= 0"),
+        ("u16", "a whole number >= 0"),
+        ("u8", "a whole number >= 0"),
+        ("isize", "a whole number"),
+        ("i64", "a whole number"),
+        ("i32", "a whole number"),
+        ("i16", "a whole number"),
+        ("i8", "a whole number"),
+        ("bool", "true or false"),
+        ("char", "a one-character string"),
+    ];
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(i) = rest.find("expected ") {
+        out.push_str(&rest[..i + "expected ".len()]);
+        rest = &rest[i + "expected ".len()..];
+        for (prefix, said) in [
+            ("struct ", "an object"),
+            ("tuple struct ", "an array"),
+            ("unit struct ", "null"),
+            ("enum ", "one of the documented forms"),
+        ] {
+            if let Some(tail) = rest.strip_prefix(prefix) {
+                let name = leading_word(tail);
+                out.push_str(said);
+                rest = &tail[name.len()..];
+                break;
+            }
+        }
+        if let Some((ty, said)) = TYPES.iter().find(|(ty, _)| leading_word(rest) == *ty) {
+            out.push_str(said);
+            rest = &rest[ty.len()..];
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
 fn err(path: impl Into<String>, message: impl Into<String>) -> JobError {
     JobError {
         path: path.into(),
@@ -432,7 +486,7 @@ impl JobSpec {
             let path = e.path().to_string();
             JobError {
                 path: if path == "." { String::new() } else { path },
-                message: e.into_inner().to_string(),
+                message: plain_words(&e.into_inner().to_string()),
             }
         })
     }
@@ -579,6 +633,41 @@ mod tests {
         "masses": {"batten": 0.168, "longeron": 0.0875, "diagonal": 0.24, "hinge_3d": 0.36,
                    "hinge_5d": 0.48, "sleeve": 0.1}},
         "motion": {"three_stage": {"duration": 100}}}"#;
+
+    #[test]
+    fn parse_errors_speak_json_not_rust() {
+        for (serde, plain) in [
+            (
+                "invalid type: string \"x\", expected struct TrussParams",
+                "invalid type: string \"x\", expected an object",
+            ),
+            (
+                "invalid value: integer `-1`, expected u32",
+                "invalid value: integer `-1`, expected a whole number >= 0",
+            ),
+            (
+                "invalid type: map, expected f64",
+                "invalid type: map, expected a number",
+            ),
+            (
+                "expected enum MotionSpec",
+                "expected one of the documented forms",
+            ),
+            ("missing field `truss`", "missing field `truss`"),
+        ] {
+            assert_eq!(plain_words(serde), plain);
+        }
+        let job = MIN.replacen(r#""bays": 18"#, r#""bays": -3"#, 1);
+        let e = JobSpec::from_json(&job).unwrap_err();
+        assert_eq!(e.path, "truss.bays");
+        assert!(e.message.contains("a whole number >= 0"), "{}", e.message);
+        let e = JobSpec::from_json(r#"{"truss": "x", "motion": {}}"#).unwrap_err();
+        assert!(
+            e.message.contains("expected an object") && !e.message.contains("TrussParams"),
+            "{}",
+            e.message
+        );
+    }
 
     #[test]
     fn defaults_fill_in() {

@@ -54,6 +54,8 @@ error_codes! {
     NotFound => "not-found", "Not found", NOT_FOUND, NotFound;
     /// The job exists but has no result (yet).
     NoResult => "no-result", "No result", CONFLICT, FailedPrecondition;
+    /// The request conflicts with the job's state (cancelling a finished job).
+    Conflict => "conflict", "Conflict with the job's state", CONFLICT, FailedPrecondition;
     /// The server is shutting down and takes no new jobs.
     ShuttingDown => "shutting-down", "Shutting down", SERVICE_UNAVAILABLE, Unavailable;
     /// A failure of the server or its database.
@@ -75,6 +77,7 @@ impl Code {
             ServiceError::QueueFull { .. } => Code::QueueFull,
             ServiceError::NotFound(_) => Code::NotFound,
             ServiceError::NoResult(_) => Code::NoResult,
+            ServiceError::Conflict(_) => Code::Conflict,
             ServiceError::ShuttingDown => Code::ShuttingDown,
             ServiceError::Store(_) | ServiceError::Internal(_) => Code::Internal,
         }

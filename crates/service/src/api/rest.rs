@@ -454,9 +454,11 @@ async fn list_jobs(
     }))
 }
 
-/// Cancel a job: a queued one at once, a running one within a second.
+/// Cancel a job: a queued one at once, a running one within a second; a finished one is
+/// a conflict (409).
 #[utoipa::path(delete, path = "/v1/jobs/{id}", params(("id" = String, Path)),
-    responses((status = 202, body = JobView), (status = 404, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 202, body = JobView), (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, body = Problem, content_type = "application/problem+json")))]
 async fn cancel_job(
     State(svc): State<Arc<Service>>,
     Path(id): Path<String>,

@@ -100,6 +100,9 @@ pub enum ServiceError {
     /// The job exists but has no result (yet): HTTP 409.
     #[error("{0}")]
     NoResult(String),
+    /// The request conflicts with the job's state (cancelling a finished job): HTTP 409.
+    #[error("{0}")]
+    Conflict(String),
     #[error("the server is shutting down")]
     ShuttingDown,
     #[error(transparent)]
@@ -328,6 +331,12 @@ impl Service {
         &self,
         jobs: &[String],
     ) -> Result<(String, Vec<Submitted>), ServiceError> {
+        if jobs.is_empty() {
+            return Err(ServiceError::Invalid(InvalidJob {
+                path: "jobs".into(),
+                message: "a batch needs at least one job".into(),
+            }));
+        }
         let mut prepared = Vec::with_capacity(jobs.len());
         for (i, job) in jobs.iter().enumerate() {
             prepared.push(self.prepare(job).map_err(|e| match e {
@@ -489,7 +498,10 @@ impl Service {
     pub async fn cancel(&self, id: &str) -> Result<JobRecord, ServiceError> {
         let job = self.job(id).await?;
         if job.status().is_terminal() {
-            return Ok(job);
+            return Err(ServiceError::Conflict(format!(
+                "job {id} is already {}: only a queued or running job can be cancelled",
+                job.status().as_str()
+            )));
         }
         if self.store.cancel(id, now_ms()).await? {
             lock(&self.handoff).take(id);
