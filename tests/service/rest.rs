@@ -168,6 +168,60 @@ async fn sse_delivers_every_sample_once_in_order() {
     assert_eq!(rows.len(), n);
     assert_eq!(rows[7]["x"].as_f64().unwrap(), x[7]);
     assert_eq!(rows[7]["even"], false);
+
+    // Every event has an id, the rows sent up to it; a stream resumed with the last id it
+    // saw (`Last-Event-ID`) sends the rest of the series only.
+    let sse = |last: Option<&str>| {
+        let mut request = s
+            .raw
+            .get(format!("{}/v1/jobs/{id}/events?chunk_rows=100", s.http));
+        if let Some(last) = last {
+            request = request.header("last-event-id", last);
+        }
+        async move {
+            let res = request.send().await.unwrap();
+            (res.status().as_u16(), res.text().await.unwrap())
+        }
+    };
+    let ids = |text: &str| -> Vec<(String, String)> {
+        let mut out = Vec::new();
+        let mut name = String::new();
+        for line in text.lines() {
+            if let Some(v) = line.strip_prefix("event: ") {
+                name = v.to_string();
+            } else if let Some(v) = line.strip_prefix("id: ") {
+                out.push((name.clone(), v.to_string()));
+            }
+        }
+        out
+    };
+    let (code, full) = sse(None).await;
+    assert_eq!(code, 200);
+    let full = ids(&full);
+    assert_eq!(full.first().map(|e| e.1.as_str()), Some("100"));
+    assert_eq!(full.last(), Some(&("done".to_string(), n.to_string())));
+    let (code, resumed) = sse(Some("1000")).await;
+    assert_eq!(code, 200);
+    let offsets: Vec<u64> = resumed
+        .lines()
+        .filter_map(|l| l.strip_prefix("data: "))
+        .filter_map(|d| serde_json::from_str::<Value>(d).ok())
+        .filter_map(|v| v["offset"].as_u64())
+        .collect();
+    assert_eq!(offsets, [1000, 1100, 1200], "the rest of the series, once");
+    let resumed = ids(&resumed);
+    assert_eq!(resumed.first().map(|e| e.1.as_str()), Some("1100"));
+    assert_eq!(resumed.last(), Some(&("done".to_string(), n.to_string())));
+    let (code, problem) = sse(Some("later")).await;
+    let problem: Value = serde_json::from_str(&problem).unwrap();
+    assert_eq!(
+        (code, problem["type"].as_str(), problem["field"].as_str()),
+        (
+            400,
+            Some("urn:meshdeploy:problem:bad-query"),
+            Some("Last-Event-ID")
+        )
+    );
     s.stop().await;
 }
 
@@ -441,8 +495,19 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
         e.problem().map(|p| (p.status, p.detail.as_str())),
         Some((404, "job no-such-job not found"))
     );
-    let (code, p) = s.get("/v1/jobs?status=exploded").await;
-    assert_eq!((code, p["field"].as_str()), (422, Some("status")));
+    // Every bad query parameter is a 400 `bad-query` naming the parameter.
+    for (path, field) in [
+        ("/v1/jobs?status=exploded", "status"),
+        ("/v1/jobs?limit=0", "limit"),
+        ("/v1/jobs?cursor=xyz", "cursor"),
+    ] {
+        let (code, p) = s.get(path).await;
+        assert_eq!(
+            (code, p["type"].as_str(), p["field"].as_str()),
+            (400, Some("urn:meshdeploy:problem:bad-query"), Some(field)),
+            "{path}"
+        );
+    }
     for path in ["/v1/jobs?limit=-1", "/v1/jobs/x/events?chunk_rows=many"] {
         let (code, p) = s.get(path).await;
         assert_eq!(
@@ -451,10 +516,6 @@ async fn bad_input_gets_a_clear_problem_and_the_server_keeps_serving() {
             "{path}"
         );
     }
-    let (code, p) = s.get("/v1/jobs?limit=0").await;
-    assert_eq!((code, p["field"].as_str()), (422, Some("limit")));
-    let (code, p) = s.get("/v1/jobs?cursor=xyz").await;
-    assert_eq!((code, p["field"].as_str()), (422, Some("cursor")));
     // Still serving.
     let id = s.submit(&job("quick", 4, 1.0)).await.id;
     assert_eq!(

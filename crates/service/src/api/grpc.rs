@@ -182,7 +182,7 @@ fn event_stream(svc: &Arc<Service>, id: String, chunk_rows: u32) -> EventStream 
     } else {
         chunk_rows as usize
     };
-    let events = svc.events(id, rows);
+    let events = svc.events(id, rows, 0);
     Box::pin(async_stream::stream! {
         futures::pin_mut!(events);
         while let Some(event) = events.next().await {

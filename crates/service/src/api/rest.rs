@@ -210,6 +210,14 @@ impl From<BytesRejection> for ApiError {
     }
 }
 
+/// A bad query parameter (or request header) `field`: 400 `bad-query`, like a query of the
+/// wrong type.
+fn bad_query(field: &str, detail: String) -> ApiError {
+    let mut p = problem(Code::BadQuery, format!("{field}: {detail}"));
+    p.problem.field = Some(field.to_string());
+    p
+}
+
 impl From<QueryRejection> for ApiError {
     fn from(r: QueryRejection) -> Self {
         problem(Code::BadQuery, r.body_text())
@@ -440,14 +448,18 @@ async fn list_jobs(
     let Query(q) = q?;
     let status = match q.status.as_deref().filter(|s| !s.is_empty()) {
         None => None,
-        Some(s) => Some(s.parse::<JobStatus>().map_err(|e| {
-            ServiceError::Invalid(crate::service::InvalidJob {
-                path: "status".into(),
-                message: e.to_string(),
-            })
-        })?),
+        Some(s) => Some(
+            s.parse::<JobStatus>()
+                .map_err(|e| bad_query("status", e.to_string()))?,
+        ),
     };
-    let (jobs, next_cursor) = svc.list(status, q.cursor.as_deref(), q.limit).await?;
+    let (jobs, next_cursor) = svc
+        .list(status, q.cursor.as_deref(), q.limit)
+        .await
+        .map_err(|e| match e {
+            ServiceError::Invalid(inv) => bad_query(&inv.path, inv.message),
+            other => other.into(),
+        })?;
     Ok(Json(JobPage {
         jobs: jobs.into_iter().map(JobView::from_record).collect(),
         next_cursor,
@@ -588,25 +600,44 @@ pub struct SeriesChunkView {
 
 /// Server-Sent Events: `progress` (a job) whenever status or progress changes, then
 /// `series` chunks (every sample once, in order), then `done` (the job with its summary);
-/// `failed` or `cancelled` (the job) instead for a job that did not succeed.
+/// `failed` or `cancelled` (the job) instead for a job that did not succeed. Each event's
+/// `id` is the number of series rows sent up to it; a client that reconnects with that
+/// `Last-Event-ID` gets the rest of the series only.
 #[utoipa::path(get, path = "/v1/jobs/{id}/events", params(("id" = String, Path), EventsQuery),
     responses((status = 200, description = "An event stream", content_type = "text/event-stream"),
               (status = 404, body = Problem, content_type = "application/problem+json")))]
 async fn job_events(
     State(svc): State<Arc<Service>>,
     Path(id): Path<String>,
+    headers: HeaderMap,
     q: Result<Query<EventsQuery>, QueryRejection>,
 ) -> ApiResult<Response> {
     let Query(q) = q?;
+    let from_row = match headers.get("last-event-id") {
+        None => 0,
+        Some(v) => v
+            .to_str()
+            .ok()
+            .and_then(|v| v.trim().parse::<usize>().ok())
+            .ok_or_else(|| {
+                bad_query(
+                    "Last-Event-ID",
+                    format!("must be the id of an event of this stream (a row count), got {v:?}"),
+                )
+            })?,
+    };
     svc.job(&id).await?;
+    // Every event's id is the rows sent so far.
+    let mut sent = from_row;
     let events = svc
-        .events(id, q.chunk_rows.unwrap_or(DEFAULT_CHUNK_ROWS))
-        .map(|e| -> Result<Event, axum::Error> {
-            match e {
+        .events(id, q.chunk_rows.unwrap_or(DEFAULT_CHUNK_ROWS), from_row)
+        .map(move |e| -> Result<Event, axum::Error> {
+            let event = match e {
                 Ok(JobEvent::Status(job)) => Event::default()
                     .event("progress")
                     .json_data(JobView::from_record(job)),
                 Ok(JobEvent::Chunk { offset, series }) => {
+                    sent = offset + series.len();
                     Event::default().event("series").json_data(SeriesChunkView {
                         offset,
                         rows: series.len(),
@@ -623,7 +654,8 @@ async fn job_events(
                         .json_data(JobView::from_record(job))
                 }
                 Err(e) => Ok(Event::default().event("error").data(e.to_string())),
-            }
+            };
+            event.map(|e| e.id(sent.to_string()))
         });
     Ok(Sse::new(events)
         .keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))

@@ -4,6 +4,9 @@
 //! (`offset` counts rows from 0, chunks are contiguous, so every sample comes exactly once
 //! and in order), then `Done`. A failed or cancelled job ends with `Ended` instead.
 //!
+//! A stream may start at a later row (`from_row`): a client that lost its connection
+//! resumes where it was, the rows it has are not sent again.
+//!
 //! The stream reads the job from the store, so it follows a job computed by any instance;
 //! it wakes on this process's change notifications and otherwise re-reads every
 //! `poll` interval. The engine returns its series at the end of a run, so the chunks
@@ -34,11 +37,13 @@ pub enum JobEvent {
 }
 
 impl Service {
-    /// The event stream of job `id` (see the module documentation).
+    /// The event stream of job `id` (see the module documentation), its series from row
+    /// `from_row` on.
     pub fn events(
         self: &Arc<Self>,
         id: String,
         chunk_rows: usize,
+        from_row: usize,
     ) -> impl Stream<Item = Result<JobEvent, ServiceError>> + Send + 'static {
         let svc = Arc::clone(self);
         let rows = chunk_rows.clamp(1, MAX_CHUNK_ROWS);
@@ -84,7 +89,7 @@ impl Service {
                 let (job, result) = svc.job_result(&job.id).await?;
                 let series: Series = serde_json::from_str(&result.series)
                     .map_err(|e| ServiceError::Internal(format!("stored series unreadable: {e}")))?;
-                let mut offset = 0;
+                let mut offset = from_row.min(series.len());
                 while offset < series.len() {
                     let end = (offset + rows).min(series.len());
                     yield JobEvent::Chunk { offset, series: series.slice(offset..end) };
