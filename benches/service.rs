@@ -37,7 +37,7 @@ fn bench(c: &mut Criterion) {
                 body_limit: 8 << 20,
                 service: ServiceConfig::default(),
             },
-            Arc::new(PhysicsEngine),
+            Arc::new(PhysicsEngine::default()),
         ))
         .expect("server");
     let client = RestClient::new(&server.http_url()).expect("the server's address is a URL");

@@ -16,8 +16,10 @@ use std::time::Duration;
 
 use clap::Args;
 
+use meshdeploy_engine::cost::parse_bytes;
 use meshdeploy_service::api::server::{ServerConfig, start};
 use meshdeploy_service::service::ServiceConfig;
+use meshdeploy_service::service::physics::{Budgets, PhysicsEngine};
 
 /// Options of `meshdeploy serve`.
 #[derive(Debug, Clone, Args)]
@@ -54,6 +56,15 @@ pub struct ServeArgs {
     /// Request body / gRPC message size limit [bytes].
     #[arg(long, env = "MESHDEPLOY_BODY_LIMIT", default_value_t = meshdeploy_service::api::rest::DEFAULT_BODY_LIMIT)]
     pub body_limit: usize,
+    /// Largest estimated memory of one job (bytes, or with K, M, G: `8GiB`) [default: half
+    /// the machine's memory divided by the workers]; a larger job is refused at submission
+    /// with the field that decides it.
+    #[arg(long, env = "MESHDEPLOY_MAX_JOB_MEMORY")]
+    pub max_job_memory: Option<String>,
+    /// Largest estimated stored result of one job (bytes, or with K, M, G) [default: what
+    /// the maximum of 10^7 samples with every column takes, about 4 GiB].
+    #[arg(long, env = "MESHDEPLOY_MAX_RESULT_BYTES")]
+    pub max_result_bytes: Option<String>,
     /// Test hook: claimed jobs wait, marked running, until this file exists.
     #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
     pub hold_file: Option<PathBuf>,
@@ -96,6 +107,25 @@ impl ServeArgs {
     }
 }
 
+impl ServeArgs {
+    /// The budgets of a job on a server with `workers` workers.
+    pub fn budgets(&self, workers: usize) -> Result<Budgets, String> {
+        let mut b = Budgets::for_workers(workers);
+        let size = |flag: &str, v: &Option<String>| {
+            v.as_deref()
+                .map(|v| parse_bytes(v).map_err(|e| format!("--{flag}: {e}")))
+                .transpose()
+        };
+        if let Some(m) = size("max-job-memory", &self.max_job_memory)? {
+            b.max_job_memory = m;
+        }
+        if let Some(r) = size("max-result-bytes", &self.max_result_bytes)? {
+            b.max_result_bytes = r;
+        }
+        Ok(b)
+    }
+}
+
 /// Runs the server until SIGTERM or SIGINT.
 pub fn run(args: &ServeArgs) -> ExitCode {
     let _ = tracing_subscriber::fmt()
@@ -106,8 +136,11 @@ pub fn run(args: &ServeArgs) -> ExitCode {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
-    let config = match args.config() {
-        Ok(c) => c,
+    let (config, budgets) = match args
+        .config()
+        .and_then(|c| Ok((args.budgets(c.service.workers)?, c)))
+    {
+        Ok((b, c)) => (c, b),
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(2);
@@ -124,7 +157,7 @@ pub fn run(args: &ServeArgs) -> ExitCode {
         }
     };
     rt.block_on(async move {
-        let engine = Arc::new(meshdeploy_service::service::physics::PhysicsEngine);
+        let engine = Arc::new(PhysicsEngine::new(budgets));
         let server = match start(config, engine).await {
             Ok(s) => s,
             Err(e) => {
@@ -158,5 +191,47 @@ async fn wait_for_signal() {
         _ => {
             let _ = tokio::signal::ctrl_c().await;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Probe {
+        #[command(flatten)]
+        args: ServeArgs,
+    }
+
+    #[test]
+    fn job_budgets_come_from_their_flags_or_the_machine() {
+        let parse = |argv: &[&str]| Probe::try_parse_from(argv).expect("valid arguments").args;
+        let given = parse(&[
+            "x",
+            "--max-job-memory",
+            "2GiB",
+            "--max-result-bytes",
+            "512M",
+        ]);
+        assert_eq!(
+            given.budgets(4),
+            Ok(Budgets {
+                max_job_memory: 2 << 30,
+                max_result_bytes: 512 << 20,
+            })
+        );
+        // By default: half the machine's memory over the workers.
+        if std::env::var_os("MESHDEPLOY_MAX_JOB_MEMORY").is_none() {
+            let b = parse(&["x"]).budgets(4).unwrap();
+            let machine = meshdeploy_service::service::physics::machine_memory();
+            assert_eq!(b.max_job_memory, machine / 8);
+        }
+        let bad = parse(&["x", "--max-job-memory", "lots"])
+            .budgets(1)
+            .unwrap_err();
+        assert!(bad.starts_with("--max-job-memory:"), "{bad}");
     }
 }

@@ -86,7 +86,7 @@ impl Engine for CountingEngine {
     type Job = Arc<PreparedJob>;
 
     fn prepare(&self, job_json: &str) -> Result<Prepared<Arc<PreparedJob>>, InvalidJob> {
-        let p = PhysicsEngine.prepare(job_json)?;
+        let p = PhysicsEngine::default().prepare(job_json)?;
         let job = Arc::new(p.job);
         self.prepared.lock().unwrap().push(Arc::clone(&job));
         Ok(Prepared {
@@ -97,7 +97,7 @@ impl Engine for CountingEngine {
     }
 
     fn run(&self, job: &Arc<PreparedJob>, hooks: &RunHooks) -> Result<Computed, RunFailure> {
-        PhysicsEngine.run(job, hooks)
+        PhysicsEngine::default().run(job, hooks)
     }
 }
 
@@ -243,7 +243,7 @@ async fn analyze(url: &str, job: String) -> (meshdeploy::client::SeriesBuilder, 
 }
 
 async fn physics_server(dir: &std::path::Path) -> RunningServer {
-    start(test_config(dir), Arc::new(PhysicsEngine))
+    start(test_config(dir), Arc::new(PhysicsEngine::default()))
         .await
         .unwrap()
 }

@@ -6,6 +6,8 @@
 //!   a job whose `elastic` names a net file (`{"cable_net": {"file": ...}}`) is refused
 //!   with its own message, since a file path means nothing to a server on another machine,
 //!   and so is a selection of more than [`MAX_HISTORIES`] tension histories.
+//! - A job whose estimated memory or result ([`PreparedJob::cost`]) is beyond the
+//!   server's [`Budgets`] is refused at submission, naming the field to change.
 //! - The parameter hash is [`parameter_hash`] of `JobSpec::normalized()` and
 //!   [`MODEL_VERSION`].
 //! - The stored summary drops the job's label (`name`): results are shared by every job
@@ -14,14 +16,100 @@
 use serde_json::Value;
 
 use super::engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, parameter_hash};
-use meshdeploy_engine::spec::ElasticSpec;
+use meshdeploy_engine::cost::{ACTUAL_COLUMNS, COLUMNS, RESULT_PER_VALUE, human_bytes};
+use meshdeploy_engine::spec::{ElasticSpec, MAX_SAMPLES};
 use meshdeploy_engine::{
     EngineError, JobError, JobSpec, MODEL_VERSION, PreparedJob, Progress, RunContext,
 };
 
-/// The physics engine of `meshdeploy run`.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct PhysicsEngine;
+/// The physics engine of `meshdeploy run`, with the budgets a job must fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PhysicsEngine {
+    budgets: Budgets,
+}
+
+impl Default for PhysicsEngine {
+    /// The budgets of [`Budgets::for_workers`] for as many workers as cores.
+    fn default() -> Self {
+        let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Self::new(Budgets::for_workers(workers))
+    }
+}
+
+impl PhysicsEngine {
+    pub fn new(budgets: Budgets) -> Self {
+        Self { budgets }
+    }
+
+    /// Refuses a job whose estimated memory or result ([`PreparedJob::cost`]) is beyond
+    /// the budgets, naming the field that decides it.
+    fn admit(&self, job: &PreparedJob) -> Result<(), InvalidJob> {
+        let cost = job.cost();
+        let b = &self.budgets;
+        if cost.memory > b.max_job_memory {
+            return Err(InvalidJob {
+                path: cost.memory_field.into(),
+                message: format!(
+                    "the job would need about {} of memory, more than this server allows a \
+                     job ({}, --max-job-memory): ask for fewer samples, a coarser plan grid or \
+                     a smaller net",
+                    human_bytes(cost.memory),
+                    human_bytes(b.max_job_memory)
+                ),
+            });
+        }
+        if cost.result > b.max_result_bytes {
+            return Err(InvalidJob {
+                path: "samples".into(),
+                message: format!(
+                    "the result would take about {}, more than this server stores for a job \
+                     ({}, --max-result-bytes): ask for fewer samples",
+                    human_bytes(cost.result),
+                    human_bytes(b.max_result_bytes)
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What one job may take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Budgets {
+    /// Estimated peak memory of a job [bytes].
+    pub max_job_memory: u64,
+    /// Estimated stored result of a job [bytes].
+    pub max_result_bytes: u64,
+}
+
+/// The default result budget: the result of the documented maximum of samples with every
+/// column (the actual motion's too), and the summary.
+pub const DEFAULT_MAX_RESULT_BYTES: u64 =
+    RESULT_PER_VALUE * MAX_SAMPLES as u64 * (COLUMNS + ACTUAL_COLUMNS) + (64 << 20);
+
+impl Budgets {
+    /// Half the machine's memory shared by `workers` (at least one), and
+    /// [`DEFAULT_MAX_RESULT_BYTES`].
+    pub fn for_workers(workers: usize) -> Self {
+        Self {
+            max_job_memory: machine_memory() / 2 / workers.max(1) as u64,
+            max_result_bytes: DEFAULT_MAX_RESULT_BYTES,
+        }
+    }
+}
+
+/// The machine's memory [bytes] (`MemTotal` of `/proc/meminfo`; 8 GiB where there is
+/// none).
+pub fn machine_memory() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find_map(|l| l.strip_prefix("MemTotal:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        })
+        .map_or(8 << 30, |kb| kb * 1024)
+}
 
 fn invalid(e: JobError) -> InvalidJob {
     InvalidJob {
@@ -79,6 +167,7 @@ impl Engine for PhysicsEngine {
         reject_net_file(&spec)?;
         let job = PreparedJob::new(spec).map_err(invalid)?;
         limit_histories(&job)?;
+        self.admit(&job)?;
         let normalized = serde_json::to_value(job.spec().normalized()).map_err(|e| InvalidJob {
             path: String::new(),
             message: format!("the job cannot be normalised: {e}"),
@@ -140,7 +229,7 @@ mod tests {
 
     #[test]
     fn hash_ignores_label_and_damping_unit_spelling() {
-        let e = PhysicsEngine;
+        let e = PhysicsEngine::default();
         let a = e.prepare(&paper()).unwrap();
         let mut v: Value = serde_json::from_str(&paper()).unwrap();
         v["name"] = Value::String("another label".into());
@@ -164,7 +253,7 @@ mod tests {
         let mut v: Value = serde_json::from_str(&job).unwrap();
         v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"ids": [1, 61]});
         v["samples"] = Value::from(101);
-        let e = PhysicsEngine;
+        let e = PhysicsEngine::default();
         let cancel = std::sync::atomic::AtomicBool::new(false);
         let hooks = RunHooks {
             progress: &|_, _| {},
@@ -213,21 +302,25 @@ mod tests {
             Value::from(4.8 * (std::f64::consts::PI / bays as f64).sin());
         v["elastic"] = serde_json::json!({"cable_net": {
             "generate": {"rings": 40, "focal_length": 1.5}, "tensions": "all"}});
-        let e = PhysicsEngine.prepare(&v.to_string()).unwrap_err();
+        let e = PhysicsEngine::default()
+            .prepare(&v.to_string())
+            .unwrap_err();
         assert_eq!(e.path, "elastic.cable_net.tensions");
         assert!(e.message.contains("34933 elements"), "{e}");
         v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"group": "tie"});
-        PhysicsEngine.prepare(&v.to_string()).unwrap();
+        PhysicsEngine::default().prepare(&v.to_string()).unwrap();
         // A misspelt group of a generated net is refused at submission too, before any
         // form finding.
         v["elastic"]["cable_net"]["tensions"] = serde_json::json!({"group": "ties"});
-        let e = PhysicsEngine.prepare(&v.to_string()).unwrap_err();
+        let e = PhysicsEngine::default()
+            .prepare(&v.to_string())
+            .unwrap_err();
         assert_eq!(e.path, "elastic.cable_net.tensions.group");
     }
 
     #[test]
     fn net_files_and_bad_fields_are_refused_by_name() {
-        let e = PhysicsEngine;
+        let e = PhysicsEngine::default();
         let mut v: Value = serde_json::from_str(&paper()).unwrap();
         v["elastic"] = serde_json::json!({"cable_net": {"file": "net.json"}});
         assert_eq!(
@@ -237,5 +330,46 @@ mod tests {
         let mut v: Value = serde_json::from_str(&paper()).unwrap();
         v["truss"]["bays"] = Value::from(17);
         assert_eq!(e.prepare(&v.to_string()).unwrap_err().path, "truss.bays");
+    }
+
+    /// A job beyond the budgets is refused at submission with the field that decides it and
+    /// the budget named; the default result budget admits the documented maximum of samples.
+    #[test]
+    fn jobs_beyond_the_budgets_are_refused_by_cost() {
+        let small = PhysicsEngine::new(Budgets {
+            max_job_memory: 32 << 20,
+            max_result_bytes: 32 << 20,
+        });
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        small.prepare(&v.to_string()).expect("the paper's job fits");
+        v["samples"] = Value::from(5_000_000);
+        let e = small.prepare(&v.to_string()).unwrap_err();
+        assert_eq!(e.path, "samples");
+        assert!(e.message.contains("--max-job-memory"), "{}", e.message);
+        let roomy = PhysicsEngine::new(Budgets {
+            max_job_memory: u64::MAX,
+            max_result_bytes: 32 << 20,
+        });
+        let e = roomy.prepare(&v.to_string()).unwrap_err();
+        assert_eq!(e.path, "samples");
+        assert!(e.message.contains("--max-result-bytes"), "{}", e.message);
+        // A big generated net: the rings decide.
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["truss"]["bays"] = Value::from(132);
+        v["truss"]["longeron_length"] = Value::from(4.8 * (std::f64::consts::PI / 132.0).sin());
+        v["elastic"] = serde_json::json!({"cable_net": {"generate": {
+            "rings": 21, "focal_length": 3.0}}});
+        let Err(e) = small.prepare(&v.to_string()) else {
+            panic!("a 9,967-element net is beyond 32 MiB");
+        };
+        assert_eq!(e.path, "elastic.cable_net.generate.rings", "{}", e.message);
+        // The documented maximum of samples, every column, fits the default result budget.
+        let mut v: Value = serde_json::from_str(&paper()).unwrap();
+        v["samples"] = Value::from(MAX_SAMPLES);
+        v["actual_motion"] = Value::from(true);
+        let spec = JobSpec::from_json(&v.to_string()).unwrap();
+        let cost = meshdeploy_engine::cost::cost(&spec, 0);
+        assert!(cost.result <= DEFAULT_MAX_RESULT_BYTES);
+        assert!(cost.result > DEFAULT_MAX_RESULT_BYTES / 2);
     }
 }
