@@ -184,7 +184,20 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
                         Ok(false) => {
                             tracing::warn!("lease lost: result of a job taken over dropped")
                         }
-                        Err(e) => tracing::error!(error = %e, "storing a result failed"),
+                        // The database unreachable: the lease runs out and the job is
+                        // computed again once it is back.
+                        Err(e) if e.is_transient() => {
+                            tracing::error!(error = %e, "storing a result failed; the job will be retried")
+                        }
+                        // Refused for what it is (too big for the database): it would be
+                        // refused again, so the job fails with that cause.
+                        Err(e) => {
+                            tracing::error!(error = %e, "storing a result failed");
+                            finish(
+                                Ending::Failed,
+                                &format!("the result could not be stored: {e}"),
+                            );
+                        }
                     }
                     changed();
                 }

@@ -186,6 +186,25 @@ pub enum StoreError {
     Url(String),
 }
 
+impl StoreError {
+    /// The database could not be reached (a dropped connection, an exhausted pool): the
+    /// same write may succeed later. Any other error (a value the database refuses, such as
+    /// a result beyond its size limit) fails the same way again.
+    pub fn is_transient(&self) -> bool {
+        matches!(
+            self,
+            StoreError::Sql(
+                sqlx::Error::Io(_)
+                    | sqlx::Error::Tls(_)
+                    | sqlx::Error::Protocol(_)
+                    | sqlx::Error::PoolTimedOut
+                    | sqlx::Error::PoolClosed
+                    | sqlx::Error::WorkerCrashed
+            )
+        )
+    }
+}
+
 /// The job queue and result cache.
 #[async_trait::async_trait]
 pub trait Store: Send + Sync + 'static {
@@ -280,5 +299,22 @@ pub async fn connect(url: &str) -> Result<Arc<dyn Store>, StoreError> {
         Err(StoreError::Url(url.to_string()))
     } else {
         Ok(Arc::new(SqliteStore::open(url).await?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A lost connection is worth a retry; a value the database refuses is not, so the
+    /// worker fails such a job with its cause instead of computing it again and again.
+    #[test]
+    fn only_an_unreachable_database_is_transient() {
+        let io = std::io::Error::new(std::io::ErrorKind::ConnectionReset, "reset");
+        assert!(StoreError::Sql(sqlx::Error::Io(io)).is_transient());
+        assert!(StoreError::Sql(sqlx::Error::PoolTimedOut).is_transient());
+        assert!(!StoreError::Sql(sqlx::Error::RowNotFound).is_transient());
+        assert!(!StoreError::Sql(sqlx::Error::ColumnNotFound("series".into())).is_transient());
+        assert!(!StoreError::Url("x".into()).is_transient());
     }
 }
