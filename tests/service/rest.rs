@@ -621,6 +621,13 @@ async fn operational_endpoints() {
         );
     }
     assert!(doc["components"]["schemas"]["Problem"].is_object());
+    // Query parameters are declared in the query, every response has a description.
+    let query = &doc["paths"]["/v1/jobs"]["get"]["parameters"];
+    assert!(
+        query.as_array().unwrap().iter().all(|p| p["in"] == "query"),
+        "{query}"
+    );
+    validate_openapi(&doc);
     // Request ids: made when absent, echoed when given.
     let res = s
         .raw
@@ -694,4 +701,36 @@ async fn the_server_on_postgresql_caches_attaches_and_cancels() {
     assert_eq!(store.list_jobs(None, None, 100).await.unwrap().len(), 3);
     drop(store);
     db.drop().await;
+}
+
+/// Validates an OpenAPI document with openapi-spec-validator, by the Python interpreter
+/// that `MESHDEPLOY_TEST_OPENAPI_VALIDATOR` names (`.ci/run` installs it in a virtual
+/// environment and sets the variable, so in CI this never skips).
+fn validate_openapi(doc: &Value) {
+    let Some(python) = std::env::var_os("MESHDEPLOY_TEST_OPENAPI_VALIDATOR") else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must set MESHDEPLOY_TEST_OPENAPI_VALIDATOR (see .ci/run)"
+        );
+        eprintln!("MESHDEPLOY_TEST_OPENAPI_VALIDATOR not set: the OpenAPI validation skipped");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("openapi.json");
+    std::fs::write(&file, doc.to_string()).unwrap();
+    let out = std::process::Command::new(python)
+        .args([
+            "-c",
+            "import json, sys\n\
+             from openapi_spec_validator import validate\n\
+             validate(json.load(open(sys.argv[1])))",
+        ])
+        .arg(&file)
+        .output()
+        .expect("the validator's Python runs");
+    assert!(
+        out.status.success(),
+        "openapi-spec-validator: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

@@ -363,10 +363,10 @@ async fn submit_job(
 #[utoipa::path(post, path = "/v1/batches",
     request_body(content = Object, description = "`[job, ...]` or `{\"jobs\": [job, ...]}`", content_type = "application/json"),
     responses(
-        (status = 202, body = BatchView),
-        (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 202, description = "Every job queued, attached or answered from the cache", body = BatchView),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "An invalid job; `field` is `jobs[i].<path>`", body = Problem, content_type = "application/problem+json"),
-        (status = 429, body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The queue is full; retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json"),
     ))]
 async fn submit_batch(
     State(svc): State<Arc<Service>>,
@@ -397,7 +397,8 @@ async fn submit_batch(
 
 /// A batch's jobs.
 #[utoipa::path(get, path = "/v1/batches/{id}", params(("id" = String, Path)),
-    responses((status = 200, body = BatchView), (status = 404, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 200, description = "The batch's jobs, in submission order", body = BatchView),
+        (status = 404, description = "No such batch", body = Problem, content_type = "application/problem+json")))]
 async fn get_batch(
     State(svc): State<Arc<Service>>,
     Path(id): Path<String>,
@@ -411,7 +412,8 @@ async fn get_batch(
 
 /// A job: status, progress, the summary once succeeded, the error once failed.
 #[utoipa::path(get, path = "/v1/jobs/{id}", params(("id" = String, Path)),
-    responses((status = 200, body = JobView), (status = 404, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 200, description = "The job", body = JobView),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json")))]
 async fn get_job(State(st): State<RestState>, Path(id): Path<String>) -> ApiResult<Response> {
     if let Some(doc) = st.docs.get(&id) {
         return Ok(json_response(doc));
@@ -429,6 +431,7 @@ async fn get_job(State(st): State<RestState>, Path(id): Path<String>) -> ApiResu
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct ListQuery {
     /// Only jobs of this status.
     status: Option<String>,
@@ -440,7 +443,8 @@ struct ListQuery {
 
 /// Jobs, newest first.
 #[utoipa::path(get, path = "/v1/jobs", params(ListQuery),
-    responses((status = 200, body = JobPage), (status = 422, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 200, description = "A page of jobs, newest first", body = JobPage),
+        (status = 400, description = "A bad query parameter", body = Problem, content_type = "application/problem+json")))]
 async fn list_jobs(
     State(svc): State<Arc<Service>>,
     q: Result<Query<ListQuery>, QueryRejection>,
@@ -469,8 +473,9 @@ async fn list_jobs(
 /// Cancel a job: a queued one at once, a running one within a second; a finished one is
 /// a conflict (409).
 #[utoipa::path(delete, path = "/v1/jobs/{id}", params(("id" = String, Path)),
-    responses((status = 202, body = JobView), (status = 404, body = Problem, content_type = "application/problem+json"),
-        (status = 409, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 202, description = "Cancelled, or the cancel requested of a running job", body = JobView),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job has finished", body = Problem, content_type = "application/problem+json")))]
 async fn cancel_job(
     State(svc): State<Arc<Service>>,
     Path(id): Path<String>,
@@ -482,6 +487,7 @@ async fn cancel_job(
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct SeriesQuery {
     /// `json` (columns), `csv` or `ndjson` (one object per sample); default from
     /// `Accept`, else `json`.
@@ -525,7 +531,7 @@ fn series_format(q: &SeriesQuery, headers: &HeaderMap) -> ApiResult<SeriesFormat
 #[utoipa::path(get, path = "/v1/jobs/{id}/series", params(("id" = String, Path), SeriesQuery),
     responses(
         (status = 200, description = "The series: `application/json` (columns), `text/csv` or `application/x-ndjson`", content_type = "application/json"),
-        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job has not succeeded", body = Problem, content_type = "application/problem+json"),
     ))]
 async fn get_series(
@@ -582,6 +588,7 @@ pub fn ndjson(series: &Series) -> Vec<u8> {
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct EventsQuery {
     /// Rows per `series` event (default 500).
     chunk_rows: Option<usize>,
@@ -605,7 +612,8 @@ pub struct SeriesChunkView {
 /// `Last-Event-ID` gets the rest of the series only.
 #[utoipa::path(get, path = "/v1/jobs/{id}/events", params(("id" = String, Path), EventsQuery),
     responses((status = 200, description = "An event stream", content_type = "text/event-stream"),
-              (status = 404, body = Problem, content_type = "application/problem+json")))]
+              (status = 400, description = "A bad query parameter or Last-Event-ID", body = Problem, content_type = "application/problem+json"),
+              (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json")))]
 async fn job_events(
     State(svc): State<Arc<Service>>,
     Path(id): Path<String>,
@@ -664,7 +672,8 @@ async fn job_events(
 
 /// A stored result by parameter hash: summary and series.
 #[utoipa::path(get, path = "/v1/results/{hash}", params(("hash" = String, Path)),
-    responses((status = 200, body = ResultView), (status = 404, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 200, description = "The stored result", body = ResultView),
+        (status = 404, description = "No such result", body = Problem, content_type = "application/problem+json")))]
 async fn get_result(
     State(svc): State<Arc<Service>>,
     Path(hash): Path<String>,
