@@ -627,6 +627,13 @@ async fn operational_endpoints() {
         query.as_array().unwrap().iter().all(|p| p["in"] == "query"),
         "{query}"
     );
+    let formats = &doc["paths"]["/v1/jobs/{id}/series"]["get"]["responses"]["200"]["content"];
+    for format in ["application/json", "text/csv", "application/x-ndjson"] {
+        assert!(
+            formats[format].is_object(),
+            "{format} undeclared: {formats}"
+        );
+    }
     validate_openapi(&doc);
     // Request ids: made when absent, echoed when given.
     let res = s

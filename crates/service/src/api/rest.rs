@@ -530,7 +530,8 @@ fn series_format(q: &SeriesQuery, headers: &HeaderMap) -> ApiResult<SeriesFormat
 /// The series of a succeeded job as JSON, CSV or NDJSON.
 #[utoipa::path(get, path = "/v1/jobs/{id}/series", params(("id" = String, Path), SeriesQuery),
     responses(
-        (status = 200, description = "The series: `application/json` (columns), `text/csv` or `application/x-ndjson`", content_type = "application/json"),
+        (status = 200, description = "The series: `application/json` (columns), `text/csv` or `application/x-ndjson`",
+            content((Object = "application/json"), (String = "text/csv"), (String = "application/x-ndjson"))),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job has not succeeded", body = Problem, content_type = "application/problem+json"),
     ))]
