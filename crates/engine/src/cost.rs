@@ -102,6 +102,21 @@ pub fn cost(spec: &JobSpec, elements: usize) -> Cost {
     }
 }
 
+/// An upper bound of the net's elements from the job alone, before a generated net is
+/// generated: the net's own count, or `21 (R + 1)^2` for `R` rings (the generator's
+/// hexagonal front and rear nets and their ties; 1,029 against 967 elements at 6 rings,
+/// 44,436 against 44,023 at 45).
+pub fn net_elements_bound(spec: &JobSpec) -> usize {
+    match &spec.elastic {
+        ElasticSpec::CableNet(n) => match (&n.net, &n.generate) {
+            (Some(net), _) => net.elements.len(),
+            (None, Some(g)) => 21 * (g.rings + 1) * (g.rings + 1),
+            (None, None) => 0,
+        },
+        _ => 0,
+    }
+}
+
 /// `bytes` for people: `512 B`, `3.2 MiB`, `8.0 GiB`.
 pub fn human_bytes(bytes: u64) -> String {
     const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
@@ -152,6 +167,23 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The bound from the job alone covers the generated net.
+    #[test]
+    fn the_element_bound_covers_the_generated_net() {
+        let path = format!(
+            "{}/../../examples/paper-18-bay-net.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let spec: JobSpec = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let bound = net_elements_bound(&spec);
+        let job = PreparedJob::new(spec).unwrap();
+        let elements = job.net().unwrap().elements();
+        assert!(
+            elements <= bound && bound <= 2 * elements,
+            "{elements} elements, bound {bound}"
+        );
+    }
 
     #[test]
     fn sizes_parse_and_print() {

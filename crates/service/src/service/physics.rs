@@ -16,7 +16,9 @@
 use serde_json::Value;
 
 use super::engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, parameter_hash};
-use meshdeploy_engine::cost::{ACTUAL_COLUMNS, COLUMNS, RESULT_PER_VALUE, human_bytes};
+use meshdeploy_engine::cost::{
+    ACTUAL_COLUMNS, COLUMNS, Cost, RESULT_PER_VALUE, cost, human_bytes, net_elements_bound,
+};
 use meshdeploy_engine::spec::{ElasticSpec, MAX_SAMPLES};
 use meshdeploy_engine::{
     EngineError, JobError, JobSpec, MODEL_VERSION, PreparedJob, Progress, RunContext,
@@ -41,10 +43,9 @@ impl PhysicsEngine {
         Self { budgets }
     }
 
-    /// Refuses a job whose estimated memory or result ([`PreparedJob::cost`]) is beyond
-    /// the budgets, naming the field that decides it.
-    fn admit(&self, job: &PreparedJob) -> Result<(), InvalidJob> {
-        let cost = job.cost();
+    /// Refuses a job whose estimated memory or result (`cost`, see [`PreparedJob::cost`])
+    /// is beyond the budgets, naming the field that decides it.
+    fn admit(&self, cost: Cost) -> Result<(), InvalidJob> {
         let b = &self.budgets;
         if cost.memory > b.max_job_memory {
             return Err(InvalidJob {
@@ -165,9 +166,11 @@ impl Engine for PhysicsEngine {
     fn prepare(&self, job_json: &str) -> Result<Prepared<PreparedJob>, InvalidJob> {
         let spec = JobSpec::from_json(job_json).map_err(invalid)?;
         reject_net_file(&spec)?;
+        // Before a generated net is generated, with a bound of its size; then exactly.
+        self.admit(cost(&spec, net_elements_bound(&spec)))?;
         let job = PreparedJob::new(spec).map_err(invalid)?;
         limit_histories(&job)?;
-        self.admit(&job)?;
+        self.admit(job.cost())?;
         let normalized = serde_json::to_value(job.spec().normalized()).map_err(|e| InvalidJob {
             path: String::new(),
             message: format!("the job cannot be normalised: {e}"),
@@ -368,8 +371,8 @@ mod tests {
         v["samples"] = Value::from(MAX_SAMPLES);
         v["actual_motion"] = Value::from(true);
         let spec = JobSpec::from_json(&v.to_string()).unwrap();
-        let cost = meshdeploy_engine::cost::cost(&spec, 0);
-        assert!(cost.result <= DEFAULT_MAX_RESULT_BYTES);
-        assert!(cost.result > DEFAULT_MAX_RESULT_BYTES / 2);
+        let estimate = cost(&spec, 0);
+        assert!(estimate.result <= DEFAULT_MAX_RESULT_BYTES);
+        assert!(estimate.result > DEFAULT_MAX_RESULT_BYTES / 2);
     }
 }
