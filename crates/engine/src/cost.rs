@@ -93,7 +93,8 @@ pub fn cost(spec: &JobSpec, elements: usize) -> Cost {
     .into_iter()
     .max_by_key(|c| c.0)
     .map_or("samples", |c| c.1);
-    // Tension histories: a value per selected element and solved angle (some 40).
+    // Tension histories: a value per solved angle (some 40) of every element, a bound of
+    // any selection.
     let histories = 40 * 24 * elements as u64;
     Cost {
         memory: MEMORY_BASE + series + net + planning,

@@ -10,7 +10,7 @@
 use std::fmt;
 
 use serde::Serialize;
-use serde::ser::{self, Impossible};
+use serde::ser;
 
 use crate::output::{Column, Series};
 
@@ -276,10 +276,11 @@ impl ser::SerializeMap for Compound<'_> {
     type Ok = ();
     type Error = Found;
     fn serialize_key<T: Serialize + ?Sized>(&mut self, key: &T) -> Result<(), Found> {
-        // The key names the entry when it is a string.
-        let name = key
-            .serialize(KeyName)
-            .unwrap_or_else(|_| format!("[{}]", self.index));
+        // The key names the entry when it is a string; any other key is numbered.
+        let name = match serde_json::to_value(key) {
+            Ok(serde_json::Value::String(s)) => s,
+            _ => format!("[{}]", self.index),
+        };
         self.walker.path.push(name);
         Ok(())
     }
@@ -321,137 +322,6 @@ impl ser::SerializeStructVariant for Compound<'_> {
     }
     fn end(self) -> Result<(), Found> {
         Ok(())
-    }
-}
-
-/// A map key as text: strings only (any other key is numbered instead).
-struct KeyName;
-
-impl ser::Serializer for KeyName {
-    type Ok = String;
-    type Error = Found;
-    type SerializeSeq = Impossible<String, Found>;
-    type SerializeTuple = Impossible<String, Found>;
-    type SerializeTupleStruct = Impossible<String, Found>;
-    type SerializeTupleVariant = Impossible<String, Found>;
-    type SerializeMap = Impossible<String, Found>;
-    type SerializeStruct = Impossible<String, Found>;
-    type SerializeStructVariant = Impossible<String, Found>;
-
-    fn serialize_str(self, v: &str) -> Result<String, Found> {
-        Ok(v.to_string())
-    }
-    fn serialize_bool(self, _: bool) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_i8(self, _: i8) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_i16(self, _: i16) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_i32(self, _: i32) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_i64(self, _: i64) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_u8(self, _: u8) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_u16(self, _: u16) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_u32(self, _: u32) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_u64(self, _: u64) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_f32(self, _: f32) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_f64(self, _: f64) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_char(self, v: char) -> Result<String, Found> {
-        Ok(v.to_string())
-    }
-    fn serialize_bytes(self, _: &[u8]) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_none(self) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_some<T: Serialize + ?Sized>(self, value: &T) -> Result<String, Found> {
-        value.serialize(self)
-    }
-    fn serialize_unit(self) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_unit_struct(self, name: &'static str) -> Result<String, Found> {
-        Ok(name.to_string())
-    }
-    fn serialize_unit_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        variant: &'static str,
-    ) -> Result<String, Found> {
-        Ok(variant.to_string())
-    }
-    fn serialize_newtype_struct<T: Serialize + ?Sized>(
-        self,
-        _: &'static str,
-        value: &T,
-    ) -> Result<String, Found> {
-        value.serialize(self)
-    }
-    fn serialize_newtype_variant<T: Serialize + ?Sized>(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: &T,
-    ) -> Result<String, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_tuple_struct(
-        self,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeTupleStruct, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_tuple_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeTupleVariant, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, Found> {
-        Err(Found(String::new()))
-    }
-    fn serialize_struct_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self::SerializeStructVariant, Found> {
-        Err(Found(String::new()))
     }
 }
 

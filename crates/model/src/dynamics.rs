@@ -142,3 +142,18 @@ impl Dynamics {
         self.elastic.eval(phi).0 + self.gravity.eval(phi).0
     }
 }
+
+/// The paper's 18-bay truss with rigid rods, no net, no gravity and hinge damping `xi`
+/// [N m s/rad]: the bare dynamics the tests of the motions and the planner start from.
+#[cfg(test)]
+pub(crate) fn paper_truss_dynamics(xi: f64) -> Dynamics {
+    let truss = Truss::new(crate::truss::TrussParams::paper_18_bay()).expect("the paper's truss");
+    Dynamics {
+        inertia: Inertia::new(&truss, crate::inertia::Kinetics::RigidRod),
+        gravity: Gravity::new(&truss, nalgebra::Vector3::zeros()),
+        elastic: ElasticCurve::None,
+        xi,
+        diagonals: 1.0,
+        truss,
+    }
+}

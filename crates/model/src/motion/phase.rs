@@ -76,11 +76,7 @@ impl PhaseTable {
     /// finite and >= 0, never zero at two nodes in a row (the cell between would take for
     /// ever). Error paths: `phi_deg[i]`, `speed_deg[i]`, `speed_deg`.
     pub fn new(phi_deg: &[f64], speed_deg: &[f64]) -> Result<Self, ModelError> {
-        check_table(phi_deg, speed_deg, None)?;
-        Ok(Self::from_radians(
-            phi_deg.iter().map(|p| p * DEG).collect(),
-            speed_deg.iter().map(|v| v * DEG).collect(),
-        ))
+        Self::checked(phi_deg, speed_deg, None)
     }
 
     /// The table's checks with held cells, those cells standing at constant
@@ -469,24 +465,10 @@ fn check_table(
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::Vector3;
-
     use super::*;
-    use crate::elastic::ElasticCurve;
-    use crate::gravity::Gravity;
-    use crate::inertia::{Inertia, Kinetics};
-    use crate::truss::{Truss, TrussParams};
 
     fn paper_dynamics(xi: f64) -> Arc<Dynamics> {
-        let truss = Truss::new(TrussParams::paper_18_bay()).expect("the paper's truss");
-        Arc::new(Dynamics {
-            inertia: Inertia::new(&truss, Kinetics::RigidRod),
-            gravity: Gravity::new(&truss, Vector3::zeros()),
-            elastic: ElasticCurve::None,
-            xi,
-            diagonals: 1.0,
-            truss,
-        })
+        Arc::new(crate::dynamics::paper_truss_dynamics(xi))
     }
 
     /// Without damping, net or gravity a cable at force `F` does the work `F` times the

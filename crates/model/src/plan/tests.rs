@@ -2,25 +2,12 @@
 
 use std::f64::consts::FRAC_PI_2;
 
-use nalgebra::Vector3;
-
 use super::*;
 use crate::elastic::ElasticCurve;
-use crate::gravity::Gravity;
-use crate::inertia::{Inertia, Kinetics};
 use crate::ode::{Stop, Tolerances, integrate};
-use crate::truss::{Truss, TrussParams};
 
 fn paper_dynamics(xi: f64) -> Dynamics {
-    let truss = Truss::new(TrussParams::paper_18_bay()).expect("the paper's truss");
-    Dynamics {
-        inertia: Inertia::new(&truss, Kinetics::RigidRod),
-        gravity: Gravity::new(&truss, Vector3::zeros()),
-        elastic: ElasticCurve::None,
-        xi,
-        diagonals: 1.0,
-        truss,
-    }
+    crate::dynamics::paper_truss_dynamics(xi)
 }
 
 fn braking_drive(max_accel: f64) -> Limits {
