@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use meshdeploy::engine::{self, RunContext, parse_job};
-use meshdeploy::store::{JobStatus, NewJob, PostgresStore, Store, StoredResult};
+use meshdeploy::store::{EncodedSeries, JobStatus, NewJob, NewResult, PostgresStore, Store};
 use serde_json::Value;
 
 #[path = "../tests/service/common/limits.rs"]
@@ -65,11 +65,12 @@ fn bench(c: &mut Criterion) {
         .expect("PostgreSQL (set MESHDEPLOY_TEST_DATABASE_URL)");
 
     let n = AtomicU64::new(0);
-    let result = StoredResult {
+    let mut one_sample = meshdeploy::engine::output::Series::new();
+    one_sample.push("t", meshdeploy::engine::output::Column::F64(vec![0.0]));
+    let result = NewResult {
         hash: String::new(),
         summary: "{}".into(),
-        series: "{\"t\":[0.0]}".into(),
-        samples: 1,
+        series: EncodedSeries::encode(&one_sample),
     };
     let new_job = |k: u64| NewJob {
         id: format!("bench-{k}"),
@@ -109,13 +110,13 @@ fn bench(c: &mut Criterion) {
                         .heartbeat(&claimed.id, "bench", 40_000, Some(("time_series", 0.5)))
                         .await
                         .expect("heartbeat");
-                    let r = StoredResult {
+                    let r = NewResult {
                         hash: claimed.hash.clone(),
                         ..result.clone()
                     };
                     assert!(
                         store
-                            .complete(&claimed.id, "bench", &r, false, 3)
+                            .complete(&claimed.id, "bench", Some(&r), 3)
                             .await
                             .expect("complete")
                     );

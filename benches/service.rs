@@ -6,6 +6,10 @@
 //!   before (the hinge damping is nudged by 1e-9 relative per iteration, so every job is
 //!   computed, never a cache hit), then its SSE stream read to the `done` event.
 //! - `get_job_summary`: one `GET /v1/jobs/{id}` of a finished job (summary included).
+//! - `stored_series/encode_1e6`: the paper example's series at 10^6 samples (14 columns)
+//!   cut into blocks and compressed as the store keeps it (the bench prints the stored
+//!   bytes against the 8 bytes per number of the raw series);
+//!   `stored_series/{json,csv}_1e6`: that series read back over REST, the whole body.
 //!
 //! Throughput with 100 concurrent clients is measured by `benches/load.sh` (wrk), the
 //! latency at a fixed rate of 10,000 requests/s by `benches/rest_load.rs`.
@@ -15,10 +19,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use meshdeploy::api::server::{ServerConfig, start};
-use meshdeploy::client::{Event, RestClient};
+use meshdeploy::client::{Event, RestClient, SeriesFormat};
 use meshdeploy::service::ServiceConfig;
 use meshdeploy::service::physics::PhysicsEngine;
-use meshdeploy::store::JobStatus;
+use meshdeploy::store::{EncodedSeries, JobStatus};
 use serde_json::Value;
 
 fn bench(c: &mut Criterion) {
@@ -82,6 +86,46 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+
+    let mut g = c.benchmark_group("stored_series");
+    g.sample_size(10);
+    let mut big = paper.clone();
+    big["samples"] = Value::from(1_000_000);
+    let job = meshdeploy::engine::parse_job(&big.to_string()).expect("job");
+    let series = meshdeploy::engine::run(&job, &meshdeploy::engine::RunContext::silent())
+        .expect("run")
+        .series;
+    let encoded = EncodedSeries::encode(&series);
+    let raw: usize = series
+        .columns()
+        .iter()
+        .map(|(_, c)| match c {
+            meshdeploy::engine::output::Column::F64(v) => v.len() * 8,
+            meshdeploy::engine::output::Column::Bool(v) => v.len(),
+        })
+        .sum();
+    eprintln!(
+        "stored series of 10^6 samples: {} bytes in {} blocks, {:.1} % of the raw {} bytes",
+        encoded.stored_bytes(),
+        encoded.blocks.len(),
+        100.0 * encoded.stored_bytes() as f64 / raw as f64,
+        raw
+    );
+    g.bench_function("encode_1e6", |b| b.iter(|| EncodedSeries::encode(&series)));
+    let id = rt.block_on(submit_and_wait(big.to_string()));
+    for (name, format) in [
+        ("json_1e6", SeriesFormat::Json),
+        ("csv_1e6", SeriesFormat::Csv),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                rt.block_on(client.series_text(&id, format))
+                    .expect("series")
+                    .len()
+            })
+        });
+    }
+    g.finish();
     rt.block_on(server.shutdown());
 }
 

@@ -1,1 +1,1 @@
-SELECT hash, summary, series, samples FROM results WHERE hash = ?1
+SELECT hash, summary, samples, layout FROM results WHERE hash = ?1

@@ -4,7 +4,7 @@
 //! across restarts of the binary, and several instances scaling out on PostgreSQL.
 //!
 //! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
-//! `physics::`, `restart::`, `scale_out::`) one subject.
+//! `physics::`, `restart::`, `scale_out::`, `storage::`) one subject.
 
 mod common;
 
@@ -13,4 +13,5 @@ mod physics;
 mod rest;
 mod restart;
 mod scale_out;
+mod storage;
 mod store;

@@ -5,8 +5,10 @@
 use std::collections::HashSet;
 use std::sync::Arc;
 
+use meshdeploy::engine::output::{Column, Series};
+use meshdeploy::store::series::decode_chunk;
 use meshdeploy::store::{
-    Ending, Heartbeat, JobStatus, NewJob, SqliteStore, Store, StoredResult, Submission,
+    EncodedSeries, Ending, Heartbeat, JobStatus, NewJob, NewResult, SqliteStore, Store, Submission,
 };
 
 use crate::common::postgres::TestDatabase;
@@ -59,13 +61,29 @@ fn new_job(hash: &str) -> NewJob {
     }
 }
 
-fn result(hash: &str, who: &str) -> StoredResult {
-    StoredResult {
+fn two_samples() -> Series {
+    let mut s = Series::new();
+    s.push("t", Column::F64(vec![0.0, 0.5]));
+    s
+}
+
+fn result(hash: &str, who: &str) -> NewResult {
+    NewResult {
         hash: hash.into(),
         summary: format!("{{\"by\":\"{who}\"}}"),
-        series: "{\"t\":[0.0,0.5]}".into(),
-        samples: 2,
+        series: EncodedSeries::encode(&two_samples()),
     }
+}
+
+/// The whole stored series of `hash`, read a chunk at a time.
+async fn read_series(s: &Arc<dyn Store>, hash: &str) -> Series {
+    let layout = s.get_result(hash).await.unwrap().unwrap().layout;
+    let mut whole = Series::new();
+    for chunk in 0..layout.chunks() {
+        let blocks = s.series_chunk(hash, chunk).await.unwrap();
+        assert!(whole.append(&decode_chunk(&layout, chunk, &blocks).unwrap()));
+    }
+    whole
 }
 
 macro_rules! store_tests {
@@ -99,6 +117,7 @@ store_tests!(
     list_pages_and_counts,
     concurrent_claims_take_each_job_once,
     concurrent_identical_submissions_queue_one_job,
+    series_are_stored_in_blocks,
 );
 
 async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
@@ -136,7 +155,7 @@ async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
         (Some("time_series"), 0.25)
     );
     assert!(
-        s.complete(&a.id, "w1", &result("h1", "w1"), false, 3000)
+        s.complete(&a.id, "w1", Some(&result("h1", "w1")), 3000)
             .await
             .unwrap()
     );
@@ -165,10 +184,7 @@ async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
     );
     assert_eq!(s.count_active().await.unwrap(), 0);
     assert_eq!(s.result_samples("h1").await.unwrap(), Some(2));
-    assert_eq!(
-        s.get_result("h1").await.unwrap().unwrap().series,
-        "{\"t\":[0.0,0.5]}"
-    );
+    assert_eq!(read_series(s, "h1").await, two_samples());
     assert!(s.get_result("h2").await.unwrap().is_none());
     assert!(s.get_job("nope").await.unwrap().is_none());
 }
@@ -189,7 +205,7 @@ async fn lease_fencing_protects_the_new_owner(s: &Arc<dyn Store>) {
         Heartbeat::Lost
     );
     assert!(
-        !s.complete(&a.id, "w1", &result("h2", "w1"), false, 2050)
+        !s.complete(&a.id, "w1", Some(&result("h2", "w1")), 2050)
             .await
             .unwrap()
     );
@@ -204,7 +220,7 @@ async fn lease_fencing_protects_the_new_owner(s: &Arc<dyn Store>) {
         "the loser wrote nothing"
     );
     assert!(
-        s.complete(&a.id, "w2", &result("h2", "w2"), false, 2060)
+        s.complete(&a.id, "w2", Some(&result("h2", "w2")), 2060)
             .await
             .unwrap()
     );
@@ -214,7 +230,7 @@ async fn lease_fencing_protects_the_new_owner(s: &Arc<dyn Store>) {
     );
     // Once finished, even the owner's late calls are no-ops.
     assert!(
-        !s.complete(&a.id, "w2", &result("h2", "again"), false, 2070)
+        !s.complete(&a.id, "w2", Some(&result("h2", "again")), 2070)
             .await
             .unwrap()
     );
@@ -418,4 +434,97 @@ async fn concurrent_identical_submissions_queue_one_job(s: &Arc<dyn Store>) {
     assert_eq!(queued, 1);
     assert_eq!(ids.len(), 1, "everyone got the same job");
     assert_eq!(s.count_active().await.unwrap(), 1);
+}
+
+/// A series of several chunks (the last one short) and both column kinds is stored in
+/// blocks and read back bit for bit, a chunk or a block at a time; the first result of a
+/// hash keeps its blocks.
+async fn series_are_stored_in_blocks(s: &Arc<dyn Store>) {
+    let rows = 1000;
+    let mut series = Series::new();
+    series.push(
+        "t",
+        Column::F64((0..rows).map(|i| i as f64 / 7.0).collect()),
+    );
+    series.push(
+        "taut",
+        Column::Bool((0..rows).map(|i| i % 5 == 0).collect()),
+    );
+    let a = new_job("hs");
+    s.submit(&a, 0).await.unwrap();
+    s.claim("w", 1, 10_000).await.unwrap().unwrap();
+    let result = NewResult {
+        hash: "hs".into(),
+        summary: "{}".into(),
+        series: EncodedSeries::encode_in_chunks(&series, 300),
+    };
+    assert!(s.complete(&a.id, "w", Some(&result), 2).await.unwrap());
+    let stored = s.get_result("hs").await.unwrap().unwrap();
+    assert_eq!((stored.samples, stored.layout.chunks()), (1000, 4));
+    assert_eq!(read_series(s, "hs").await, series);
+    let block = s.series_block("hs", 3, 1).await.unwrap().unwrap();
+    assert_eq!(block, result.series.blocks[7].data);
+    assert!(s.series_chunk("hs", 4).await.unwrap().is_empty());
+    assert!(s.series_block("hs", 0, 2).await.unwrap().is_none());
+
+    // A second job of the same hash completing with other numbers changes nothing.
+    let b = new_job("hs");
+    s.submit(&b, 3).await.unwrap();
+    let other = NewResult {
+        series: EncodedSeries::encode(&two_samples()),
+        ..result.clone()
+    };
+    if s.claim("w", 4, 10_000).await.unwrap().is_some() {
+        assert!(s.complete(&b.id, "w", Some(&other), 5).await.unwrap());
+    }
+    assert_eq!(read_series(s, "hs").await, series);
+}
+
+/// A result of an earlier version, its series JSON text in `results.series`.
+const LEGACY_INSERT: &str = "INSERT INTO results (hash, summary, series, samples, created_at) \
+     VALUES ('old', '{\"peak\":1}', '{\"t\":[0.0,0.25,1e-7],\"taut\":[true,false,true]}', 3, 0)";
+
+fn legacy_series() -> Series {
+    let mut s = Series::new();
+    s.push("t", Column::F64(vec![0.0, 0.25, 1e-7]));
+    s.push("taut", Column::Bool(vec![true, false, true]));
+    s
+}
+
+/// Results stored as JSON text before series were stored in blocks are converted when
+/// the store opens, and read like any other.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sqlite_converts_series_stored_as_text() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.db");
+    let path = path.to_str().unwrap();
+    drop(SqliteStore::open(path).await.unwrap());
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite:{path}"))
+        .await
+        .unwrap();
+    sqlx::query(LEGACY_INSERT).execute(&pool).await.unwrap();
+    pool.close().await;
+    let store: Arc<dyn Store> = Arc::new(SqliteStore::open(path).await.unwrap());
+    let stored = store.get_result("old").await.unwrap().unwrap();
+    assert_eq!(
+        (stored.summary.as_str(), stored.samples),
+        ("{\"peak\":1}", 3)
+    );
+    assert_eq!(read_series(&store, "old").await, legacy_series());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_converts_series_stored_as_text() {
+    let Some(db) = TestDatabase::create().await else {
+        return;
+    };
+    let pool = sqlx::PgPool::connect(&db.server_url()).await.unwrap();
+    sqlx::query(LEGACY_INSERT).execute(&pool).await.unwrap();
+    pool.close().await;
+    // Two instances opening the store at once convert it once.
+    let (a, b) = tokio::join!(db.store(), db.store());
+    let (a, b): (Arc<dyn Store>, Arc<dyn Store>) = (Arc::new(a), Arc::new(b));
+    assert_eq!(read_series(&a, "old").await, legacy_series());
+    assert_eq!(read_series(&b, "old").await, legacy_series());
+    db.drop().await;
 }

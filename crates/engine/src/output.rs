@@ -89,10 +89,48 @@ impl Series {
                 .collect(),
         }
     }
+    /// Appends the rows of `other`, a series of the same columns (false, and nothing
+    /// appended, if its columns differ in names or kinds).
+    pub fn append(&mut self, other: &Series) -> bool {
+        if self.columns.is_empty() {
+            self.columns = other.columns.clone();
+            return true;
+        }
+        let same = self.columns.len() == other.columns.len()
+            && self
+                .columns
+                .iter()
+                .zip(&other.columns)
+                .all(|((a, x), (b, y))| {
+                    a == b
+                        && matches!(
+                            (x, y),
+                            (Column::F64(_), Column::F64(_)) | (Column::Bool(_), Column::Bool(_))
+                        )
+                });
+        if !same {
+            return false;
+        }
+        for ((_, mine), (_, theirs)) in self.columns.iter_mut().zip(&other.columns) {
+            match (mine, theirs) {
+                (Column::F64(a), Column::F64(b)) => a.extend_from_slice(b),
+                (Column::Bool(a), Column::Bool(b)) => a.extend_from_slice(b),
+                _ => {}
+            }
+        }
+        true
+    }
     /// Writes the series as CSV with a header of the column names.
     pub fn write_csv<W: std::io::Write>(&self, w: W) -> csv::Result<()> {
+        self.write_csv_rows(w, true)
+    }
+    /// Writes the rows as CSV, after a header of the column names if `header`: a series
+    /// written in pieces is one CSV document when only its first piece has the header.
+    pub fn write_csv_rows<W: std::io::Write>(&self, w: W, header: bool) -> csv::Result<()> {
         let mut out = csv::Writer::from_writer(w);
-        out.write_record(self.names())?;
+        if header {
+            out.write_record(self.names())?;
+        }
         for i in 0..self.len() {
             out.write_record(self.columns.iter().map(|(_, c)| c.cell(i)))?;
         }

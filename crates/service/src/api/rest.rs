@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use axum::body::Bytes;
+use axum::body::{Body, Bytes};
 use axum::extract::rejection::{BytesRejection, QueryRejection};
 use axum::extract::{DefaultBodyLimit, FromRef, Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, Request, StatusCode, header};
@@ -544,48 +544,13 @@ async fn get_series(
     let Query(q) = q?;
     let format = series_format(&q, &headers)?;
     let (_, result) = svc.job_result(&id).await?;
-    if format == SeriesFormat::Json {
-        return Ok(([(header::CONTENT_TYPE, "application/json")], result.series).into_response());
-    }
-    let series: Series = serde_json::from_str(&result.series)
-        .map_err(|e| ServiceError::Internal(format!("stored series unreadable: {e}")))?;
+    let series = svc.series(&result);
     let (content_type, body) = match format {
-        SeriesFormat::Csv => {
-            let mut out = Vec::new();
-            series
-                .write_csv(&mut out)
-                .map_err(|e| ServiceError::Internal(format!("writing CSV: {e}")))?;
-            ("text/csv", out)
-        }
-        _ => ("application/x-ndjson", ndjson(&series)),
+        SeriesFormat::Json => ("application/json", Body::from_stream(series.json())),
+        SeriesFormat::Csv => ("text/csv", Body::from_stream(series.csv())),
+        SeriesFormat::Ndjson => ("application/x-ndjson", Body::from_stream(series.ndjson())),
     };
     Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
-}
-
-/// One JSON object per sample, columns as keys in series order.
-pub fn ndjson(series: &Series) -> Vec<u8> {
-    let mut out = Vec::new();
-    for i in 0..series.len() {
-        out.push(b'{');
-        for (k, (name, column)) in series.columns().iter().enumerate() {
-            if k > 0 {
-                out.push(b',');
-            }
-            out.extend_from_slice(
-                serde_json::Value::String(name.clone())
-                    .to_string()
-                    .as_bytes(),
-            );
-            out.push(b':');
-            let cell = match column {
-                meshdeploy_engine::output::Column::F64(v) => serde_json::json!(v[i]),
-                meshdeploy_engine::output::Column::Bool(v) => serde_json::json!(v[i]),
-            };
-            out.extend_from_slice(cell.to_string().as_bytes());
-        }
-        out.extend_from_slice(b"}\n");
-    }
-    out
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
@@ -678,16 +643,25 @@ async fn job_events(
 async fn get_result(
     State(svc): State<Arc<Service>>,
     Path(hash): Path<String>,
-) -> ApiResult<Json<ResultView>> {
+) -> ApiResult<Response> {
     let r = svc.result(&hash).await?;
-    let bad =
-        |e: serde_json::Error| ServiceError::Internal(format!("stored result unreadable: {e}"));
-    Ok(Json(ResultView {
-        hash: r.hash,
-        samples: r.samples,
-        summary: RawValue::from_string(r.summary).map_err(bad)?,
-        series: RawValue::from_string(r.series).map_err(bad)?,
-    }))
+    // The fields of `ResultView`, the series streamed.
+    let head = format!(
+        "{{\"hash\":{},\"samples\":{},\"summary\":{},\"series\":",
+        serde_json::Value::String(r.hash.clone()),
+        r.samples,
+        r.summary
+    );
+    let body = futures::stream::once(async move { Ok(Bytes::from(head)) })
+        .chain(svc.series(&r).json())
+        .chain(futures::stream::once(async {
+            Ok(Bytes::from_static(b"}"))
+        }));
+    Ok((
+        [(header::CONTENT_TYPE, "application/json")],
+        Body::from_stream(body),
+    )
+        .into_response())
 }
 
 /// Liveness: the process answers.

@@ -10,7 +10,7 @@
 //! The stream reads the job from the store, so it follows a job computed by any instance;
 //! it wakes on this process's change notifications and otherwise re-reads every
 //! `poll` interval. The engine returns its series at the end of a run, so the chunks
-//! follow the last progress event.
+//! follow the last progress event; they are read from the store a stored chunk at a time.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -87,13 +87,10 @@ impl Service {
             };
             if job.status() == JobStatus::Succeeded {
                 let (job, result) = svc.job_result(&job.id).await?;
-                let series: Series = serde_json::from_str(&result.series)
-                    .map_err(|e| ServiceError::Internal(format!("stored series unreadable: {e}")))?;
-                let mut offset = from_row.min(series.len());
-                while offset < series.len() {
-                    let end = (offset + rows).min(series.len());
-                    yield JobEvent::Chunk { offset, series: series.slice(offset..end) };
-                    offset = end;
+                let pieces = svc.series(&result).rows(from_row, rows);
+                futures::pin_mut!(pieces);
+                while let Some((offset, series)) = futures::StreamExt::next(&mut pieces).await.transpose()? {
+                    yield JobEvent::Chunk { offset, series };
                 }
                 yield JobEvent::Done(job);
             } else {

@@ -22,6 +22,7 @@ pub mod events;
 pub mod metrics;
 mod notify;
 pub mod physics;
+pub mod results;
 mod worker;
 
 use std::collections::{BTreeMap, HashMap};
@@ -519,6 +520,15 @@ impl Service {
             .get_result(hash)
             .await?
             .ok_or_else(|| ServiceError::NotFound(format!("result {hash}")))
+    }
+
+    /// The series of a stored result, to read a chunk at a time.
+    pub fn series(&self, result: &StoredResult) -> results::StoredSeries {
+        results::StoredSeries::new(
+            Arc::clone(&self.store),
+            result.hash.clone(),
+            result.layout.clone(),
+        )
     }
 
     /// The result of a succeeded job.

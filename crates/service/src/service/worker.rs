@@ -14,7 +14,7 @@ use tokio::runtime::Handle;
 use tokio::sync::oneshot;
 
 use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, now_ms};
-use crate::store::{Claimed, Ending, Heartbeat, StoredResult};
+use crate::store::{Claimed, EncodedSeries, Ending, Heartbeat, NewResult};
 use meshdeploy_engine::Phase;
 
 pub(super) fn run(svc: Arc<Service>, rt: Handle, n: usize) {
@@ -81,14 +81,8 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
     }
     // An identical job may have finished between this one's submission and its claim.
     match rt.block_on(svc.store.result_samples(&job.hash)) {
-        Ok(Some(samples)) => {
-            let result = StoredResult {
-                hash: job.hash.clone(),
-                summary: String::new(),
-                series: String::new(),
-                samples,
-            };
-            match rt.block_on(svc.store.complete(&job.id, worker, &result, true, now_ms())) {
+        Ok(Some(_)) => {
+            match rt.block_on(svc.store.complete(&job.id, worker, None, now_ms())) {
                 Ok(true) => {
                     svc.metrics.cache_hits.inc();
                     svc.metrics.finished("succeeded");
@@ -166,20 +160,16 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
         Ok(computed) => {
             svc.metrics.computed.inc();
             svc.metrics.duration.observe(elapsed.as_secs_f64());
-            let stored = serde_json::to_string(&computed.summary).and_then(|summary| {
-                Ok(StoredResult {
-                    hash: job.hash.clone(),
-                    summary,
-                    series: serde_json::to_string(&computed.series)?,
-                    samples: i64::try_from(computed.series.len()).unwrap_or(i64::MAX),
-                })
+            let stored = serde_json::to_string(&computed.summary).map(|summary| NewResult {
+                hash: job.hash.clone(),
+                summary,
+                series: EncodedSeries::encode(&computed.series),
             });
+            drop(computed);
             match stored {
                 Ok(result) => {
-                    match rt.block_on(
-                        svc.store
-                            .complete(&job.id, worker, &result, false, now_ms()),
-                    ) {
+                    match rt.block_on(svc.store.complete(&job.id, worker, Some(&result), now_ms()))
+                    {
                         Ok(true) => svc.metrics.finished("succeeded"),
                         Ok(false) => {
                             tracing::warn!("lease lost: result of a job taken over dropped")

@@ -16,10 +16,12 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 // The schema name is quoted as an identifier; it comes from the caller, not from users.
 use sqlx::{AssertSqlSafe, ConnectOptions, Executor, PgPool, SqlitePool};
 
+use super::series::{EncodedSeries, SeriesLayout};
 use super::{
-    Claimed, Ending, Heartbeat, JobRecord, JobStatus, NewJob, Store, StoreError, StoredResult,
-    Submission,
+    Claimed, Ending, Heartbeat, JobRecord, JobStatus, NewJob, NewResult, Store, StoreError,
+    StoredResult, Submission,
 };
+use meshdeploy_engine::output::Series;
 
 /// The SQL text of every operation of one backend.
 macro_rules! sql_files {
@@ -45,13 +47,18 @@ macro_rules! all_sql_files {
             HEARTBEAT = "heartbeat",
             INSERT_BATCH_JOB = "insert_batch_job",
             INSERT_JOB = "insert_job",
+            INLINE_SERIES = "inline_series",
             INSERT_RESULT = "insert_result",
+            INSERT_SERIES_BLOCK = "insert_series_block",
             LIST_JOBS = "list_jobs",
             PING = "ping",
             RECOVER_RUNNING = "recover_running",
             REQUEUE_JOB = "requeue_job",
             REQUEST_CANCEL = "request_cancel",
             RESULT_SAMPLES = "result_samples",
+            SERIES_BLOCK = "series_block",
+            SERIES_CHUNK = "series_chunk",
+            SET_LAYOUT = "set_layout",
         );
     };
 }
@@ -92,11 +99,13 @@ impl SqliteStore {
             .max_connections(4)
             .connect_with(options.read_only(true))
             .await?;
-        Ok(Self {
+        let store = Self {
             read,
             lease: write.clone(),
             write,
-        })
+        };
+        store.convert_inline_series().await?;
+        Ok(store)
     }
 }
 
@@ -134,11 +143,13 @@ impl PostgresStore {
             .await?;
         setup.push("SET synchronous_commit TO off".to_string());
         let lease = Self::pool(&options, 4, setup).await?;
-        Ok(Self {
+        let store = Self {
             read: pool.clone(),
             write: pool,
             lease,
-        })
+        };
+        store.convert_inline_series().await?;
+        Ok(store)
     }
 
     /// A pool whose connections run `setup` when they open.
@@ -380,15 +391,14 @@ macro_rules! impl_store {
                 &self,
                 id: &str,
                 worker: &str,
-                result: &StoredResult,
-                cached: bool,
+                result: Option<&NewResult>,
                 now_ms: i64,
             ) -> Result<bool, StoreError> {
                 let mut tx = self.lease.begin().await?;
                 let held = sqlx::query($sql::COMPLETE_JOB)
                     .bind(id)
                     .bind(worker)
-                    .bind(cached)
+                    .bind(result.is_none())
                     .bind(now_ms)
                     .execute(&mut *tx)
                     .await?
@@ -397,15 +407,20 @@ macro_rules! impl_store {
                     tx.rollback().await?;
                     return Ok(false);
                 }
-                if !cached {
-                    sqlx::query($sql::INSERT_RESULT)
+                if let Some(result) = result {
+                    let inserted = sqlx::query($sql::INSERT_RESULT)
                         .bind(&result.hash)
                         .bind(&result.summary)
-                        .bind(&result.series)
-                        .bind(result.samples)
+                        .bind(count(result.series.layout.rows))
                         .bind(now_ms)
+                        .bind(result.series.layout.to_json())
                         .execute(&mut *tx)
-                        .await?;
+                        .await?
+                        .rows_affected();
+                    // A result of the same hash stored first stays, blocks and all.
+                    if inserted == 1 {
+                        insert_blocks!(&mut *tx, $sql, &result.hash, &result.series);
+                    }
                 }
                 tx.commit().await?;
                 Ok(true)
@@ -444,8 +459,53 @@ macro_rules! impl_store {
             }
 
             async fn get_result(&self, hash: &str) -> Result<Option<StoredResult>, StoreError> {
-                Ok(sqlx::query_as($sql::GET_RESULT)
+                let row: Option<(String, String, i64, Option<String>)> =
+                    sqlx::query_as($sql::GET_RESULT)
+                        .bind(hash)
+                        .fetch_optional(&self.read)
+                        .await?;
+                let Some((hash, summary, samples, layout)) = row else {
+                    return Ok(None);
+                };
+                let layout = layout.ok_or_else(|| {
+                    StoreError::Corrupt(format!(
+                        "the series of result {hash} is in an earlier version's form (JSON \
+                         text), which an instance converts when it opens the store unless \
+                         the text does not parse"
+                    ))
+                })?;
+                let layout = SeriesLayout::from_json(&layout)
+                    .map_err(|e| StoreError::Corrupt(format!("result {hash}: {e}")))?;
+                Ok(Some(StoredResult {
+                    hash,
+                    summary,
+                    samples,
+                    layout,
+                }))
+            }
+
+            async fn series_chunk(
+                &self,
+                hash: &str,
+                chunk: usize,
+            ) -> Result<Vec<Vec<u8>>, StoreError> {
+                Ok(sqlx::query_scalar($sql::SERIES_CHUNK)
                     .bind(hash)
+                    .bind(count(chunk))
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn series_block(
+                &self,
+                hash: &str,
+                chunk: usize,
+                column: usize,
+            ) -> Result<Option<Vec<u8>>, StoreError> {
+                Ok(sqlx::query_scalar($sql::SERIES_BLOCK)
+                    .bind(hash)
+                    .bind(count(chunk))
+                    .bind(count(column))
                     .fetch_optional(&self.read)
                     .await?)
             }
@@ -464,7 +524,78 @@ macro_rules! impl_store {
                     .await?)
             }
         }
+
+        impl $store {
+            /// Converts every result stored as JSON text (before series were stored in
+            /// blocks) to blocks, one result per transaction; returns how many. Several
+            /// instances opening one database at once convert each result once: the
+            /// blocks and the layout are written only where the layout is still missing.
+            /// A series that does not parse stays as it is, logged; reading it is an
+            /// error naming it, and the store serves everything else.
+            async fn convert_inline_series(&self) -> Result<u64, StoreError> {
+                let mut converted = 0;
+                let mut after = String::new();
+                loop {
+                    let row: Option<(String, String)> = sqlx::query_as($sql::INLINE_SERIES)
+                        .bind(&after)
+                        .fetch_optional(&self.write)
+                        .await?;
+                    let Some((hash, text)) = row else {
+                        return Ok(converted);
+                    };
+                    after = hash.clone();
+                    let encoded = tokio::task::spawn_blocking(move || {
+                        serde_json::from_str::<Series>(&text).map(|s| EncodedSeries::encode(&s))
+                    })
+                    .await;
+                    let encoded = match encoded {
+                        Ok(Ok(encoded)) => encoded,
+                        Ok(Err(e)) => {
+                            tracing::error!(%hash, error = %e, "a stored series does not parse; left as it is");
+                            continue;
+                        }
+                        Err(e) => {
+                            tracing::error!(%hash, error = %e, "converting a stored series failed");
+                            continue;
+                        }
+                    };
+                    let mut tx = self.write.begin().await?;
+                    let set = sqlx::query($sql::SET_LAYOUT)
+                        .bind(&hash)
+                        .bind(encoded.layout.to_json())
+                        .execute(&mut *tx)
+                        .await?
+                        .rows_affected();
+                    if set == 1 {
+                        insert_blocks!(&mut *tx, $sql, &hash, &encoded);
+                        converted += 1;
+                        tracing::info!(%hash, "stored series converted to blocks");
+                    }
+                    tx.commit().await?;
+                }
+            }
+        }
     };
+}
+
+/// Inserts every block of an encoded series in the transaction `tx`.
+macro_rules! insert_blocks {
+    ($tx:expr, $sql:ident, $hash:expr, $series:expr) => {
+        for block in &$series.blocks {
+            sqlx::query($sql::INSERT_SERIES_BLOCK)
+                .bind($hash)
+                .bind(count(block.chunk))
+                .bind(count(block.column))
+                .bind(&block.data)
+                .execute($tx)
+                .await?;
+        }
+    };
+}
+
+/// A count or index as the databases' integer.
+fn count(n: usize) -> i64 {
+    i64::try_from(n).unwrap_or(i64::MAX)
 }
 
 /// Which stores have a pool to LISTEN on.

@@ -13,16 +13,22 @@
 //!   `jobs_active_hash` (one queued-or-running job per hash), not a check-then-insert;
 //! - attempts are counted at every claim.
 //!
+//! A result's series is stored in compressed blocks, a chunk of rows per column
+//! ([`series`]), and read a chunk at a time ([`Store::series_chunk`],
+//! [`Store::series_block`]).
+//!
 //! The SQL lives in `queries/{sqlite,postgres}/*.sql`, one file per operation, next to the
 //! migrations in `migrations/{sqlite,postgres}/`.
 
 mod backend;
+pub mod series;
 
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 pub use backend::{PostgresStore, SqliteStore};
+pub use series::{EncodedSeries, SeriesLayout};
 
 meshdeploy_engine::named_enum! {
     /// Status of a job. Its name is the one string form of the status: the `status` column,
@@ -148,15 +154,24 @@ pub struct Claimed {
     pub cancel_requested: bool,
 }
 
-/// A stored result.
-#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+/// A result to store: the summary and the encoded series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewResult {
+    pub hash: String,
+    /// Engine summary, JSON text.
+    pub summary: String,
+    pub series: EncodedSeries,
+}
+
+/// A stored result: its summary and the layout of its series, whose blocks
+/// [`Store::series_chunk`] and [`Store::series_block`] read.
+#[derive(Debug, Clone, PartialEq)]
 pub struct StoredResult {
     pub hash: String,
     /// Engine summary, JSON text.
     pub summary: String,
-    /// Series, JSON text `{"t": [...], ...}`.
-    pub series: String,
     pub samples: i64,
+    pub layout: SeriesLayout,
 }
 
 /// Outcome of a heartbeat.
@@ -184,6 +199,9 @@ pub enum StoreError {
     Migrate(#[from] sqlx::migrate::MigrateError),
     #[error("unsupported database URL {0:?}: expected sqlite:PATH, a file path, or postgres://...")]
     Url(String),
+    /// The database holds something this version cannot read.
+    #[error("stored data unreadable: {0}")]
+    Corrupt(String),
 }
 
 impl StoreError {
@@ -250,14 +268,14 @@ pub trait Store: Send + Sync + 'static {
         lease_until_ms: i64,
         progress: Option<(&str, f64)>,
     ) -> Result<Heartbeat, StoreError>;
-    /// Stores the result (first one per hash wins) and marks the job succeeded; false
-    /// (and nothing written) if the worker no longer holds the job.
+    /// Stores the result (first one per hash wins; `None`: the hash's stored result, a
+    /// cache hit) and marks the job succeeded; false (and nothing written) if the worker
+    /// no longer holds the job.
     async fn complete(
         &self,
         id: &str,
         worker: &str,
-        result: &StoredResult,
-        cached: bool,
+        result: Option<&NewResult>,
         now_ms: i64,
     ) -> Result<bool, StoreError>;
     /// Marks a held job failed or cancelled with `error`; false if not held.
@@ -272,6 +290,16 @@ pub trait Store: Send + Sync + 'static {
     /// Puts a held job back in the queue (shutdown checkpoint); false if not held.
     async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
     async fn get_result(&self, hash: &str) -> Result<Option<StoredResult>, StoreError>;
+    /// The blocks of chunk `chunk` of the series of `hash`, columns in order (empty if
+    /// there is no such chunk).
+    async fn series_chunk(&self, hash: &str, chunk: usize) -> Result<Vec<Vec<u8>>, StoreError>;
+    /// The block of column `column` in chunk `chunk` of the series of `hash`.
+    async fn series_block(
+        &self,
+        hash: &str,
+        chunk: usize,
+        column: usize,
+    ) -> Result<Option<Vec<u8>>, StoreError>;
     /// The queued or running job with this hash, if any.
     async fn active_job(&self, hash: &str) -> Result<Option<JobRecord>, StoreError>;
     /// Sample count of the stored result of `hash`, if any.
