@@ -15,6 +15,7 @@ pub mod progress;
 pub mod run;
 pub mod serve;
 pub mod submit;
+pub mod worker;
 
 /// Deployment dynamics of mesh reflector antennas.
 #[derive(Debug, Parser)]
@@ -42,6 +43,9 @@ pub enum Command {
     Net(net::NetCommand),
     /// Solve a job's cable net at given angles and print the states as JSON.
     Equilibrium(net::EquilibriumArgs),
+    /// A worker process of `meshdeploy serve` (started by the server).
+    #[command(hide = true)]
+    Worker(worker::WorkerArgs),
 }
 
 /// A failure of a command, with the exit status it maps to.
@@ -77,6 +81,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run::run(&args),
         Command::Plan(args) => plan::plan(&args),
         Command::Serve(args) => return serve::run(&args),
+        Command::Worker(args) => return worker::run(&args),
         Command::Submit(args) => return submit::submit(&args),
         Command::Jobs(args) => return submit::jobs(&args),
         Command::Net(cmd) => net::run(&cmd),

@@ -19,6 +19,7 @@ use clap::Args;
 use meshdeploy_engine::cost::parse_bytes;
 use meshdeploy_service::api::server::{ServerConfig, start};
 use meshdeploy_service::service::ServiceConfig;
+use meshdeploy_service::service::isolation::Isolation;
 use meshdeploy_service::service::physics::{Budgets, PhysicsEngine};
 
 /// Options of `meshdeploy serve`.
@@ -65,9 +66,27 @@ pub struct ServeArgs {
     /// the maximum of 10^7 samples with every column takes, about 4 GiB].
     #[arg(long, env = "MESHDEPLOY_MAX_RESULT_BYTES")]
     pub max_result_bytes: Option<String>,
+    /// Where jobs are computed: `process`, each worker in a worker process of its own
+    /// under `--worker-memory`, so that a job that aborts, runs out of memory or hangs
+    /// fails alone; or `thread`, on the server's own threads.
+    #[arg(long, env = "MESHDEPLOY_ISOLATION", value_enum, default_value_t = IsolationMode::Process)]
+    pub isolation: IsolationMode,
+    /// Memory limit of each worker process (bytes, or with K, M, G) [default: one and a
+    /// half times --max-job-memory, the slack for a job whose estimate falls short].
+    #[arg(long, env = "MESHDEPLOY_WORKER_MEMORY")]
+    pub worker_memory: Option<String>,
     /// Test hook: claimed jobs wait, marked running, until this file exists.
     #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
     pub hold_file: Option<PathBuf>,
+}
+
+/// Where a server computes its jobs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum IsolationMode {
+    /// In worker processes, one per worker.
+    Process,
+    /// On the server's threads.
+    Thread,
 }
 
 fn seconds(name: &str, v: f64) -> Result<Duration, String> {
@@ -124,6 +143,31 @@ impl ServeArgs {
         }
         Ok(b)
     }
+
+    /// The worker processes of a server whose jobs have `budgets`: this program, run as
+    /// `meshdeploy worker` under the memory limit.
+    pub fn isolation(&self, budgets: &Budgets) -> Result<Option<Isolation>, String> {
+        if self.isolation == IsolationMode::Thread {
+            return Ok(None);
+        }
+        let limit = match self.worker_memory.as_deref() {
+            Some(v) => parse_bytes(v).map_err(|e| format!("--worker-memory: {e}"))?,
+            None => budgets
+                .max_job_memory
+                .saturating_add(budgets.max_job_memory / 2),
+        };
+        let program = std::env::current_exe()
+            .map_err(|e| format!("cannot find this program to start worker processes: {e}"))?;
+        Ok(Some(Isolation {
+            program,
+            args: vec![
+                "worker".into(),
+                "--memory-limit".into(),
+                limit.to_string().into(),
+            ],
+            memory_limit: Some(limit),
+        }))
+    }
 }
 
 /// Runs the server until SIGTERM or SIGINT.
@@ -136,11 +180,12 @@ pub fn run(args: &ServeArgs) -> ExitCode {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
-    let (config, budgets) = match args
-        .config()
-        .and_then(|c| Ok((args.budgets(c.service.workers)?, c)))
-    {
-        Ok((b, c)) => (c, b),
+    let (config, budgets) = match args.config().and_then(|mut c| {
+        let budgets = args.budgets(c.service.workers)?;
+        c.service.isolation = args.isolation(&budgets)?;
+        Ok((c, budgets))
+    }) {
+        Ok(both) => both,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(2);

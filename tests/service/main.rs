@@ -4,11 +4,12 @@
 //! across restarts of the binary, and several instances scaling out on PostgreSQL.
 //!
 //! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
-//! `physics::`, `restart::`, `scale_out::`, `storage::`) one subject.
+//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`) one subject.
 
 mod common;
 
 mod grpc;
+mod isolation;
 mod physics;
 mod rest;
 mod restart;

@@ -23,6 +23,7 @@ pub struct Serve {
     program: OsString,
     args: Vec<OsString>,
     hold: Option<PathBuf>,
+    faults: bool,
     log: Option<PathBuf>,
     filter: String,
 }
@@ -38,6 +39,7 @@ impl Serve {
             program: EXE.into(),
             args,
             hold: None,
+            faults: false,
             log: None,
             filter: "warn".into(),
         }
@@ -73,6 +75,13 @@ impl Serve {
         self
     }
 
+    /// The worker processes' fault injection (`MESHDEPLOY_FAULT_INJECTION=1`): a job named
+    /// `fault: abort` aborts its process, one named `fault: hang` never returns.
+    pub fn faults(mut self) -> Self {
+        self.faults = true;
+        self
+    }
+
     /// The server's log (stderr) goes to `file`, filtered by `filter` (`RUST_LOG`).
     pub fn log(mut self, file: &Path, filter: &str) -> Self {
         self.log = Some(file.to_path_buf());
@@ -95,6 +104,11 @@ impl Serve {
             Some(file) => cmd.env("MESHDEPLOY_HOLD_FILE", file),
             None => cmd.env_remove("MESHDEPLOY_HOLD_FILE"),
         };
+        if self.faults {
+            cmd.env("MESHDEPLOY_FAULT_INJECTION", "1");
+        } else {
+            cmd.env_remove("MESHDEPLOY_FAULT_INJECTION");
+        }
         cmd
     }
 

@@ -19,6 +19,7 @@
 
 pub mod engine;
 pub mod events;
+pub mod isolation;
 pub mod metrics;
 mod notify;
 pub mod physics;
@@ -60,6 +61,10 @@ pub struct ServiceConfig {
     /// Test hook (fault injection): when set, a claimed job waits, marked running, until
     /// this file exists. Lets a test kill the server while a job is known to be running.
     pub hold_file: Option<PathBuf>,
+    /// Worker processes: each worker computes in a child process of its own (see
+    /// [`isolation`]); `None` computes on the worker threads themselves (the engines of
+    /// tests, which only exist in this process).
+    pub isolation: Option<isolation::Isolation>,
 }
 
 impl Default for ServiceConfig {
@@ -74,6 +79,7 @@ impl Default for ServiceConfig {
             max_attempts: 3,
             retry_after_secs: 5,
             hold_file: None,
+            isolation: None,
         }
     }
 }
@@ -407,8 +413,11 @@ impl Service {
         };
         self.metrics.submitted.inc();
         // Kept before the job is in the store, so that a worker claiming it at once finds
-        // it; dropped again unless the job was queued.
-        lock(&self.handoff).insert(new.id.clone(), prepared.job);
+        // it; dropped again unless the job was queued. Worker processes prepare their jobs
+        // themselves.
+        if self.config.isolation.is_none() {
+            lock(&self.handoff).insert(new.id.clone(), prepared.job);
+        }
         let submission = self.store.submit(&new, now_ms()).await;
         if !matches!(submission, Ok(Submission::Queued(_))) {
             lock(&self.handoff).take(&new.id);
@@ -582,6 +591,16 @@ impl Service {
 
 /// Locks a mutex, recovering the data if a panicking thread poisoned it (the data here are
 /// maps and progress values that stay consistent at every step).
+/// The text of a caught panic.
+pub(crate) fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
+    let what = panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    format!("the engine panicked: {what}")
+}
+
 pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }

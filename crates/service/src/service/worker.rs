@@ -1,8 +1,10 @@
-//! One worker: an OS thread that claims jobs from the store and runs the engine on itself,
-//! so CPU-bound work never runs on the async runtime. A claimed job runs from the prepared
-//! job its submission left in this process ([`super::Handoff`]), or is prepared once from
-//! its stored text (submitted by another process, before a restart, or dropped from the
-//! handoff). Store calls are made through the
+//! One worker: an OS thread that claims jobs from the store and computes them, so
+//! CPU-bound work never runs on the async runtime. With [`super::isolation`] configured
+//! (`meshdeploy serve` does), the worker hands each job's text to its own worker process
+//! and waits for its answer; a process that dies fails or retries that job alone. Without
+//! it the worker runs the engine on itself, from the prepared job its submission left in
+//! this process ([`super::Handoff`]) or prepared once from its stored text (submitted by
+//! another process, before a restart, or dropped from the handoff). Store calls are made through the
 //! runtime handle (`block_on` from this non-runtime thread); the lease renewal, progress
 //! writes, cancel checks and the time limit run in a heartbeat task on the runtime.
 
@@ -13,7 +15,8 @@ use std::time::{Duration, Instant};
 use tokio::runtime::Handle;
 use tokio::sync::oneshot;
 
-use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, now_ms};
+use super::isolation::{ProcessOutcome, WorkerProcess};
+use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, now_ms, panic_message};
 use crate::store::{Claimed, EncodedSeries, Ending, Heartbeat, NewResult};
 use meshdeploy_engine::Phase;
 
@@ -21,12 +24,20 @@ pub(super) fn run(svc: Arc<Service>, rt: Handle, n: usize) {
     let worker = format!("{}/{n}", svc.instance);
     let mut stop = svc.stopping.subscribe();
     let lease_ms = ms(svc.config.lease);
+    let mut process = svc
+        .config
+        .isolation
+        .clone()
+        .map(|isolation| WorkerProcess::new(isolation, worker.clone()));
+    if let Some(process) = &mut process {
+        process.warm();
+    }
     loop {
         if *stop.borrow() {
             break;
         }
         match rt.block_on(svc.store.claim(&worker, now_ms(), lease_ms)) {
-            Ok(Some(job)) => run_job(&svc, &rt, &worker, job),
+            Ok(Some(job)) => run_job(&svc, &rt, &worker, process.as_mut(), job),
             Ok(None) => {
                 let poll = svc.config.poll;
                 rt.block_on(async {
@@ -51,7 +62,13 @@ fn ms(d: Duration) -> i64 {
 }
 
 #[tracing::instrument(name = "job", skip_all, fields(job = %job.id, attempt = job.attempts))]
-fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
+fn run_job(
+    svc: &Arc<Service>,
+    rt: &Handle,
+    worker: &str,
+    process: Option<&mut WorkerProcess>,
+    job: Claimed,
+) {
     let changed = || {
         let _ = svc.changes.send(job.id.clone());
     };
@@ -119,36 +136,21 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
 
     let held = hold(svc, &running);
     let started = Instant::now();
-    let outcome = if held {
-        let progress = |phase: Phase, fraction: f64| {
-            *lock(&running.progress) = Some((phase, fraction.clamp(0.0, 1.0)));
-        };
-        let hooks = RunHooks {
-            progress: &progress,
-            cancel: &running.cancel,
-        };
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let prepared = match prepared {
-                Some(prepared) => prepared,
-                None => {
-                    svc.engine
-                        .prepare(&job.spec)
-                        .map_err(|e| RunFailure::Failed(e.to_string()))?
-                        .job
-                }
-            };
-            svc.engine.run(&prepared, &hooks)
-        }))
-        .unwrap_or_else(|panic| {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
-            Err(RunFailure::Failed(format!("the engine panicked: {what}")))
-        })
+    let outcome = if !held {
+        Outcome::Cancelled
+    } else if let Some(process) = process {
+        match process.run(&job.spec, &running) {
+            ProcessOutcome::Done { summary, series } => Outcome::Done(NewResult {
+                hash: job.hash.clone(),
+                summary,
+                series,
+            }),
+            ProcessOutcome::Failed(message) => Outcome::Failed(message),
+            ProcessOutcome::Cancelled => Outcome::Cancelled,
+            ProcessOutcome::Died(cause) => Outcome::Died(cause),
+        }
     } else {
-        Err(RunFailure::Cancelled)
+        in_this_process(svc, &job, prepared, &running)
     };
     let elapsed = started.elapsed();
     let _ = done_tx.send(());
@@ -157,48 +159,56 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
 
     // A cancel flag wins over a result that raced it only if the engine stopped.
     match outcome {
-        Ok(computed) => {
+        Outcome::Done(result) => {
             svc.metrics.computed.inc();
             svc.metrics.duration.observe(elapsed.as_secs_f64());
-            let stored = serde_json::to_string(&computed.summary).map(|summary| NewResult {
-                hash: job.hash.clone(),
-                summary,
-                series: EncodedSeries::encode(&computed.series),
-            });
-            drop(computed);
-            match stored {
-                Ok(result) => {
-                    match rt.block_on(svc.store.complete(&job.id, worker, Some(&result), now_ms()))
-                    {
-                        Ok(true) => svc.metrics.finished("succeeded"),
-                        Ok(false) => {
-                            tracing::warn!("lease lost: result of a job taken over dropped")
-                        }
-                        // The database unreachable: the lease runs out and the job is
-                        // computed again once it is back.
-                        Err(e) if e.is_transient() => {
-                            tracing::error!(error = %e, "storing a result failed; the job will be retried")
-                        }
-                        // Refused for what it is (too big for the database): it would be
-                        // refused again, so the job fails with that cause.
-                        Err(e) => {
-                            tracing::error!(error = %e, "storing a result failed");
-                            finish(
-                                Ending::Failed,
-                                &format!("the result could not be stored: {e}"),
-                            );
-                        }
-                    }
-                    changed();
+            match rt.block_on(svc.store.complete(&job.id, worker, Some(&result), now_ms())) {
+                Ok(true) => svc.metrics.finished("succeeded"),
+                Ok(false) => {
+                    tracing::warn!("lease lost: result of a job taken over dropped")
                 }
-                Err(e) => finish(
+                // The database unreachable: the lease runs out and the job is
+                // computed again once it is back.
+                Err(e) if e.is_transient() => {
+                    tracing::error!(error = %e, "storing a result failed; the job will be retried")
+                }
+                // Refused for what it is: it would be refused again, so the job fails
+                // with that cause.
+                Err(e) => {
+                    tracing::error!(error = %e, "storing a result failed");
+                    finish(
+                        Ending::Failed,
+                        &format!("the result could not be stored: {e}"),
+                    );
+                }
+            }
+            changed();
+        }
+        Outcome::Failed(message) => finish(Ending::Failed, &message),
+        // Its own process died: the job fails once its attempts are spent, and the next
+        // job gets a new process.
+        Outcome::Died(cause) => {
+            if job.attempts >= svc.config.max_attempts {
+                finish(
                     Ending::Failed,
-                    &format!("the result could not be encoded: {e}"),
-                ),
+                    &format!(
+                        "{cause} (attempt {} of {})",
+                        job.attempts, svc.config.max_attempts
+                    ),
+                );
+            } else {
+                match rt.block_on(svc.store.retry(&job.id, worker)) {
+                    Ok(true) => {
+                        tracing::warn!(%cause, "attempt failed; the job goes back to the queue")
+                    }
+                    Ok(false) => tracing::warn!("lease lost before the retry"),
+                    Err(e) => tracing::error!(error = %e, "requeueing for a retry failed"),
+                }
+                svc.work.notify_one();
+                changed();
             }
         }
-        Err(RunFailure::Failed(message)) => finish(Ending::Failed, &message),
-        Err(RunFailure::Cancelled) => match running.reason() {
+        Outcome::Cancelled => match running.reason() {
             StopReason::Timeout => finish(
                 Ending::Failed,
                 &format!(
@@ -219,6 +229,56 @@ fn run_job(svc: &Arc<Service>, rt: &Handle, worker: &str, job: Claimed) {
                 finish(Ending::Cancelled, "cancelled by request")
             }
         },
+    }
+}
+
+/// What one computation came to.
+enum Outcome {
+    Done(NewResult),
+    Failed(String),
+    Cancelled,
+    /// The worker process died.
+    Died(String),
+}
+
+/// Runs the engine on this thread, from the job's prepared form if the handoff kept it.
+fn in_this_process(
+    svc: &Service,
+    job: &Claimed,
+    prepared: Option<super::engine::AnyJob>,
+    running: &Running,
+) -> Outcome {
+    let progress = |phase: Phase, fraction: f64| {
+        *lock(&running.progress) = Some((phase, fraction.clamp(0.0, 1.0)));
+    };
+    let hooks = RunHooks {
+        progress: &progress,
+        cancel: &running.cancel,
+    };
+    let computed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let prepared = match prepared {
+            Some(prepared) => prepared,
+            None => {
+                svc.engine
+                    .prepare(&job.spec)
+                    .map_err(|e| RunFailure::Failed(e.to_string()))?
+                    .job
+            }
+        };
+        svc.engine.run(&prepared, &hooks)
+    }))
+    .unwrap_or_else(|panic| Err(RunFailure::Failed(panic_message(&panic))));
+    match computed {
+        Ok(computed) => match serde_json::to_string(&computed.summary) {
+            Ok(summary) => Outcome::Done(NewResult {
+                hash: job.hash.clone(),
+                summary,
+                series: EncodedSeries::encode(&computed.series),
+            }),
+            Err(e) => Outcome::Failed(format!("the result could not be encoded: {e}")),
+        },
+        Err(RunFailure::Failed(message)) => Outcome::Failed(message),
+        Err(RunFailure::Cancelled) => Outcome::Cancelled,
     }
 }
 

@@ -56,6 +56,7 @@ macro_rules! all_sql_files {
             REQUEUE_JOB = "requeue_job",
             REQUEST_CANCEL = "request_cancel",
             RESULT_SAMPLES = "result_samples",
+            RETRY_JOB = "retry_job",
             SERIES_BLOCK = "series_block",
             SERIES_CHUNK = "series_chunk",
             SET_LAYOUT = "set_layout",
@@ -451,6 +452,15 @@ macro_rules! impl_store {
 
             async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError> {
                 let done = sqlx::query($sql::REQUEUE_JOB)
+                    .bind(id)
+                    .bind(worker)
+                    .execute(&self.lease)
+                    .await?;
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn retry(&self, id: &str, worker: &str) -> Result<bool, StoreError> {
+                let done = sqlx::query($sql::RETRY_JOB)
                     .bind(id)
                     .bind(worker)
                     .execute(&self.lease)

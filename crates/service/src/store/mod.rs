@@ -289,6 +289,9 @@ pub trait Store: Send + Sync + 'static {
     ) -> Result<bool, StoreError>;
     /// Puts a held job back in the queue (shutdown checkpoint); false if not held.
     async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
+    /// Puts a held job back in the queue after a failed attempt that counts (its worker
+    /// process died); false if not held.
+    async fn retry(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
     async fn get_result(&self, hash: &str) -> Result<Option<StoredResult>, StoreError>;
     /// The blocks of chunk `chunk` of the series of `hash`, columns in order (empty if
     /// there is no such chunk).
