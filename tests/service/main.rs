@@ -4,12 +4,13 @@
 //! across restarts of the binary, and several instances scaling out on PostgreSQL.
 //!
 //! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
-//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`) one subject.
+//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`) one subject.
 
 mod common;
 
 mod grpc;
 mod isolation;
+mod outage;
 mod physics;
 mod rest;
 mod restart;

@@ -78,7 +78,7 @@ fn result(hash: &str, who: &str) -> NewResult {
 /// The whole stored series of `hash`, read a chunk at a time.
 async fn read_series(s: &Arc<dyn Store>, hash: &str) -> Series {
     let layout = s.get_result(hash).await.unwrap().unwrap().layout;
-    let mut whole = Series::new();
+    let mut whole = layout.empty_series();
     for chunk in 0..layout.chunks() {
         let blocks = s.series_chunk(hash, chunk).await.unwrap();
         assert!(whole.append(&decode_chunk(&layout, chunk, &blocks).unwrap()));

@@ -13,6 +13,7 @@
 pub mod limits;
 pub mod postgres;
 pub mod process;
+pub mod proxy;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};

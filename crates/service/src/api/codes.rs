@@ -58,6 +58,9 @@ error_codes! {
     Conflict => "conflict", "Conflict with the job's state", CONFLICT, FailedPrecondition;
     /// The server is shutting down and takes no new jobs.
     ShuttingDown => "shutting-down", "Shutting down", SERVICE_UNAVAILABLE, Unavailable;
+    /// The database cannot be reached (a lost connection, an outage); retry after the
+    /// hint, nothing was accepted.
+    DatabaseUnavailable => "database-unavailable", "Database unavailable", SERVICE_UNAVAILABLE, Unavailable;
     /// A failure of the server or its database.
     Internal => "internal", "Internal error", INTERNAL_SERVER_ERROR, Internal;
     /// A request body over the limit (REST; gRPC refuses such a message itself).
@@ -67,6 +70,9 @@ error_codes! {
     /// Query parameters of the wrong type (REST).
     BadQuery => "bad-query", "Invalid query parameters", BAD_REQUEST, InvalidArgument;
 }
+
+/// The retry hint while the database is unreachable [s].
+pub const DATABASE_RETRY_AFTER_SECS: u64 = 5;
 
 impl Code {
     /// The code of a service error.
@@ -79,7 +85,23 @@ impl Code {
             ServiceError::NoResult(_) => Code::NoResult,
             ServiceError::Conflict(_) => Code::Conflict,
             ServiceError::ShuttingDown => Code::ShuttingDown,
+            ServiceError::Store(e) if e.is_transient() => Code::DatabaseUnavailable,
             ServiceError::Store(_) | ServiceError::Internal(_) => Code::Internal,
+        }
+    }
+
+    /// The retry hint of an answer with this code to `e` [s]: a full queue's own, or
+    /// [`DATABASE_RETRY_AFTER_SECS`] while the database is unreachable.
+    pub fn retry_after(e: &ServiceError) -> Option<u64> {
+        match (e, Code::of(e)) {
+            (
+                ServiceError::QueueFull {
+                    retry_after_secs, ..
+                },
+                _,
+            ) => Some(*retry_after_secs),
+            (_, Code::DatabaseUnavailable) => Some(DATABASE_RETRY_AFTER_SECS),
+            _ => None,
         }
     }
 

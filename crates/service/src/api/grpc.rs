@@ -35,23 +35,16 @@ use pb::meshdeploy_server::{Meshdeploy, MeshdeployServer};
 
 /// The one function that builds a gRPC status from the table of error codes
 /// ([`Code`]): the code's gRPC code with the error's text (the REST problem's `detail`),
-/// and `retry-after` metadata for a full queue.
+/// and `retry-after` metadata for a full queue or an unreachable database.
 pub fn status(e: ServiceError) -> Status {
     let text = e.to_string();
     let code = Code::of(&e);
     let mut status = Status::new(code.grpc(), text);
-    match e {
-        ServiceError::QueueFull {
-            retry_after_secs, ..
-        } => {
-            if let Ok(v) = retry_after_secs.to_string().parse() {
-                status.metadata_mut().insert("retry-after", v);
-            }
-        }
-        ServiceError::Store(_) | ServiceError::Internal(_) => {
-            tracing::error!(error = %status.message(), "internal error");
-        }
-        _ => {}
+    if let Some(v) = Code::retry_after(&e).and_then(|secs| secs.to_string().parse().ok()) {
+        status.metadata_mut().insert("retry-after", v);
+    }
+    if let ServiceError::Store(_) | ServiceError::Internal(_) = e {
+        tracing::error!(error = %status.message(), code = code.slug(), "database or internal error");
     }
     status
 }

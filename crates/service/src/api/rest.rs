@@ -179,19 +179,18 @@ fn problem(code: Code, detail: String) -> ApiError {
 }
 
 /// A service error as a problem: its code's row, plus the field of an invalid job and the
-/// retry hint of a full queue.
+/// retry hint of a full queue or an unreachable database.
 impl From<ServiceError> for ApiError {
     fn from(e: ServiceError) -> Self {
-        let mut p = problem(Code::of(&e), e.to_string());
+        let code = Code::of(&e);
+        let mut p = problem(code, e.to_string());
+        p.retry_after = Code::retry_after(&e);
         match e {
             ServiceError::Invalid(inv) => {
                 p.problem.field = Some(inv.path).filter(|f| !f.is_empty())
             }
-            ServiceError::QueueFull {
-                retry_after_secs, ..
-            } => p.retry_after = Some(retry_after_secs),
             ServiceError::Store(_) | ServiceError::Internal(_) => {
-                tracing::error!(error = %p.problem.detail, "internal error");
+                tracing::error!(error = %p.problem.detail, code = code.slug(), "database or internal error");
             }
             _ => {}
         }

@@ -262,7 +262,12 @@ pub fn worker_main<E: Engine>(engine: E, memory_limit: Option<u64>) -> std::proc
                 .map_err(|e| RunFailure::Failed(e.to_string()))?;
             engine.run(&prepared.job, &hooks)
         }))
-        .unwrap_or_else(|panic| Err(RunFailure::Failed(super::panic_message(&panic))));
+        .unwrap_or_else(|panic| {
+            Err(RunFailure::Failed(format!(
+                "the engine panicked: {}",
+                super::panic_message(&panic)
+            )))
+        });
         let mut out = lock(&stdout);
         let written = match outcome {
             Ok(computed) => match serde_json::to_string(&computed.summary) {

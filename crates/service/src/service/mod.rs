@@ -293,7 +293,7 @@ impl Service {
             let handle = handle.clone();
             let thread = std::thread::Builder::new()
                 .name(format!("meshdeploy-worker-{n}"))
-                .spawn(move || worker::run(svc, handle, n))
+                .spawn(move || worker::supervise(svc, handle, n))
                 .map_err(|e| ServiceError::Internal(format!("cannot start a worker: {e}")))?;
             threads.push(thread);
         }
@@ -593,12 +593,11 @@ impl Service {
 /// maps and progress values that stay consistent at every step).
 /// The text of a caught panic.
 pub(crate) fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
-    let what = panic
+    panic
         .downcast_ref::<&str>()
         .map(|s| s.to_string())
         .or_else(|| panic.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into());
-    format!("the engine panicked: {what}")
+        .unwrap_or_else(|| "unknown panic".into())
 }
 
 pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {

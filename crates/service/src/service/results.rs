@@ -10,7 +10,7 @@ use futures::Stream;
 
 use super::ServiceError;
 use crate::store::Store;
-use crate::store::series::{self, ColumnKind, SeriesLayout};
+use crate::store::series::{self, SeriesLayout};
 use meshdeploy_engine::output::{Column, Series};
 
 /// The series of one stored result.
@@ -161,7 +161,7 @@ impl StoredSeries {
                 let data = if chunk < self.layout.chunks() {
                     self.chunk(chunk).await?
                 } else {
-                    empty(&self.layout)
+                    self.layout.empty_series()
                 };
                 let text = tokio::task::spawn_blocking(move || format(&data, chunk == 0))
                     .await
@@ -171,21 +171,6 @@ impl StoredSeries {
             }
         }
     }
-}
-
-/// A series of the layout's columns and no rows.
-fn empty(layout: &SeriesLayout) -> Series {
-    let mut s = Series::new();
-    for c in &layout.columns {
-        s.push(
-            c.name.clone(),
-            match c.kind {
-                ColumnKind::F64 => Column::F64(Vec::new()),
-                ColumnKind::Bool => Column::Bool(Vec::new()),
-            },
-        );
-    }
-    s
 }
 
 /// The values of a column as JSON, separated by commas.

@@ -20,7 +20,22 @@ use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, now_ms, pa
 use crate::store::{Claimed, EncodedSeries, Ending, Heartbeat, NewResult};
 use meshdeploy_engine::Phase;
 
-pub(super) fn run(svc: Arc<Service>, rt: Handle, n: usize) {
+/// Runs worker `n` until the service stops, starting it again should it ever panic: a
+/// defect of the service loses a moment of one worker, not the worker for good.
+pub(super) fn supervise(svc: Arc<Service>, rt: Handle, n: usize) {
+    loop {
+        let (svc2, rt2) = (Arc::clone(&svc), rt.clone());
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(svc2, rt2, n))) {
+            Ok(()) => return,
+            Err(panic) => {
+                tracing::error!(worker = n, panic = %panic_message(&panic), "worker panicked; restarting it");
+                std::thread::sleep(svc.config.poll);
+            }
+        }
+    }
+}
+
+fn run(svc: Arc<Service>, rt: Handle, n: usize) {
     let worker = format!("{}/{n}", svc.instance);
     let mut stop = svc.stopping.subscribe();
     let lease_ms = ms(svc.config.lease);
@@ -50,7 +65,9 @@ pub(super) fn run(svc: Arc<Service>, rt: Handle, n: usize) {
             }
             Err(e) => {
                 tracing::error!(%worker, error = %e, "claiming a job failed; retrying");
-                rt.block_on(tokio::time::sleep(svc.config.poll));
+                // The timer is made inside the runtime: this thread is not one of its own.
+                let poll = svc.config.poll;
+                rt.block_on(async move { tokio::time::sleep(poll).await });
             }
         }
     }
@@ -267,7 +284,12 @@ fn in_this_process(
         };
         svc.engine.run(&prepared, &hooks)
     }))
-    .unwrap_or_else(|panic| Err(RunFailure::Failed(panic_message(&panic))));
+    .unwrap_or_else(|panic| {
+        Err(RunFailure::Failed(format!(
+            "the engine panicked: {}",
+            panic_message(&panic)
+        )))
+    });
     match computed {
         Ok(computed) => match serde_json::to_string(&computed.summary) {
             Ok(summary) => Outcome::Done(NewResult {

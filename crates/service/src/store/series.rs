@@ -67,6 +67,19 @@ impl SeriesLayout {
         start..(start + self.chunk_rows).min(self.rows)
     }
 
+    /// A series of these columns and no rows.
+    pub fn empty_series(&self) -> Series {
+        let mut s = Series::new();
+        for c in &self.columns {
+            let column = match c.kind {
+                ColumnKind::F64 => Column::F64(Vec::new()),
+                ColumnKind::Bool => Column::Bool(Vec::new()),
+            };
+            s.push(c.name.clone(), column);
+        }
+        s
+    }
+
     /// The layout as the `layout` column holds it (JSON).
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).unwrap_or_default()
@@ -258,27 +271,15 @@ mod tests {
     fn decode_all(encoded: &EncodedSeries) -> Series {
         let layout = &encoded.layout;
         let columns = layout.columns.len();
-        let mut whole: Vec<(String, Column)> = Vec::new();
+        let mut whole = layout.empty_series();
         for chunk in 0..layout.chunks() {
             let blocks: Vec<Vec<u8>> = encoded.blocks[chunk * columns..(chunk + 1) * columns]
                 .iter()
                 .map(|b| b.data.clone())
                 .collect();
-            let part = decode_chunk(layout, chunk, &blocks).unwrap();
-            for (k, (name, column)) in part.columns().iter().enumerate() {
-                match (whole.get_mut(k), column) {
-                    (None, c) => whole.push((name.clone(), c.clone())),
-                    (Some((_, Column::F64(all))), Column::F64(v)) => all.extend(v),
-                    (Some((_, Column::Bool(all))), Column::Bool(v)) => all.extend(v),
-                    _ => panic!("kind changed between chunks"),
-                }
-            }
+            assert!(whole.append(&decode_chunk(layout, chunk, &blocks).unwrap()));
         }
-        let mut s = Series::new();
-        for (name, column) in whole {
-            s.push(name, column);
-        }
-        s
+        whole
     }
 
     /// Chunk boundaries in the middle, at the end, and a last short chunk.
