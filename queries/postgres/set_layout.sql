@@ -1,1 +1,1 @@
-UPDATE results SET layout = $2, series = '' WHERE hash = $1 AND layout IS NULL
+UPDATE results SET layout = $2, series = '', bytes = $3 WHERE hash = $1 AND layout IS NULL

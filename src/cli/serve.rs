@@ -75,6 +75,23 @@ pub struct ServeArgs {
     /// half times --max-job-memory, the slack for a job whose estimate falls short].
     #[arg(long, env = "MESHDEPLOY_WORKER_MEMORY")]
     pub worker_memory: Option<String>,
+    /// Finished job records older than this are deleted (seconds, or with s, m, h, d:
+    /// `30d`); their results stay in the cache [default: kept].
+    #[arg(long, env = "MESHDEPLOY_RETENTION")]
+    pub retention: Option<String>,
+    /// Size limit of the result cache (bytes, or with K, M, G): beyond it the least
+    /// recently used results are evicted, except those of queued and running jobs and of
+    /// jobs finished in the last 10 minutes [default: no limit].
+    #[arg(long, env = "MESHDEPLOY_CACHE_SIZE")]
+    pub cache_size: Option<String>,
+    /// Interval of the clean-ups of --retention and --cache-size [s].
+    #[arg(
+        long,
+        env = "MESHDEPLOY_MAINTENANCE_INTERVAL",
+        default_value_t = 60.0,
+        hide = true
+    )]
+    pub maintenance_interval: f64,
     /// Test hook: claimed jobs wait, marked running, until this file exists.
     #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
     pub hold_file: Option<PathBuf>,
@@ -87,6 +104,31 @@ pub enum IsolationMode {
     Process,
     /// On the server's threads.
     Thread,
+}
+
+/// A duration: seconds, or a number with `s`, `m`, `h` or `d`.
+fn duration(name: &str, text: &str) -> Result<Duration, String> {
+    let text = text.trim();
+    let (number, unit) = match text.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
+        Some((at, _)) => text.split_at(at),
+        None => (text, "s"),
+    };
+    let scale = match unit {
+        "s" => 1.0,
+        "m" => 60.0,
+        "h" => 3600.0,
+        "d" => 86_400.0,
+        other => {
+            return Err(format!(
+                "--{name}: unknown unit {other:?} in {text:?}; use s, m, h or d"
+            ));
+        }
+    };
+    let value: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("--{name}: {text:?} is not a duration (e.g. 3600, 90m, 30d)"))?;
+    seconds(name, value * scale)
 }
 
 fn seconds(name: &str, v: f64) -> Result<Duration, String> {
@@ -120,6 +162,17 @@ impl ServeArgs {
                 job_timeout: seconds("job-timeout", self.job_timeout)?,
                 lease: seconds("lease", self.lease)?,
                 hold_file: self.hold_file.clone(),
+                retention: self
+                    .retention
+                    .as_deref()
+                    .map(|r| duration("retention", r))
+                    .transpose()?,
+                cache_limit: self
+                    .cache_size
+                    .as_deref()
+                    .map(|c| parse_bytes(c).map_err(|e| format!("--cache-size: {e}")))
+                    .transpose()?,
+                maintenance: seconds("maintenance-interval", self.maintenance_interval)?,
                 ..defaults
             },
         })
@@ -274,6 +327,18 @@ mod tests {
             let machine = meshdeploy_service::service::physics::machine_memory();
             assert_eq!(b.max_job_memory, machine / 8);
         }
+        assert_eq!(
+            duration("retention", "30d"),
+            Ok(Duration::from_secs(30 * 86_400))
+        );
+        assert_eq!(duration("retention", "90m"), Ok(Duration::from_secs(5400)));
+        assert_eq!(duration("retention", "45"), Ok(Duration::from_secs(45)));
+        assert!(
+            duration("retention", "3w")
+                .unwrap_err()
+                .contains("unknown unit")
+        );
+        assert!(duration("retention", "-1d").is_err());
         let bad = parse(&["x", "--max-job-memory", "lots"])
             .budgets(1)
             .unwrap_err();

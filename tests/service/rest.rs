@@ -741,3 +741,58 @@ fn validate_openapi(doc: &Value) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// A result cache limited to nothing, with no pin time: a finished job's result is evicted
+/// at the next clean-up, its series answers 409 saying so, the store's sizes are in the
+/// metrics, and submitting the job again computes it again. With a retention of zero the
+/// finished job records go too.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn results_beyond_the_cache_size_are_evicted_and_records_expire() {
+    let s = start_test_server(|c| {
+        c.service.cache_limit = Some(0);
+        c.service.result_pin = std::time::Duration::ZERO;
+        c.service.maintenance = std::time::Duration::from_millis(50);
+    })
+    .await;
+    let first = s.submit(&job("quick", 20, 3.0)).await;
+    s.wait_status(&first.id, JobStatus::Succeeded).await;
+    let deadline = std::time::Instant::now() + limits::WAIT_LIMIT;
+    while s.metric("meshdeploy_results_evicted_total").await < 1.0 {
+        assert!(std::time::Instant::now() < deadline, "never evicted");
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    let (status, body) = s.get(&format!("/v1/jobs/{}/series", first.id)).await;
+    assert_eq!(status, 409, "{body}");
+    assert!(
+        body["detail"]
+            .as_str()
+            .unwrap()
+            .contains("evicted from the result cache"),
+        "{body}"
+    );
+    assert_eq!(s.metric("meshdeploy_result_cache_bytes").await, 0.0);
+    assert!(s.metric("meshdeploy_store_bytes").await > 0.0);
+    let again = s.submit(&job("quick", 20, 3.0)).await;
+    assert!(!again.cached, "computed again");
+    s.wait_status(&again.id, JobStatus::Succeeded).await;
+    assert_eq!(s.engine.runs(), 2);
+    s.stop().await;
+
+    let s = start_test_server(|c| {
+        c.service.retention = Some(std::time::Duration::ZERO);
+        c.service.maintenance = std::time::Duration::from_millis(50);
+    })
+    .await;
+    let first = s.submit(&job("quick", 20, 3.5)).await;
+    s.wait_status(&first.id, JobStatus::Succeeded).await;
+    let deadline = std::time::Instant::now() + limits::WAIT_LIMIT;
+    while s.metric("meshdeploy_jobs_expired_total").await < 1.0 {
+        assert!(std::time::Instant::now() < deadline, "never expired");
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    let (status, body) = s.get(&format!("/v1/jobs/{}", first.id)).await;
+    assert_eq!(status, 404, "{body}");
+    // The result outlives the record: the same job is a cache hit.
+    assert!(s.submit(&job("quick", 20, 3.5)).await.cached);
+    s.stop().await;
+}

@@ -118,6 +118,7 @@ store_tests!(
     concurrent_claims_take_each_job_once,
     concurrent_identical_submissions_queue_one_job,
     series_are_stored_in_blocks,
+    retention_and_least_recently_used_eviction,
 );
 
 async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
@@ -527,4 +528,56 @@ async fn postgres_converts_series_stored_as_text() {
     assert_eq!(read_series(&a, "old").await, legacy_series());
     assert_eq!(read_series(&b, "old").await, legacy_series());
     db.drop().await;
+}
+
+/// Three results of one size, finished at 1 s, 2 s and 3 s: the oldest job records go
+/// after the retention; beyond the cache's limit the least recently used result goes
+/// first, the one read since stays, and the one finished after the pin time is spared.
+async fn retention_and_least_recently_used_eviction(s: &Arc<dyn Store>) {
+    let mut ids = Vec::new();
+    for (k, hash) in ["ra", "rb", "rc"].into_iter().enumerate() {
+        let job = new_job(hash);
+        s.submit(&job, 0).await.unwrap();
+        let now = 1000 * (k as i64 + 1);
+        let claimed = s.claim("w", now - 1, 10_000).await.unwrap().unwrap();
+        assert_eq!(claimed.hash, hash);
+        assert!(
+            s.complete(&job.id, "w", Some(&result(hash, "w")), now)
+                .await
+                .unwrap()
+        );
+        ids.push(job.id);
+    }
+    let one = s.cache_bytes().await.unwrap() / 3;
+    assert!(one > 0);
+    assert!(s.store_bytes().await.unwrap() > 3 * one);
+    // ra is read at 100 s: now the most recently used.
+    s.touch_result("ra", 100_000).await.unwrap();
+    // Room for two, rc pinned (finished at 3 s, the pin time 2.5 s): rb goes.
+    let (n, freed) = s.evict_results(2 * one, 2500).await.unwrap();
+    assert_eq!((n, freed), (1, one));
+    assert!(s.get_result("rb").await.unwrap().is_none());
+    assert!(
+        s.series_chunk("rb", 0).await.unwrap().is_empty(),
+        "its blocks went with it"
+    );
+    assert!(s.get_result("ra").await.unwrap().is_some());
+    // Room for none: ra goes, rc stays pinned.
+    assert_eq!(s.evict_results(0, 2500).await.unwrap(), (1, one));
+    assert!(s.get_result("rc").await.unwrap().is_some());
+    assert_eq!(s.cache_bytes().await.unwrap(), one);
+    // Retention: the records of the jobs finished before 2.5 s go, with their batch entry.
+    s.add_batch("b", &ids).await.unwrap();
+    assert_eq!(s.expire_jobs(2500).await.unwrap(), 2);
+    assert!(s.get_job(&ids[0]).await.unwrap().is_none());
+    assert!(s.get_job(&ids[2]).await.unwrap().is_some());
+    let batch: Vec<String> = s
+        .batch_jobs("b")
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|j| j.id)
+        .collect();
+    assert_eq!(batch, [ids[2].clone()]);
+    assert_eq!(s.expire_jobs(2500).await.unwrap(), 0);
 }

@@ -250,20 +250,28 @@ const FINISHED_DOCS: usize = 10_000;
 /// The serialized `GET /v1/jobs/{id}` documents of finished jobs: a finished job never
 /// changes, so polling one answers with shared bytes, without cloning the record, checking
 /// its summary JSON again and serializing it.
+/// Each document is kept with its job's `finished_at`, so that it is dropped once the job
+/// is past the retention.
 #[derive(Default)]
-struct FinishedDocs(Mutex<HashMap<String, Bytes>>);
+struct FinishedDocs(Mutex<HashMap<String, (Option<i64>, Bytes)>>);
 
 impl FinishedDocs {
-    fn get(&self, id: &str) -> Option<Bytes> {
-        crate::service::lock(&self.0).get(id).cloned()
+    fn get(&self, id: &str, svc: &Service) -> Option<Bytes> {
+        let mut docs = crate::service::lock(&self.0);
+        let (finished_at, doc) = docs.get(id)?;
+        if svc.expired(*finished_at) {
+            docs.remove(id);
+            return None;
+        }
+        Some(doc.clone())
     }
 
-    fn insert(&self, id: String, doc: Bytes) {
+    fn insert(&self, id: String, finished_at: Option<i64>, doc: Bytes) {
         let mut docs = crate::service::lock(&self.0);
         if docs.len() >= FINISHED_DOCS {
             docs.clear();
         }
-        docs.insert(id, doc);
+        docs.insert(id, (finished_at, doc));
     }
 }
 
@@ -414,17 +422,18 @@ async fn get_batch(
     responses((status = 200, description = "The job", body = JobView),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json")))]
 async fn get_job(State(st): State<RestState>, Path(id): Path<String>) -> ApiResult<Response> {
-    if let Some(doc) = st.docs.get(&id) {
+    if let Some(doc) = st.docs.get(&id, &st.svc) {
         return Ok(json_response(doc));
     }
     let job = st.svc.job(&id).await?;
     let finished = job.status().is_terminal();
+    let finished_at = job.finished_at;
     let doc = Bytes::from(
         serde_json::to_vec(&JobView::from_record(job))
             .map_err(|e| ServiceError::Internal(format!("serializing a job: {e}")))?,
     );
     if finished {
-        st.docs.insert(id, doc.clone());
+        st.docs.insert(id, finished_at, doc.clone());
     }
     Ok(json_response(doc))
 }

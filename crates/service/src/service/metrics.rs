@@ -8,7 +8,10 @@
 //! `meshdeploy_jobs_finished_total{outcome}`. `meshdeploy_job_duration_seconds` is the
 //! histogram of engine run times. The gauges `meshdeploy_jobs{status}` and
 //! `meshdeploy_queue_depth` are read from the store at every scrape, so they describe the
-//! shared queue, not only this process.
+//! shared queue, not only this process; so are `meshdeploy_store_bytes` (the whole store:
+//! the SQLite file, or the PostgreSQL schema's tables) and `meshdeploy_result_cache_bytes`
+//! (the stored results, which `--cache-size` bounds), and `meshdeploy_results_evicted_total`
+//! and `meshdeploy_jobs_expired_total` count this process's clean-ups.
 
 use prometheus::{
     Encoder, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, IntGaugeVec, Opts,
@@ -16,6 +19,15 @@ use prometheus::{
 };
 
 use crate::store::JobStatus;
+
+/// The sizes of the store [bytes].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StoreSizes {
+    /// The whole store.
+    pub store: i64,
+    /// The stored results.
+    pub results: i64,
+}
 
 /// The metrics of one process.
 #[derive(Clone)]
@@ -29,6 +41,10 @@ pub struct Metrics {
     pub duration: Histogram,
     jobs: IntGaugeVec,
     queue_depth: IntGauge,
+    store_bytes: IntGauge,
+    cache_bytes: IntGauge,
+    pub evicted: IntCounter,
+    pub expired: IntCounter,
 }
 
 impl Default for Metrics {
@@ -80,8 +96,34 @@ impl Metrics {
         .expect("valid metric");
         let queue_depth = IntGauge::new("meshdeploy_queue_depth", "Queued jobs in the store.")
             .expect("valid metric");
+        let gauge = |name: &str, help: &str| IntGauge::new(name, help).expect("valid metric");
+        let store_bytes = gauge("meshdeploy_store_bytes", "Bytes the store takes.");
+        let cache_bytes = gauge(
+            "meshdeploy_result_cache_bytes",
+            "Bytes of the stored results (summaries and series).",
+        );
+        let evicted = counter(
+            "meshdeploy_results_evicted_total",
+            "Results evicted from the cache beyond its size limit.",
+        );
+        let expired = counter(
+            "meshdeploy_jobs_expired_total",
+            "Finished job records deleted after the retention.",
+        );
         let registry = Registry::new();
-        for c in [&computed, &cache_hits, &attached, &submitted] {
+        for g in [&store_bytes, &cache_bytes] {
+            registry
+                .register(Box::new(g.clone()))
+                .expect("registered once");
+        }
+        for c in [
+            &computed,
+            &cache_hits,
+            &attached,
+            &submitted,
+            &evicted,
+            &expired,
+        ] {
             registry
                 .register(Box::new(c.clone()))
                 .expect("registered once");
@@ -108,6 +150,10 @@ impl Metrics {
             duration,
             jobs,
             queue_depth,
+            store_bytes,
+            cache_bytes,
+            evicted,
+            expired,
         }
     }
 
@@ -115,8 +161,10 @@ impl Metrics {
         self.finished_total.with_label_values(&[outcome]).inc();
     }
 
-    /// The text exposition format, with the store's job counts.
-    pub fn render(&self, counts: &[(JobStatus, i64)]) -> String {
+    /// The text exposition format, with the store's job counts and sizes ([`StoreSizes`]).
+    pub fn render(&self, counts: &[(JobStatus, i64)], sizes: StoreSizes) -> String {
+        self.store_bytes.set(sizes.store);
+        self.cache_bytes.set(sizes.results);
         for status in JobStatus::ALL {
             let n = counts
                 .iter()

@@ -61,6 +61,17 @@ pub struct ServiceConfig {
     /// Test hook (fault injection): when set, a claimed job waits, marked running, until
     /// this file exists. Lets a test kill the server while a job is known to be running.
     pub hold_file: Option<PathBuf>,
+    /// Finished job records older than this are deleted (their results stay in the
+    /// cache); `None` keeps them.
+    pub retention: Option<Duration>,
+    /// Size limit of the result cache [bytes]: beyond it the least recently used results
+    /// no job pins are evicted; `None`: no limit.
+    pub cache_limit: Option<u64>,
+    /// A result stays pinned this long after a job using it finished, so that its client
+    /// can read it.
+    pub result_pin: Duration,
+    /// Interval of the clean-ups (retention, cache size).
+    pub maintenance: Duration,
     /// Worker processes: each worker computes in a child process of its own (see
     /// [`isolation`]); `None` computes on the worker threads themselves (the engines of
     /// tests, which only exist in this process).
@@ -79,6 +90,10 @@ impl Default for ServiceConfig {
             max_attempts: 3,
             retry_after_secs: 5,
             hold_file: None,
+            retention: None,
+            cache_limit: None,
+            result_pin: Duration::from_secs(600),
+            maintenance: Duration::from_secs(60),
             isolation: None,
         }
     }
@@ -301,6 +316,9 @@ impl Service {
         if let Some(pool) = service.store.notify_pool() {
             tokio::spawn(notify::listen(Arc::clone(&service), pool));
         }
+        if service.config.retention.is_some() || service.config.cache_limit.is_some() {
+            tokio::spawn(maintain(Arc::clone(&service)));
+        }
         Ok(service)
     }
 
@@ -432,8 +450,11 @@ impl Service {
                 self.metrics.attached.inc();
                 (false, true)
             }
-            Submission::Cached(_) => {
+            Submission::Cached(job) => {
                 self.metrics.cache_hits.inc();
+                if let Err(e) = self.store.touch_result(&job.hash, now_ms()).await {
+                    tracing::warn!(error = %e, "marking a result used failed");
+                }
                 (true, false)
             }
         };
@@ -445,8 +466,14 @@ impl Service {
     }
 
     pub async fn job(&self, id: &str) -> Result<JobRecord, ServiceError> {
-        if let Some(job) = lock(&self.finished).get(id) {
-            return Ok(job.clone());
+        {
+            let mut memo = lock(&self.finished);
+            if let Some(job) = memo.get(id) {
+                if !self.expired(job.finished_at) {
+                    return Ok(job.clone());
+                }
+                memo.remove(id);
+            }
         }
         let job = self
             .store
@@ -461,6 +488,14 @@ impl Service {
             memo.insert(job.id.clone(), job.clone());
         }
         Ok(job)
+    }
+
+    /// Whether a job finished at `finished_at` is past the retention: gone from the store,
+    /// whichever instance deleted it, so the memos of finished jobs no longer answer it.
+    pub fn expired(&self, finished_at: Option<i64>) -> bool {
+        self.config
+            .retention
+            .is_some_and(|r| finished_at.is_some_and(|f| f < now_ms() - ms(r)))
     }
 
     pub async fn batch(&self, id: &str) -> Result<Vec<JobRecord>, ServiceError> {
@@ -523,12 +558,17 @@ impl Service {
         self.job(id).await
     }
 
-    /// The stored result of a parameter hash.
+    /// The stored result of a parameter hash, marked used.
     pub async fn result(&self, hash: &str) -> Result<StoredResult, ServiceError> {
-        self.store
+        let result = self
+            .store
             .get_result(hash)
             .await?
-            .ok_or_else(|| ServiceError::NotFound(format!("result {hash}")))
+            .ok_or_else(|| ServiceError::NotFound(format!("result {hash}")))?;
+        if let Err(e) = self.store.touch_result(hash, now_ms()).await {
+            tracing::warn!(error = %e, "marking a result used failed");
+        }
+        Ok(result)
     }
 
     /// The series of a stored result, to read a chunk at a time.
@@ -553,7 +593,13 @@ impl Service {
                     .unwrap_or_default()
             )));
         }
-        let result = self.result(&job.hash).await?;
+        let result = self.result(&job.hash).await.map_err(|e| match e {
+            ServiceError::NotFound(_) => ServiceError::NoResult(format!(
+                "job {id} succeeded, but its result has been evicted from the result cache \
+                 (the server's --cache-size); submitting the job again computes it"
+            )),
+            other => other,
+        })?;
         Ok((job, result))
     }
 
@@ -568,7 +614,11 @@ impl Service {
     /// Prometheus text exposition, with the job gauges read from the store.
     pub async fn render_metrics(&self) -> Result<String, ServiceError> {
         let counts = self.store.count_by_status().await?;
-        Ok(self.metrics.render(&counts))
+        let sizes = metrics::StoreSizes {
+            store: self.store.store_bytes().await?,
+            results: self.store.cache_bytes().await?,
+        };
+        Ok(self.metrics.render(&counts, sizes))
     }
 
     /// Graceful shutdown: refuse submissions, stop claiming, checkpoint running jobs back
@@ -591,6 +641,52 @@ impl Service {
 
 /// Locks a mutex, recovering the data if a panicking thread poisoned it (the data here are
 /// maps and progress values that stay consistent at every step).
+/// The clean-ups, every `maintenance` interval until the service stops: finished job
+/// records past the retention, then results beyond the cache's size limit. Every instance
+/// runs them; they are idempotent.
+async fn maintain(svc: Arc<Service>) {
+    let mut stop = svc.stopping.subscribe();
+    let mut tick = tokio::time::interval(svc.config.maintenance);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = stop.changed() => return,
+            _ = tick.tick() => {}
+        }
+        let now = now_ms();
+        if let Some(retention) = svc.config.retention {
+            match svc.store.expire_jobs(now - ms(retention)).await {
+                Ok(0) => {}
+                Ok(n) => {
+                    svc.metrics.expired.inc_by(n);
+                    tracing::info!(jobs = n, "finished job records past the retention deleted");
+                }
+                Err(e) => tracing::warn!(error = %e, "deleting expired jobs failed"),
+            }
+        }
+        if let Some(limit) = svc.config.cache_limit {
+            let limit = i64::try_from(limit).unwrap_or(i64::MAX);
+            match svc
+                .store
+                .evict_results(limit, now - ms(svc.config.result_pin))
+                .await
+            {
+                Ok((0, _)) => {}
+                Ok((n, bytes)) => {
+                    svc.metrics.evicted.inc_by(n);
+                    tracing::info!(results = n, bytes, "least recently used results evicted");
+                }
+                Err(e) => tracing::warn!(error = %e, "evicting results failed"),
+            }
+        }
+    }
+}
+
+/// A duration in milliseconds, as the store keeps times.
+pub(crate) fn ms(d: Duration) -> i64 {
+    i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
+}
+
 /// The text of a caught panic.
 pub(crate) fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
     panic

@@ -16,20 +16,24 @@ use tokio::runtime::Handle;
 use tokio::sync::oneshot;
 
 use super::isolation::{ProcessOutcome, WorkerProcess};
-use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, now_ms, panic_message};
+use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, ms, now_ms, panic_message};
 use crate::store::{Claimed, EncodedSeries, Ending, Heartbeat, NewResult};
 use meshdeploy_engine::Phase;
 
 /// Runs worker `n` until the service stops, starting it again should it ever panic: a
 /// defect of the service loses a moment of one worker, not the worker for good.
 pub(super) fn supervise(svc: Arc<Service>, rt: Handle, n: usize) {
+    let mut pause = svc.config.poll;
     loop {
         let (svc2, rt2) = (Arc::clone(&svc), rt.clone());
         match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(svc2, rt2, n))) {
             Ok(()) => return,
+            // Stopping (or the runtime gone under a stopping service): nothing to restart.
+            Err(_) if *svc.stopping.borrow() => return,
             Err(panic) => {
                 tracing::error!(worker = n, panic = %panic_message(&panic), "worker panicked; restarting it");
-                std::thread::sleep(svc.config.poll);
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(std::time::Duration::from_secs(10));
             }
         }
     }
@@ -72,10 +76,6 @@ fn run(svc: Arc<Service>, rt: Handle, n: usize) {
         }
     }
     tracing::debug!(%worker, "worker stopped");
-}
-
-fn ms(d: Duration) -> i64 {
-    i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
 }
 
 #[tracing::instrument(name = "job", skip_all, fields(job = %job.id, attempt = job.attempts))]

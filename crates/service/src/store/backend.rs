@@ -36,11 +36,16 @@ macro_rules! all_sql_files {
         sql_files!($dir:
             ACTIVE_JOB_BY_HASH = "active_job_by_hash",
             BATCH_JOBS = "batch_jobs",
+            CACHE_BYTES = "cache_bytes",
             CANCEL_QUEUED = "cancel_queued",
             CLAIM_JOB = "claim_job",
             COMPLETE_JOB = "complete_job",
             COUNT_ACTIVE = "count_active",
             COUNT_BY_STATUS = "count_by_status",
+            DELETE_RESULT = "delete_result",
+            EVICTION_CANDIDATES = "eviction_candidates",
+            EXPIRE_BATCHES = "expire_batches",
+            EXPIRE_JOBS = "expire_jobs",
             FINISH_JOB = "finish_job",
             GET_JOB = "get_job",
             GET_RESULT = "get_result",
@@ -60,6 +65,8 @@ macro_rules! all_sql_files {
             SERIES_BLOCK = "series_block",
             SERIES_CHUNK = "series_chunk",
             SET_LAYOUT = "set_layout",
+            STORE_BYTES = "store_bytes",
+            TOUCH_RESULT = "touch_result",
         );
     };
 }
@@ -415,6 +422,7 @@ macro_rules! impl_store {
                         .bind(count(result.series.layout.rows))
                         .bind(now_ms)
                         .bind(result.series.layout.to_json())
+                        .bind(count(result.summary.len() + result.series.stored_bytes()))
                         .execute(&mut *tx)
                         .await?
                         .rows_affected();
@@ -492,6 +500,77 @@ macro_rules! impl_store {
                     samples,
                     layout,
                 }))
+            }
+
+            async fn touch_result(&self, hash: &str, now_ms: i64) -> Result<(), StoreError> {
+                sqlx::query($sql::TOUCH_RESULT)
+                    .bind(hash)
+                    .bind(now_ms)
+                    .execute(&self.write)
+                    .await?;
+                Ok(())
+            }
+
+            async fn expire_jobs(&self, before_ms: i64) -> Result<u64, StoreError> {
+                let mut tx = self.write.begin().await?;
+                let gone = sqlx::query($sql::EXPIRE_JOBS)
+                    .bind(before_ms)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                if gone > 0 {
+                    sqlx::query($sql::EXPIRE_BATCHES).execute(&mut *tx).await?;
+                }
+                tx.commit().await?;
+                Ok(gone)
+            }
+
+            async fn evict_results(
+                &self,
+                limit_bytes: i64,
+                pinned_since_ms: i64,
+            ) -> Result<(u64, i64), StoreError> {
+                let (mut evicted, mut freed) = (0u64, 0i64);
+                let mut total = self.cache_bytes().await?;
+                while total > limit_bytes {
+                    let candidates: Vec<(String, i64)> = sqlx::query_as($sql::EVICTION_CANDIDATES)
+                        .bind(pinned_since_ms)
+                        .fetch_all(&self.write)
+                        .await?;
+                    if candidates.is_empty() {
+                        break;
+                    }
+                    for (hash, bytes) in candidates {
+                        if total <= limit_bytes {
+                            break;
+                        }
+                        // Each result in a transaction of its own: a job pinning it may
+                        // have started since the candidates were read, and then it stays.
+                        let gone = sqlx::query($sql::DELETE_RESULT)
+                            .bind(&hash)
+                            .execute(&self.write)
+                            .await?
+                            .rows_affected();
+                        if gone == 1 {
+                            evicted += 1;
+                            freed += bytes;
+                            total -= bytes;
+                        }
+                    }
+                }
+                Ok((evicted, freed))
+            }
+
+            async fn cache_bytes(&self) -> Result<i64, StoreError> {
+                Ok(sqlx::query_scalar($sql::CACHE_BYTES)
+                    .fetch_one(&self.read)
+                    .await?)
+            }
+
+            async fn store_bytes(&self) -> Result<i64, StoreError> {
+                Ok(sqlx::query_scalar($sql::STORE_BYTES)
+                    .fetch_one(&self.read)
+                    .await?)
             }
 
             async fn series_chunk(
@@ -573,6 +652,7 @@ macro_rules! impl_store {
                     let set = sqlx::query($sql::SET_LAYOUT)
                         .bind(&hash)
                         .bind(encoded.layout.to_json())
+                        .bind(count(encoded.stored_bytes()))
                         .execute(&mut *tx)
                         .await?
                         .rows_affected();

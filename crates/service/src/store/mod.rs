@@ -293,6 +293,25 @@ pub trait Store: Send + Sync + 'static {
     /// process died); false if not held.
     async fn retry(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
     async fn get_result(&self, hash: &str) -> Result<Option<StoredResult>, StoreError>;
+    /// Marks the result of `hash` used at `now_ms` (for the cache's least-recently-used
+    /// order; written at most once a minute per result).
+    async fn touch_result(&self, hash: &str, now_ms: i64) -> Result<(), StoreError>;
+    /// Deletes the records of jobs finished before `before_ms` (and their batch entries);
+    /// returns how many.
+    async fn expire_jobs(&self, before_ms: i64) -> Result<u64, StoreError>;
+    /// Deletes least recently used results until the stored results take at most
+    /// `limit_bytes`, sparing those a job pins (queued or running with the hash, or
+    /// finished with it at or after `pinned_since_ms`); returns how many went and the
+    /// bytes they took.
+    async fn evict_results(
+        &self,
+        limit_bytes: i64,
+        pinned_since_ms: i64,
+    ) -> Result<(u64, i64), StoreError>;
+    /// Bytes of the stored results (summaries and series blocks).
+    async fn cache_bytes(&self) -> Result<i64, StoreError>;
+    /// Bytes the whole store takes (SQLite: the file; PostgreSQL: this schema's tables).
+    async fn store_bytes(&self) -> Result<i64, StoreError>;
     /// The blocks of chunk `chunk` of the series of `hash`, columns in order (empty if
     /// there is no such chunk).
     async fn series_chunk(&self, hash: &str, chunk: usize) -> Result<Vec<Vec<u8>>, StoreError>;

@@ -1,0 +1,1 @@
+SELECT COALESCE(SUM(bytes), 0)::BIGINT FROM results

@@ -1,0 +1,1 @@
+DELETE FROM batch_jobs WHERE job_id NOT IN (SELECT id FROM jobs)
