@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod keys;
 pub mod net;
 pub mod plan;
 pub mod plot;
@@ -43,6 +44,8 @@ pub enum Command {
     Net(net::NetCommand),
     /// Solve a job's cable net at given angles and print the states as JSON.
     Equilibrium(net::EquilibriumArgs),
+    /// API keys of a server's store: create (prints the token once), list, revoke.
+    Keys(keys::KeysArgs),
     /// A worker process of `meshdeploy serve` (started by the server).
     #[command(hide = true)]
     Worker(worker::WorkerArgs),
@@ -86,6 +89,7 @@ pub fn main() -> ExitCode {
         Command::Jobs(args) => return submit::jobs(&args),
         Command::Net(cmd) => net::run(&cmd),
         Command::Equilibrium(args) => net::equilibrium(&args),
+        Command::Keys(args) => keys::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -756,11 +756,7 @@ async fn results_beyond_the_cache_size_are_evicted_and_records_expire() {
     .await;
     let first = s.submit(&job("quick", 20, 3.0)).await;
     s.wait_status(&first.id, JobStatus::Succeeded).await;
-    let deadline = std::time::Instant::now() + limits::WAIT_LIMIT;
-    while s.metric("meshdeploy_results_evicted_total").await < 1.0 {
-        assert!(std::time::Instant::now() < deadline, "never evicted");
-        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
-    }
+    s.wait_metric("meshdeploy_results_evicted_total", 1.0).await;
     let (status, body) = s.get(&format!("/v1/jobs/{}/series", first.id)).await;
     assert_eq!(status, 409, "{body}");
     assert!(
@@ -785,11 +781,7 @@ async fn results_beyond_the_cache_size_are_evicted_and_records_expire() {
     .await;
     let first = s.submit(&job("quick", 20, 3.5)).await;
     s.wait_status(&first.id, JobStatus::Succeeded).await;
-    let deadline = std::time::Instant::now() + limits::WAIT_LIMIT;
-    while s.metric("meshdeploy_jobs_expired_total").await < 1.0 {
-        assert!(std::time::Instant::now() < deadline, "never expired");
-        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
-    }
+    s.wait_metric("meshdeploy_jobs_expired_total", 1.0).await;
     let (status, body) = s.get(&format!("/v1/jobs/{}", first.id)).await;
     assert_eq!(status, 404, "{body}");
     // The result outlives the record: the same job is a cache hit.

@@ -119,6 +119,7 @@ store_tests!(
     concurrent_identical_submissions_queue_one_job,
     series_are_stored_in_blocks,
     retention_and_least_recently_used_eviction,
+    api_keys_are_found_by_their_token_hash,
 );
 
 async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
@@ -580,4 +581,37 @@ async fn retention_and_least_recently_used_eviction(s: &Arc<dyn Store>) {
         .collect();
     assert_eq!(batch, [ids[2].clone()]);
     assert_eq!(s.expire_jobs(2500).await.unwrap(), 0);
+}
+
+/// A key is found by its token's hash and by nothing else; listing never shows the hash;
+/// a revoked key is still found, with its revocation, and cannot be revoked twice.
+async fn api_keys_are_found_by_their_token_hash(s: &Arc<dyn Store>) {
+    use meshdeploy::auth::{self, Scope};
+    let (a, token_a, hash_a) =
+        auth::generate("lab-a", vec![Scope::Submit, Scope::Read], 10).unwrap();
+    let (b, _, hash_b) = auth::generate("lab-b", vec![Scope::Admin], 20).unwrap();
+    s.insert_key(&a, &hash_a).await.unwrap();
+    s.insert_key(&b, &hash_b).await.unwrap();
+    assert_eq!(
+        s.key_by_token_hash(&auth::token_hash(&token_a))
+            .await
+            .unwrap(),
+        Some(a.clone())
+    );
+    assert_eq!(
+        s.key_by_token_hash(&auth::token_hash("mdk_x_y"))
+            .await
+            .unwrap(),
+        None
+    );
+    assert!(
+        s.key_by_token_hash(&token_a).await.unwrap().is_none(),
+        "the token is not a key"
+    );
+    assert_eq!(s.list_keys().await.unwrap(), [a.clone(), b.clone()]);
+    assert!(s.revoke_key(&a.id, 30).await.unwrap());
+    assert!(!s.revoke_key(&a.id, 40).await.unwrap());
+    assert!(!s.revoke_key("nope", 40).await.unwrap());
+    let revoked = s.key_by_token_hash(&hash_a).await.unwrap().unwrap();
+    assert_eq!(revoked.revoked_at, Some(30));
 }

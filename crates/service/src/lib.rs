@@ -4,9 +4,11 @@
 //! [`service`] runs the worker pool, the result cache, progress and cancellation, and
 //! [`api`] puts REST (axum) and gRPC (tonic) in front of it. Nothing here computes physics:
 //! the service reaches the engine through one trait, [`service::Engine`]. [`client`] talks
-//! to a running server over both front ends.
+//! to a running server over both front ends. [`auth`] defines API keys, which the store
+//! keeps as hashes.
 
 pub mod api;
+pub mod auth;
 pub mod client;
 pub mod service;
 pub mod store;

@@ -302,6 +302,18 @@ impl TestServer {
         metric(&self.rest, name).await
     }
 
+    /// Polls the metric until it is at least `least`, for at most [`WAIT_LIMIT`].
+    pub async fn wait_metric(&self, name: &str, least: f64) {
+        let deadline = std::time::Instant::now() + WAIT_LIMIT;
+        while self.metric(name).await < least {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{name} never reached {least} within {WAIT_LIMIT:?}"
+            );
+            tokio::time::sleep(POLL).await;
+        }
+    }
+
     pub async fn stop(mut self) {
         if let Some(server) = self.server.take() {
             server.shutdown().await;

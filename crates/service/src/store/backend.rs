@@ -21,6 +21,7 @@ use super::{
     Claimed, Ending, Heartbeat, JobRecord, JobStatus, NewJob, NewResult, Store, StoreError,
     StoredResult, Submission,
 };
+use crate::auth::ApiKey;
 use meshdeploy_engine::output::Series;
 
 /// The SQL text of every operation of one backend.
@@ -52,9 +53,12 @@ macro_rules! all_sql_files {
             HEARTBEAT = "heartbeat",
             INSERT_BATCH_JOB = "insert_batch_job",
             INSERT_JOB = "insert_job",
+            INSERT_KEY = "insert_key",
             INLINE_SERIES = "inline_series",
             INSERT_RESULT = "insert_result",
             INSERT_SERIES_BLOCK = "insert_series_block",
+            KEY_BY_TOKEN_HASH = "key_by_token_hash",
+            LIST_KEYS = "list_keys",
             LIST_JOBS = "list_jobs",
             PING = "ping",
             RECOVER_RUNNING = "recover_running",
@@ -62,6 +66,7 @@ macro_rules! all_sql_files {
             REQUEST_CANCEL = "request_cancel",
             RESULT_SAMPLES = "result_samples",
             RETRY_JOB = "retry_job",
+            REVOKE_KEY = "revoke_key",
             SERIES_BLOCK = "series_block",
             SERIES_CHUNK = "series_chunk",
             SET_LAYOUT = "set_layout",
@@ -573,6 +578,45 @@ macro_rules! impl_store {
                     .await?)
             }
 
+            async fn insert_key(&self, key: &ApiKey, token_hash: &str) -> Result<(), StoreError> {
+                sqlx::query($sql::INSERT_KEY)
+                    .bind(&key.id)
+                    .bind(&key.tenant)
+                    .bind(key.scopes_text())
+                    .bind(token_hash)
+                    .bind(key.created_at)
+                    .execute(&self.write)
+                    .await?;
+                Ok(())
+            }
+
+            async fn list_keys(&self) -> Result<Vec<ApiKey>, StoreError> {
+                let rows: Vec<KeyRow> = sqlx::query_as($sql::LIST_KEYS)
+                    .fetch_all(&self.read)
+                    .await?;
+                rows.into_iter().map(key_of).collect()
+            }
+
+            async fn revoke_key(&self, id: &str, now_ms: i64) -> Result<bool, StoreError> {
+                let done = sqlx::query($sql::REVOKE_KEY)
+                    .bind(id)
+                    .bind(now_ms)
+                    .execute(&self.write)
+                    .await?;
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn key_by_token_hash(
+                &self,
+                token_hash: &str,
+            ) -> Result<Option<ApiKey>, StoreError> {
+                let row: Option<KeyRow> = sqlx::query_as($sql::KEY_BY_TOKEN_HASH)
+                    .bind(token_hash)
+                    .fetch_optional(&self.read)
+                    .await?;
+                row.map(key_of).transpose()
+            }
+
             async fn series_chunk(
                 &self,
                 hash: &str,
@@ -681,6 +725,21 @@ macro_rules! insert_blocks {
                 .await?;
         }
     };
+}
+
+/// A row of `api_keys` without the token hash: id, tenant, scopes, created, revoked.
+type KeyRow = (String, String, String, i64, Option<i64>);
+
+fn key_of((id, tenant, scopes, created_at, revoked_at): KeyRow) -> Result<ApiKey, StoreError> {
+    let scopes = crate::auth::parse_scopes(&scopes)
+        .map_err(|e| StoreError::Corrupt(format!("API key {id}: {e}")))?;
+    Ok(ApiKey {
+        id,
+        tenant,
+        scopes,
+        created_at,
+        revoked_at,
+    })
 }
 
 /// A count or index as the databases' integer.

@@ -30,6 +30,8 @@ use serde::{Deserialize, Serialize};
 pub use backend::{PostgresStore, SqliteStore};
 pub use series::{EncodedSeries, SeriesLayout};
 
+use crate::auth::ApiKey;
+
 meshdeploy_engine::named_enum! {
     /// Status of a job. Its name is the one string form of the status: the `status` column,
     /// the REST field and query parameter, and SSE event names.
@@ -312,6 +314,14 @@ pub trait Store: Send + Sync + 'static {
     async fn cache_bytes(&self) -> Result<i64, StoreError>;
     /// Bytes the whole store takes (SQLite: the file; PostgreSQL: this schema's tables).
     async fn store_bytes(&self) -> Result<i64, StoreError>;
+    /// Stores a new API key with the hash of its token (never the token).
+    async fn insert_key(&self, key: &ApiKey, token_hash: &str) -> Result<(), StoreError>;
+    /// Every key, oldest first, revoked ones included.
+    async fn list_keys(&self) -> Result<Vec<ApiKey>, StoreError>;
+    /// Revokes key `id` at `now_ms`; false if there is no such key or it was revoked.
+    async fn revoke_key(&self, id: &str, now_ms: i64) -> Result<bool, StoreError>;
+    /// The key whose token has this hash, revoked or not.
+    async fn key_by_token_hash(&self, token_hash: &str) -> Result<Option<ApiKey>, StoreError>;
     /// The blocks of chunk `chunk` of the series of `hash`, columns in order (empty if
     /// there is no such chunk).
     async fn series_chunk(&self, hash: &str, chunk: usize) -> Result<Vec<Vec<u8>>, StoreError>;

@@ -1,0 +1,167 @@
+//! API keys: who may use the service, for which tenant, with which scopes.
+//!
+//! A key's token is `mdk_<id>_<secret>`: `id` (12 hex digits) names the key in listings
+//! and revocations, `secret` is 256 bits of randomness (as 64 hex digits). The token is
+//! shown once, when `meshdeploy keys create` makes it; the store keeps only its SHA-256
+//! ([`token_hash`]), by which a request's token is looked up, so a copy of the database
+//! gives no usable token.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+meshdeploy_engine::named_enum! {
+    /// What a key may do.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+    pub enum Scope {
+        /// Submit and cancel jobs.
+        Submit => "submit",
+        /// Read jobs, results, series and events.
+        Read => "read",
+        /// Operate the server: metrics.
+        Admin => "admin",
+    }
+}
+
+/// A key as the store lists it (never its token).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ApiKey {
+    pub id: String,
+    pub tenant: String,
+    pub scopes: Vec<Scope>,
+    /// Milliseconds since the Unix epoch.
+    pub created_at: i64,
+    pub revoked_at: Option<i64>,
+}
+
+impl ApiKey {
+    /// The scopes as the store keeps them: comma-separated names.
+    pub fn scopes_text(&self) -> String {
+        self.scopes
+            .iter()
+            .map(|s| s.as_str())
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+}
+
+/// Why a key cannot be made as asked.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct KeyError {
+    pub field: &'static str,
+    pub message: String,
+}
+
+/// Longest tenant name.
+pub const MAX_TENANT: usize = 64;
+
+/// Checks a tenant name: 1 to [`MAX_TENANT`] letters, digits, `-`, `_` or `.`.
+pub fn check_tenant(tenant: &str) -> Result<(), KeyError> {
+    let ok = !tenant.is_empty()
+        && tenant.len() <= MAX_TENANT
+        && tenant
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if ok {
+        Ok(())
+    } else {
+        Err(KeyError {
+            field: "tenant",
+            message: format!(
+                "must be 1 to {MAX_TENANT} letters, digits, '-', '_' or '.', got {tenant:?}"
+            ),
+        })
+    }
+}
+
+/// Parses comma-separated scope names (`submit,read`), at least one, each once.
+pub fn parse_scopes(text: &str) -> Result<Vec<Scope>, KeyError> {
+    let mut scopes = Vec::new();
+    for name in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let scope: Scope = name.parse().map_err(|_| KeyError {
+            field: "scope",
+            message: format!("unknown scope {name:?}; the scopes are submit, read and admin"),
+        })?;
+        if !scopes.contains(&scope) {
+            scopes.push(scope);
+        }
+    }
+    if scopes.is_empty() {
+        return Err(KeyError {
+            field: "scope",
+            message: "name at least one scope: submit, read, admin".into(),
+        });
+    }
+    scopes.sort();
+    Ok(scopes)
+}
+
+/// The hex SHA-256 of a token, as the store keeps it.
+pub fn token_hash(token: &str) -> String {
+    hex::encode(Sha256::digest(token.as_bytes()))
+}
+
+/// A new key for `tenant` with `scopes`, created at `now_ms`: the key, its token (to show
+/// once) and the token's hash (to store).
+pub fn generate(
+    tenant: &str,
+    scopes: Vec<Scope>,
+    now_ms: i64,
+) -> Result<(ApiKey, String, String), KeyError> {
+    check_tenant(tenant)?;
+    let id = uuid::Uuid::new_v4().simple().to_string()[..12].to_string();
+    let secret = format!(
+        "{}{}",
+        uuid::Uuid::new_v4().simple(),
+        uuid::Uuid::new_v4().simple()
+    );
+    let token = format!("mdk_{id}_{secret}");
+    let hash = token_hash(&token);
+    let key = ApiKey {
+        id,
+        tenant: tenant.to_string(),
+        scopes,
+        created_at: now_ms,
+        revoked_at: None,
+    };
+    Ok((key, token, hash))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tokens_are_unique_and_only_their_hash_is_kept() {
+        let (key, token, hash) = generate("team-a", vec![Scope::Read], 1).unwrap();
+        assert!(token.starts_with(&format!("mdk_{}_", key.id)));
+        assert_eq!(token.len(), 4 + 12 + 1 + 64);
+        assert_eq!(hash, token_hash(&token));
+        assert_eq!(hash.len(), 64);
+        assert!(
+            !hash.contains(&token[17..]),
+            "the hash does not hold the secret"
+        );
+        let (other, token2, _) = generate("team-a", vec![Scope::Read], 1).unwrap();
+        assert_ne!((key.id, token), (other.id, token2));
+        // An independent check of the digest: SHA-256("abc").
+        assert_eq!(
+            token_hash("abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+
+    #[test]
+    fn scopes_and_tenants_are_checked() {
+        assert_eq!(
+            parse_scopes("read, submit,read").unwrap(),
+            [Scope::Submit, Scope::Read]
+        );
+        assert_eq!(parse_scopes("write").unwrap_err().field, "scope");
+        assert!(parse_scopes(" , ").is_err());
+        assert!(check_tenant("lab.antenna_2").is_ok());
+        for bad in ["", "a b", "x/y", &"t".repeat(65)] {
+            assert_eq!(check_tenant(bad).unwrap_err().field, "tenant", "{bad:?}");
+        }
+    }
+}
