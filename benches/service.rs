@@ -40,6 +40,7 @@ fn bench(c: &mut Criterion) {
                 database: format!("sqlite:{}", dir.path().join("bench.db").display()),
                 body_limit: 8 << 20,
                 service: ServiceConfig::default(),
+                auth: meshdeploy::auth::AuthMode::Off,
             },
             Arc::new(PhysicsEngine::default()),
         ))

@@ -18,6 +18,7 @@ use clap::Args;
 
 use meshdeploy_engine::cost::parse_bytes;
 use meshdeploy_service::api::server::{ServerConfig, start};
+use meshdeploy_service::auth::AuthMode;
 use meshdeploy_service::service::ServiceConfig;
 use meshdeploy_service::service::isolation::Isolation;
 use meshdeploy_service::service::physics::{Budgets, PhysicsEngine};
@@ -92,9 +93,23 @@ pub struct ServeArgs {
         hide = true
     )]
     pub maintenance_interval: f64,
+    /// API keys (`meshdeploy keys`): `required` for every request but health, readiness
+    /// and the OpenAPI document; `off`; `auto` is `required` whenever the server listens
+    /// on an address other than loopback.
+    #[arg(long, env = "MESHDEPLOY_AUTH", value_enum, default_value_t = AuthChoice::Auto)]
+    pub auth: AuthChoice,
     /// Test hook: claimed jobs wait, marked running, until this file exists.
     #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
     pub hold_file: Option<PathBuf>,
+}
+
+/// Whether a server asks for API keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AuthChoice {
+    /// Required unless both listen addresses are loopback.
+    Auto,
+    Required,
+    Off,
 }
 
 /// Where a server computes its jobs.
@@ -151,7 +166,16 @@ impl ServeArgs {
                 self.queue_limit
             ));
         }
+        let auth = match self.auth {
+            AuthChoice::Required => AuthMode::Required,
+            AuthChoice::Off => AuthMode::Off,
+            AuthChoice::Auto if self.http.ip().is_loopback() && self.grpc.ip().is_loopback() => {
+                AuthMode::Off
+            }
+            AuthChoice::Auto => AuthMode::Required,
+        };
         Ok(ServerConfig {
+            auth,
             http: self.http,
             grpc: self.grpc,
             database: self.database.clone(),

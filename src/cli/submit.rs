@@ -42,6 +42,9 @@ pub struct SubmitArgs {
     /// Use gRPC (`Analyze`) instead of REST.
     #[arg(long)]
     pub grpc: bool,
+    /// API key for a server that asks for one (`meshdeploy keys create`).
+    #[arg(long, env = "MESHDEPLOY_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
     /// Directory for the results (created if missing).
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
@@ -76,6 +79,9 @@ pub struct JobsArgs {
     /// REST base URL of the server.
     #[arg(long, env = "MESHDEPLOY_SERVER", default_value = DEFAULT_REST)]
     pub server: String,
+    /// API key for a server that asks for one (`meshdeploy keys create`).
+    #[arg(long, env = "MESHDEPLOY_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
     #[command(subcommand)]
     pub action: JobsAction,
 }
@@ -289,9 +295,12 @@ async fn run_rest(
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let client = RestClient::new(args.server_url())
+    let mut client = RestClient::new(args.server_url())
         .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?
         .with_poll_interval(POLL);
+    if let Some(token) = &args.token {
+        client = client.with_token(token);
+    }
     let submitted = match client.submit(&text).await {
         Ok(job) => job,
         Err(ClientError::Problem(p)) => {
@@ -357,15 +366,25 @@ async fn run_grpc(
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let client = GrpcClient::connect(args.server_url())
+    let mut client = GrpcClient::connect(args.server_url())
         .await
         .map_err(server_error)?;
+    if let Some(token) = &args.token {
+        client = client
+            .with_token(token)
+            .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?;
+    }
     let mut events = match client.analyze(&text, 0).await {
         Ok(events) => events,
         Err(e)
             if matches!(
                 e.grpc_code(),
-                Some(tonic::Code::InvalidArgument | tonic::Code::ResourceExhausted)
+                Some(
+                    tonic::Code::InvalidArgument
+                        | tonic::Code::ResourceExhausted
+                        | tonic::Code::Unauthenticated
+                        | tonic::Code::PermissionDenied
+                )
             ) =>
         {
             return Ok(Outcome::rejected(file, e.to_string()));
@@ -443,7 +462,10 @@ async fn run_grpc(
 }
 
 async fn jobs_command(args: &JobsArgs) -> Result<ExitCode, Fatal> {
-    let client = RestClient::new(&args.server).map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?;
+    let mut client = RestClient::new(&args.server).map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?;
+    if let Some(token) = &args.token {
+        client = client.with_token(token);
+    }
     let printed = match &args.action {
         JobsAction::List {
             status,

@@ -8,6 +8,7 @@
 
 mod common;
 
+mod auth;
 mod grpc;
 mod isolation;
 mod outage;

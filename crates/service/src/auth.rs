@@ -5,9 +5,23 @@
 //! shown once, when `meshdeploy keys create` makes it; the store keeps only its SHA-256
 //! ([`token_hash`]), by which a request's token is looked up, so a copy of the database
 //! gives no usable token.
+//!
+//! With [`AuthMode::Required`] every request but the open ones (`/healthz`, `/readyz`,
+//! `/openapi.json`, gRPC health and reflection) carries a token (REST: `Authorization:
+//! Bearer <token>`; gRPC: the `authorization` metadata, same form), and the
+//! [`Authenticator`] answers 401 / `UNAUTHENTICATED` for a missing, unknown or revoked
+//! key and 403 / `PERMISSION_DENIED` for a key without the request's [`Scope`].
 
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use axum::http::Method;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+
+use crate::service::ServiceError;
+use crate::store::Store;
 
 meshdeploy_engine::named_enum! {
     /// What a key may do.
@@ -127,9 +141,163 @@ pub fn generate(
     Ok((key, token, hash))
 }
 
+/// Whether a server asks for keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AuthMode {
+    /// Every request is let in (a server on loopback, or behind a proxy that
+    /// authenticates).
+    #[default]
+    Off,
+    /// Every request but the open ones needs a key with its scope.
+    Required,
+}
+
+/// Who made a request: the key, its tenant and its scopes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Principal {
+    pub key_id: String,
+    pub tenant: String,
+    pub scopes: Vec<Scope>,
+}
+
+/// How long a looked-up key is trusted before the store is asked again: a revocation
+/// takes effect within this time on every instance.
+pub const KEY_CACHE: Duration = Duration::from_secs(2);
+
+/// Most looked-up tokens kept (the map is emptied when full).
+const KEY_CACHE_ENTRIES: usize = 10_000;
+
+/// Checks the tokens of requests against the store's keys.
+pub struct Authenticator {
+    mode: AuthMode,
+    store: Arc<dyn Store>,
+    /// Looked-up token hashes: when, and the key found (`None`: no such key).
+    cache: Mutex<HashMap<String, (Instant, Option<ApiKey>)>>,
+}
+
+impl Authenticator {
+    pub fn new(mode: AuthMode, store: Arc<dyn Store>) -> Self {
+        Self {
+            mode,
+            store,
+            cache: Mutex::new(HashMap::new()),
+        }
+    }
+
+    pub fn mode(&self) -> AuthMode {
+        self.mode
+    }
+
+    async fn key(&self, hash: &str) -> Result<Option<ApiKey>, ServiceError> {
+        if let Some((at, key)) = crate::service::lock(&self.cache).get(hash)
+            && at.elapsed() < KEY_CACHE
+        {
+            return Ok(key.clone());
+        }
+        let key = self.store.key_by_token_hash(hash).await?;
+        let mut cache = crate::service::lock(&self.cache);
+        if cache.len() >= KEY_CACHE_ENTRIES {
+            cache.clear();
+        }
+        cache.insert(hash.to_string(), (Instant::now(), key.clone()));
+        Ok(key)
+    }
+
+    /// Checks the `authorization` value of a request that needs `scope`: the caller, or
+    /// why not (`Ok(None)` when keys are off).
+    pub async fn check(
+        &self,
+        authorization: Option<&str>,
+        scope: Scope,
+    ) -> Result<Option<Principal>, ServiceError> {
+        if self.mode == AuthMode::Off {
+            return Ok(None);
+        }
+        let token = authorization
+            .and_then(|v| v.trim().strip_prefix("Bearer "))
+            .map(str::trim)
+            .filter(|t| !t.is_empty())
+            .ok_or_else(|| {
+                ServiceError::Unauthenticated(
+                    "this server needs an API key: send `Authorization: Bearer <token>` \
+                     (gRPC: the `authorization` metadata); `meshdeploy keys create` makes one"
+                        .into(),
+                )
+            })?;
+        let key = self
+            .key(&token_hash(token))
+            .await?
+            .ok_or_else(|| ServiceError::Unauthenticated("unknown API key".into()))?;
+        if key.revoked_at.is_some() {
+            return Err(ServiceError::Unauthenticated(format!(
+                "API key {} has been revoked",
+                key.id
+            )));
+        }
+        if !key.scopes.contains(&scope) {
+            return Err(ServiceError::Forbidden(format!(
+                "API key {} has the scopes {}, and this request needs {}",
+                key.id,
+                key.scopes_text(),
+                scope.as_str()
+            )));
+        }
+        Ok(Some(Principal {
+            key_id: key.id,
+            tenant: key.tenant,
+            scopes: key.scopes,
+        }))
+    }
+}
+
+/// The scope a REST request needs; `None` for the open endpoints.
+pub fn rest_scope(method: &Method, path: &str) -> Option<Scope> {
+    match path {
+        "/healthz" | "/readyz" | "/openapi.json" => None,
+        "/metrics" => Some(Scope::Admin),
+        _ if *method == Method::POST || *method == Method::DELETE => Some(Scope::Submit),
+        _ => Some(Scope::Read),
+    }
+}
+
+/// The scope a gRPC call needs (by its path, `/package.Service/Method`); `None` for
+/// health and reflection.
+pub fn grpc_scope(path: &str) -> Option<Scope> {
+    let method = path.strip_prefix("/meshdeploy.v1.Meshdeploy/")?;
+    Some(match method {
+        "SubmitJob" | "SubmitBatch" | "CancelJob" | "Analyze" => Scope::Submit,
+        _ => Scope::Read,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_request_needs_its_scope() {
+        assert_eq!(rest_scope(&Method::GET, "/healthz"), None);
+        assert_eq!(rest_scope(&Method::GET, "/openapi.json"), None);
+        assert_eq!(rest_scope(&Method::GET, "/metrics"), Some(Scope::Admin));
+        assert_eq!(rest_scope(&Method::POST, "/v1/jobs"), Some(Scope::Submit));
+        assert_eq!(
+            rest_scope(&Method::DELETE, "/v1/jobs/x"),
+            Some(Scope::Submit)
+        );
+        assert_eq!(
+            rest_scope(&Method::GET, "/v1/jobs/x/series"),
+            Some(Scope::Read)
+        );
+        assert_eq!(grpc_scope("/grpc.health.v1.Health/Check"), None);
+        assert_eq!(
+            grpc_scope("/meshdeploy.v1.Meshdeploy/Analyze"),
+            Some(Scope::Submit)
+        );
+        assert_eq!(
+            grpc_scope("/meshdeploy.v1.Meshdeploy/GetJob"),
+            Some(Scope::Read)
+        );
+    }
 
     #[test]
     fn tokens_are_unique_and_only_their_hash_is_kept() {

@@ -206,6 +206,7 @@ pub fn test_config(dir: &std::path::Path) -> ServerConfig {
             poll: Duration::from_millis(200),
             ..ServiceConfig::default()
         },
+        auth: meshdeploy::auth::AuthMode::Off,
     }
 }
 

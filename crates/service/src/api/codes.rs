@@ -61,6 +61,10 @@ error_codes! {
     /// The database cannot be reached (a lost connection, an outage); retry after the
     /// hint, nothing was accepted.
     DatabaseUnavailable => "database-unavailable", "Database unavailable", SERVICE_UNAVAILABLE, Unavailable;
+    /// No API key, or one unknown or revoked.
+    Unauthenticated => "unauthenticated", "Unauthenticated", UNAUTHORIZED, Unauthenticated;
+    /// An API key without the request's scope.
+    Forbidden => "forbidden", "Forbidden", FORBIDDEN, PermissionDenied;
     /// A failure of the server or its database.
     Internal => "internal", "Internal error", INTERNAL_SERVER_ERROR, Internal;
     /// A request body over the limit (REST; gRPC refuses such a message itself).
@@ -85,6 +89,8 @@ impl Code {
             ServiceError::NoResult(_) => Code::NoResult,
             ServiceError::Conflict(_) => Code::Conflict,
             ServiceError::ShuttingDown => Code::ShuttingDown,
+            ServiceError::Unauthenticated(_) => Code::Unauthenticated,
+            ServiceError::Forbidden(_) => Code::Forbidden,
             ServiceError::Store(e) if e.is_transient() => Code::DatabaseUnavailable,
             ServiceError::Store(_) | ServiceError::Internal(_) => Code::Internal,
         }

@@ -370,3 +370,67 @@ mod tests {
         assert_eq!(phase_name(pb::Phase::Unspecified as i32), None);
     }
 }
+
+/// The gRPC side of [`crate::auth`]: a layer that checks each call's `authorization`
+/// metadata against the scope its method needs, and answers `UNAUTHENTICATED` or
+/// `PERMISSION_DENIED` without calling the method.
+#[derive(Clone)]
+pub struct AuthLayer(pub Arc<crate::auth::Authenticator>);
+
+impl<S> tower::Layer<S> for AuthLayer {
+    type Service = Authenticated<S>;
+    fn layer(&self, inner: S) -> Self::Service {
+        Authenticated {
+            inner,
+            auth: Arc::clone(&self.0),
+        }
+    }
+}
+
+/// A gRPC service behind [`AuthLayer`].
+#[derive(Clone)]
+pub struct Authenticated<S> {
+    inner: S,
+    auth: Arc<crate::auth::Authenticator>,
+}
+
+impl<S, B> tower::Service<axum::http::Request<B>> for Authenticated<S>
+where
+    S: tower::Service<axum::http::Request<B>, Response = axum::http::Response<tonic::body::Body>>
+        + Clone
+        + Send
+        + 'static,
+    S::Future: Send + 'static,
+    B: Send + 'static,
+{
+    type Response = axum::http::Response<tonic::body::Body>;
+    type Error = S::Error;
+    type Future =
+        Pin<Box<dyn std::future::Future<Output = Result<Self::Response, S::Error>> + Send>>;
+
+    fn poll_ready(
+        &mut self,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Result<(), Self::Error>> {
+        self.inner.poll_ready(cx)
+    }
+
+    fn call(&mut self, request: axum::http::Request<B>) -> Self::Future {
+        // The clone that was made ready serves this call; a fresh one waits for the next.
+        let clone = self.inner.clone();
+        let mut inner = std::mem::replace(&mut self.inner, clone);
+        let auth = Arc::clone(&self.auth);
+        Box::pin(async move {
+            if let Some(scope) = crate::auth::grpc_scope(request.uri().path()) {
+                let header = request
+                    .headers()
+                    .get("authorization")
+                    .and_then(|v| v.to_str().ok());
+                if let Err(e) = auth.check(header, scope).await {
+                    return Ok(status(e).into_http());
+                }
+            }
+            inner.call(request).await
+        })
+    }
+}

@@ -26,9 +26,11 @@ use tower_http::trace::TraceLayer;
 use utoipa::{OpenApi, ToSchema};
 
 use super::codes::Code;
+use crate::auth::{self, Authenticator};
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
 use crate::store::{JobRecord, JobStatus};
+use axum::middleware::Next;
 use meshdeploy_engine::output::Series;
 
 /// Default request body limit [bytes].
@@ -292,8 +294,42 @@ fn json_response(body: Bytes) -> Response {
     ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
-/// The router of the REST API.
-pub fn router(svc: Arc<Service>, body_limit: usize) -> Router {
+/// Lets a request in if its key has the scope the request needs (see [`crate::auth`]);
+/// answers 401 (with `WWW-Authenticate: Bearer`) or 403 otherwise.
+async fn authenticate(
+    State(auth): State<Arc<Authenticator>>,
+    mut request: Request<Body>,
+    next: Next,
+) -> Response {
+    let Some(scope) = auth::rest_scope(request.method(), request.uri().path()) else {
+        return next.run(request).await;
+    };
+    let header = request
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok());
+    match auth.check(header, scope).await {
+        Ok(principal) => {
+            if let Some(principal) = principal {
+                request.extensions_mut().insert(principal);
+            }
+            next.run(request).await
+        }
+        Err(e) => {
+            let unauthenticated = matches!(e, ServiceError::Unauthenticated(_));
+            let mut response = ApiError::from(e).into_response();
+            if unauthenticated {
+                response
+                    .headers_mut()
+                    .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+            }
+            response
+        }
+    }
+}
+
+/// The router of the REST API, its requests checked by `auth`.
+pub fn router(svc: Arc<Service>, body_limit: usize, auth: Arc<Authenticator>) -> Router {
     let state = RestState {
         svc,
         docs: Arc::default(),
@@ -320,6 +356,7 @@ pub fn router(svc: Arc<Service>, body_limit: usize) -> Router {
         .route("/openapi.json", get(openapi))
         .fallback(|| async { ApiError::from(ServiceError::NotFound("route".into())) })
         .with_state(state)
+        .layer(axum::middleware::from_fn_with_state(auth, authenticate))
         .layer(DefaultBodyLimit::max(body_limit))
         // gzip where it pays: series and other large bodies. The small job and summary
         // documents that dashboards poll go uncompressed: compressing them costs more

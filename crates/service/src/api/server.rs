@@ -10,6 +10,7 @@ use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
+use crate::auth::{AuthMode, Authenticator};
 use crate::service::{Engine, Service, ServiceConfig};
 
 /// What to start.
@@ -24,6 +25,8 @@ pub struct ServerConfig {
     /// Request body limit (HTTP) and message size limit (gRPC) [bytes].
     pub body_limit: usize,
     pub service: ServiceConfig,
+    /// Whether requests need API keys.
+    pub auth: AuthMode,
 }
 
 /// A started server.
@@ -58,7 +61,9 @@ pub async fn start<E: Engine>(
     let grpc_addr = grpc.local_addr().map_err(|e| e.to_string())?;
     let (stop, _) = watch::channel(false);
 
-    let router = crate::api::rest::router(Arc::clone(&service), config.body_limit);
+    let auth = Arc::new(Authenticator::new(config.auth, Arc::clone(service.store())));
+    let router =
+        crate::api::rest::router(Arc::clone(&service), config.body_limit, Arc::clone(&auth));
     let mut rx = stop.subscribe();
     let http_task = tokio::spawn(async move {
         axum::serve(http, router)
@@ -73,6 +78,7 @@ pub async fn start<E: Engine>(
     let mut rx = stop.subscribe();
     let grpc_task = tokio::spawn(async move {
         tonic::transport::Server::builder()
+            .layer(crate::api::grpc::AuthLayer(auth))
             .add_routes(routes)
             .serve_with_incoming_shutdown(
                 tokio_stream::wrappers::TcpListenerStream::new(grpc),
@@ -83,7 +89,7 @@ pub async fn start<E: Engine>(
             .await
     });
     tracing::info!(%http_addr, %grpc_addr, database = %config.database,
-        workers = config.service.workers, "meshdeploy serving");
+        workers = config.service.workers, auth = ?config.auth, "meshdeploy serving");
     Ok(RunningServer {
         http_addr,
         grpc_addr,

@@ -36,6 +36,8 @@ pub const MAX_MESSAGE: usize = 64 * 1024 * 1024;
 #[derive(Debug, Clone)]
 pub struct GrpcClient {
     inner: MeshdeployClient<Channel>,
+    /// `Bearer <API key>`, sent as `authorization` metadata with every call.
+    token: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>,
 }
 
 impl GrpcClient {
@@ -54,7 +56,28 @@ impl GrpcClient {
     pub fn new(channel: Channel) -> Self {
         Self {
             inner: MeshdeployClient::new(channel).max_decoding_message_size(MAX_MESSAGE),
+            token: None,
         }
+    }
+
+    /// The same client, sending `token` (an API key) as `authorization: Bearer <token>`
+    /// metadata with every call.
+    pub fn with_token(mut self, token: &str) -> Result<Self, ClientError> {
+        let value = format!("Bearer {token}")
+            .parse()
+            .map_err(|_| ClientError::Transport("the API key is not valid metadata".into()))?;
+        self.token = Some(value);
+        Ok(self)
+    }
+
+    fn authorized<T>(&self, message: T) -> tonic::Request<T> {
+        let mut request = tonic::Request::new(message);
+        if let Some(token) = &self.token {
+            request
+                .metadata_mut()
+                .insert("authorization", token.clone());
+        }
+        request
     }
 
     /// The generated tonic client, for calls this wrapper does not cover.
@@ -67,7 +90,11 @@ impl GrpcClient {
         let request = pb::SubmitJobRequest {
             job_json: job_json.to_string(),
         };
-        Ok(self.raw().submit_job(request).await?.into_inner())
+        Ok(self
+            .raw()
+            .submit_job(self.authorized(request))
+            .await?
+            .into_inner())
     }
 
     /// Validates every job, then enqueues all of them as one batch.
@@ -76,13 +103,21 @@ impl GrpcClient {
         jobs: Vec<String>,
     ) -> Result<pb::SubmitBatchResponse, ClientError> {
         let request = pb::SubmitBatchRequest { jobs_json: jobs };
-        Ok(self.raw().submit_batch(request).await?.into_inner())
+        Ok(self
+            .raw()
+            .submit_batch(self.authorized(request))
+            .await?
+            .into_inner())
     }
 
     /// One job, with its summary once succeeded.
     pub async fn job(&self, id: &str) -> Result<pb::Job, ClientError> {
         let request = pb::GetJobRequest { id: id.to_string() };
-        Ok(self.raw().get_job(request).await?.into_inner())
+        Ok(self
+            .raw()
+            .get_job(self.authorized(request))
+            .await?
+            .into_inner())
     }
 
     /// One page of jobs, newest first.
@@ -90,13 +125,21 @@ impl GrpcClient {
         &self,
         request: pb::ListJobsRequest,
     ) -> Result<pb::ListJobsResponse, ClientError> {
-        Ok(self.raw().list_jobs(request).await?.into_inner())
+        Ok(self
+            .raw()
+            .list_jobs(self.authorized(request))
+            .await?
+            .into_inner())
     }
 
     /// Cancels a job: a queued one at once, a running one within a second.
     pub async fn cancel(&self, id: &str) -> Result<pb::Job, ClientError> {
         let request = pb::CancelJobRequest { id: id.to_string() };
-        Ok(self.raw().cancel_job(request).await?.into_inner())
+        Ok(self
+            .raw()
+            .cancel_job(self.authorized(request))
+            .await?
+            .into_inner())
     }
 
     /// Follows a job: progress, then the series in chunks of `chunk_rows` rows (0: the
@@ -110,7 +153,11 @@ impl GrpcClient {
             id: id.to_string(),
             chunk_rows,
         };
-        let stream = self.raw().stream_series(request).await?.into_inner();
+        let stream = self
+            .raw()
+            .stream_series(self.authorized(request))
+            .await?
+            .into_inner();
         Ok(GrpcEvents { stream })
     }
 
@@ -124,7 +171,11 @@ impl GrpcClient {
             job_json: job_json.to_string(),
             chunk_rows,
         };
-        let stream = self.raw().analyze(request).await?.into_inner();
+        let stream = self
+            .raw()
+            .analyze(self.authorized(request))
+            .await?
+            .into_inner();
         Ok(GrpcEvents { stream })
     }
 }

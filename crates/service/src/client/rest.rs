@@ -42,6 +42,8 @@ pub struct RestClient {
     http: reqwest::Client,
     base: Url,
     poll: Duration,
+    /// An API key sent as `Authorization: Bearer` with every request.
+    token: Option<String>,
 }
 
 impl RestClient {
@@ -65,7 +67,22 @@ impl RestClient {
             http,
             base: base_url,
             poll: DEFAULT_POLL,
+            token: None,
         })
+    }
+
+    /// The same client, sending `token` (an API key) with every request.
+    pub fn with_token(mut self, token: &str) -> Self {
+        self.token = Some(token.to_string());
+        self
+    }
+
+    fn request(&self, method: reqwest::Method, url: Url) -> reqwest::RequestBuilder {
+        let request = self.http.request(method, url);
+        match &self.token {
+            Some(token) => request.bearer_auth(token),
+            None => request,
+        }
     }
 
     /// The same client, polling every `interval` in [`RestClient::wait_until`] (default
@@ -93,8 +110,7 @@ impl RestClient {
     /// identical queued or running job, or answered from the cache.
     pub async fn submit(&self, job_json: &str) -> Result<Job, ClientError> {
         let request = self
-            .http
-            .post(self.url(&["v1", "jobs"]))
+            .request(reqwest::Method::POST, self.url(&["v1", "jobs"]))
             .header(CONTENT_TYPE, "application/json")
             .body(job_json.to_string());
         json(send(request).await?)
@@ -113,8 +129,7 @@ impl RestClient {
         }
         body.push(']');
         let request = self
-            .http
-            .post(self.url(&["v1", "batches"]))
+            .request(reqwest::Method::POST, self.url(&["v1", "batches"]))
             .header(CONTENT_TYPE, "application/json")
             .body(body);
         json(send(request).await?)
@@ -122,12 +137,15 @@ impl RestClient {
 
     /// The jobs of a batch, in submission order.
     pub async fn batch(&self, batch_id: &str) -> Result<Batch, ClientError> {
-        json(send(self.http.get(self.url(&["v1", "batches", batch_id]))).await?)
+        json(
+            send(self.request(reqwest::Method::GET, self.url(&["v1", "batches", batch_id])))
+                .await?,
+        )
     }
 
     /// One job, with its summary once succeeded.
     pub async fn job(&self, id: &str) -> Result<Job, ClientError> {
-        json(send(self.http.get(self.url(&["v1", "jobs", id]))).await?)
+        json(send(self.request(reqwest::Method::GET, self.url(&["v1", "jobs", id]))).await?)
     }
 
     /// One page of jobs, newest first.
@@ -142,14 +160,16 @@ impl RestClient {
         if let Some(cursor) = &query.cursor {
             params.push(("cursor", cursor.clone()));
         }
-        let request = self.http.get(self.url(&["v1", "jobs"])).query(&params);
+        let request = self
+            .request(reqwest::Method::GET, self.url(&["v1", "jobs"]))
+            .query(&params);
         json(send(request).await?)
     }
 
     /// Cancels a job: a queued one at once, a running one within a second. Answers the
     /// job as it is right after the request.
     pub async fn cancel(&self, id: &str) -> Result<Job, ClientError> {
-        json(send(self.http.delete(self.url(&["v1", "jobs", id]))).await?)
+        json(send(self.request(reqwest::Method::DELETE, self.url(&["v1", "jobs", id]))).await?)
     }
 
     /// The series of a succeeded job.
@@ -164,20 +184,22 @@ impl RestClient {
 
     async fn series_bytes(&self, id: &str, format: SeriesFormat) -> Result<Vec<u8>, ClientError> {
         let request = self
-            .http
-            .get(self.url(&["v1", "jobs", id, "series"]))
+            .request(
+                reqwest::Method::GET,
+                self.url(&["v1", "jobs", id, "series"]),
+            )
             .query(&[("format", format.as_str())]);
         send(request).await
     }
 
     /// A stored result by parameter hash.
     pub async fn result(&self, hash: &str) -> Result<StoredResult, ClientError> {
-        json(send(self.http.get(self.url(&["v1", "results", hash]))).await?)
+        json(send(self.request(reqwest::Method::GET, self.url(&["v1", "results", hash]))).await?)
     }
 
     /// The Prometheus metrics text of `GET /metrics`.
     pub async fn metrics(&self) -> Result<String, ClientError> {
-        let bytes = send(self.http.get(self.url(&["metrics"]))).await?;
+        let bytes = send(self.request(reqwest::Method::GET, self.url(&["metrics"]))).await?;
         String::from_utf8(bytes).map_err(ClientError::decode)
     }
 
@@ -202,7 +224,10 @@ impl RestClient {
     /// (`None`: the server's default of 500) and `done`; for a failed or cancelled job
     /// [`Event::Ended`] instead.
     pub async fn events(&self, id: &str, chunk_rows: Option<usize>) -> Result<Events, ClientError> {
-        let mut request = self.http.get(self.url(&["v1", "jobs", id, "events"]));
+        let mut request = self.request(
+            reqwest::Method::GET,
+            self.url(&["v1", "jobs", id, "events"]),
+        );
         if let Some(rows) = chunk_rows {
             request = request.query(&[("chunk_rows", rows)]);
         }

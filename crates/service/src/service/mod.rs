@@ -131,6 +131,12 @@ pub enum ServiceError {
     Store(#[from] StoreError),
     #[error("internal error: {0}")]
     Internal(String),
+    /// No key, or one the store does not know or has revoked: HTTP 401.
+    #[error("{0}")]
+    Unauthenticated(String),
+    /// A key without the request's scope: HTTP 403.
+    #[error("{0}")]
+    Forbidden(String),
 }
 
 /// Why a running job's cancel flag was raised.
