@@ -203,6 +203,22 @@ async fn submit_all(args: &SubmitArgs) -> Result<ExitCode, Fatal> {
     }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Fatal(EXIT_USAGE, format!("{}: {e}", args.out.display())))?;
+    // A result written over its own job file would lose the job.
+    for file in &args.jobs {
+        let output = output_path(args, file);
+        if let (Ok(a), Ok(b)) = (output.canonicalize(), file.canonicalize())
+            && a == b
+        {
+            return Err(Fatal(
+                EXIT_USAGE,
+                format!(
+                    "--out: the result of {} would overwrite the job file itself; write the \
+                     results to another directory",
+                    file.display()
+                ),
+            ));
+        }
+    }
     let bars = MultiProgress::with_draw_target(if args.quiet {
         ProgressDrawTarget::hidden()
     } else {

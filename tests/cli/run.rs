@@ -251,8 +251,9 @@ fn the_server_commands_tell_bad_input_from_an_unreachable_server() {
     // Port 9 (discard) on loopback: nothing listens there.
     let job = tmp("submit.json");
     std::fs::write(&job, example().to_string()).unwrap();
+    let job_dir = job.parent().unwrap().to_str().unwrap().to_string();
     let job = job.to_str().unwrap();
-    let cases: [(&[&str], i32, &str); 5] = [
+    let cases: [(&[&str], i32, &str); 6] = [
         (
             &[
                 "jobs",
@@ -290,6 +291,20 @@ fn the_server_commands_tell_bad_input_from_an_unreachable_server() {
             ],
             2,
             "/nonexistent/job.json",
+        ),
+        (
+            // The result (DIR/submit.json) would be the job file itself.
+            &[
+                "submit",
+                "--quiet",
+                "--server",
+                "http://127.0.0.1:9",
+                "--out",
+                &job_dir,
+                job,
+            ],
+            2,
+            "would overwrite the job file itself",
         ),
     ];
     for (args, code, message) in cases {
