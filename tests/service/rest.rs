@@ -634,6 +634,14 @@ async fn operational_endpoints() {
             "{format} undeclared: {formats}"
         );
     }
+    // API keys: a bearer scheme required everywhere but on health and readiness.
+    assert_eq!(
+        doc["components"]["securitySchemes"]["api_key"]["scheme"],
+        "bearer"
+    );
+    assert_eq!(doc["security"], json!([{"api_key": []}]));
+    assert_eq!(doc["paths"]["/healthz"]["get"]["security"], json!([{}]));
+    assert_eq!(doc["paths"]["/readyz"]["get"]["security"], json!([{}]));
     validate_openapi(&doc);
     // Request ids: made when absent, echoed when given.
     let res = s

@@ -710,13 +710,13 @@ async fn get_result(
 }
 
 /// Liveness: the process answers.
-#[utoipa::path(get, path = "/healthz", responses((status = 200, description = "ok")))]
+#[utoipa::path(get, path = "/healthz", security(()), responses((status = 200, description = "ok")))]
 async fn healthz() -> &'static str {
     "ok"
 }
 
 /// Readiness: the database answers and the server is not shutting down.
-#[utoipa::path(get, path = "/readyz", responses((status = 200, description = "ready"), (status = 503, description = "not ready")))]
+#[utoipa::path(get, path = "/readyz", security(()), responses((status = 200, description = "ready"), (status = 503, description = "not ready")))]
 async fn readyz(State(svc): State<Arc<Service>>) -> Response {
     match svc.ready().await {
         Ok(()) => "ready".into_response(),
@@ -760,9 +760,35 @@ async fn metrics(State(svc): State<Arc<Service>>) -> ApiResult<Response> {
         Problem,
         SeriesChunkView,
         JobStatus
-    ))
+    )),
+    modifiers(&BearerKeys),
+    security(("api_key" = []))
 )]
 struct ApiDoc;
+
+/// The API key scheme of `--auth required` (see [`crate::auth`]): a bearer token on every
+/// path but the open ones, which declare no security of their own.
+struct BearerKeys;
+
+impl utoipa::Modify for BearerKeys {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "api_key",
+            SecurityScheme::Http(
+                HttpBuilder::new()
+                    .scheme(HttpAuthScheme::Bearer)
+                    .description(Some(
+                        "An API key of `meshdeploy keys create`, needed when the server runs \
+                         with `--auth required` (401 without it, 403 without the request's \
+                         scope)",
+                    ))
+                    .build(),
+            ),
+        );
+    }
+}
 
 /// The OpenAPI document of this API.
 pub fn openapi_doc() -> utoipa::openapi::OpenApi {
