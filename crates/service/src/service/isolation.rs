@@ -31,7 +31,8 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use super::engine::{Engine, RunFailure, RunHooks};
+use super::engine::{Engine, RunHooks};
+use super::worker::{Outcome, compute};
 use super::{Running, lock};
 use crate::store::series::{Block, EncodedSeries, SeriesLayout};
 use meshdeploy_engine::Phase;
@@ -256,51 +257,28 @@ pub fn worker_main<E: Engine>(engine: E, memory_limit: Option<u64>) -> std::proc
             progress: &progress,
             cancel: &cancel,
         };
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let prepared = engine
-                .prepare(&job)
-                .map_err(|e| RunFailure::Failed(e.to_string()))?;
-            engine.run(&prepared.job, &hooks)
-        }))
-        .unwrap_or_else(|panic| {
-            Err(RunFailure::Failed(format!(
-                "the engine panicked: {}",
-                super::panic_message(&panic)
-            )))
-        });
+        let outcome = compute(&engine, &job, None, &hooks);
         let mut out = lock(&stdout);
         let written = match outcome {
-            Ok(computed) => match serde_json::to_string(&computed.summary) {
-                Ok(summary) => {
-                    let encoded = EncodedSeries::encode(&computed.series);
-                    drop(computed);
-                    write_message(
-                        &mut *out,
-                        &Reply::Done {
-                            summary,
-                            layout: encoded.layout.clone(),
-                            blocks: encoded.blocks.len(),
-                        },
-                    )
-                    .and_then(|()| {
-                        encoded
-                            .blocks
-                            .iter()
-                            .try_for_each(|b| write_block(&mut *out, b))
-                    })
-                    .and_then(|()| out.flush())
-                }
-                Err(e) => write_message(
-                    &mut *out,
-                    &Reply::Failed {
-                        message: format!("the result could not be encoded: {e}"),
-                    },
-                ),
-            },
-            Err(RunFailure::Failed(message)) => {
+            Outcome::Done { summary, series } => write_message(
+                &mut *out,
+                &Reply::Done {
+                    summary,
+                    layout: series.layout.clone(),
+                    blocks: series.blocks.len(),
+                },
+            )
+            .and_then(|()| {
+                series
+                    .blocks
+                    .iter()
+                    .try_for_each(|b| write_block(&mut *out, b))
+            })
+            .and_then(|()| out.flush()),
+            Outcome::Failed(message) | Outcome::Died(message) => {
                 write_message(&mut *out, &Reply::Failed { message })
             }
-            Err(RunFailure::Cancelled) => write_message(&mut *out, &Reply::Cancelled),
+            Outcome::Cancelled => write_message(&mut *out, &Reply::Cancelled),
         };
         if written.is_err() {
             // The parent is gone.
@@ -313,26 +291,14 @@ pub fn worker_main<E: Engine>(engine: E, memory_limit: Option<u64>) -> std::proc
 // ---------------------------------------------------------------------------------------
 // The parent.
 
-/// What a job computed in a worker process came to.
-#[derive(Debug)]
-pub(crate) enum ProcessOutcome {
-    Done {
-        summary: String,
-        series: EncodedSeries,
-    },
-    Failed(String),
-    /// The job stopped when asked (or its process was killed after [`KILL_GRACE`]).
-    Cancelled,
-    /// The process died on its own: why, in words.
-    Died(String),
-}
-
 /// A started worker process.
 struct Started {
     child: Child,
     stdin: Arc<Mutex<ChildStdin>>,
     stdout: BufReader<ChildStdout>,
     stderr: Arc<Mutex<VecDeque<String>>>,
+    /// Reads stderr until the pipe closes, when the process has ended.
+    stderr_reader: std::thread::JoinHandle<()>,
 }
 
 /// One worker's process, started when first needed and again after it died.
@@ -378,7 +344,7 @@ impl WorkerProcess {
             let name = self.name.clone();
             let pid = child.id();
             // The child's stderr goes to the log, its last lines kept to explain a death.
-            std::thread::spawn(move || {
+            let stderr_reader = std::thread::spawn(move || {
                 for line in BufReader::new(stderr).lines().map_while(Result::ok) {
                     tracing::warn!(worker = %name, pid, "{line}");
                     let mut kept = lock(&kept);
@@ -394,6 +360,7 @@ impl WorkerProcess {
                 stdin: Arc::new(Mutex::new(stdin)),
                 stdout: BufReader::with_capacity(1 << 20, stdout),
                 stderr: lines,
+                stderr_reader,
             });
         }
         self.started
@@ -403,11 +370,11 @@ impl WorkerProcess {
 
     /// Computes `job` (its JSON text) in the worker process, reporting its progress into
     /// `running` and stopping it when `running`'s cancel flag rises.
-    pub(crate) fn run(&mut self, job: &str, running: &Running) -> ProcessOutcome {
+    pub(crate) fn run(&mut self, job: &str, running: &Running) -> Outcome {
         let started = match self.start() {
             Ok(started) => started,
             Err(e) => {
-                return ProcessOutcome::Died(format!("the worker process could not start: {e}"));
+                return Outcome::Died(format!("the worker process could not start: {e}"));
             }
         };
         let sent = write_message(
@@ -446,25 +413,24 @@ impl WorkerProcess {
 
     /// Waits for the dead process and says why it died (`killed`: by the watcher, after
     /// the job was asked to stop).
-    fn bury(&mut self, killed: bool) -> ProcessOutcome {
+    fn bury(&mut self, killed: bool) -> Outcome {
         let Some(mut started) = self.started.take() else {
-            return ProcessOutcome::Died("the worker process is gone".into());
+            return Outcome::Died("the worker process is gone".into());
         };
         drop(started.stdin);
         let status = started.child.wait();
-        // The stderr thread reads until the pipe closes: give it a moment for the last
-        // lines.
-        std::thread::sleep(Duration::from_millis(50));
+        // Its last lines: the reader ends once the dead process's pipe is drained.
+        let _ = started.stderr_reader.join();
         let tail: Vec<String> = lock(&started.stderr).iter().cloned().collect();
         if killed {
-            return ProcessOutcome::Cancelled;
+            return Outcome::Cancelled;
         }
         let cause = match status {
             Ok(status) => death(status, &tail, self.isolation.memory_limit),
             Err(e) => format!("the worker process could not be waited for: {e}"),
         };
         tracing::warn!(worker = %self.name, %cause, "worker process died");
-        ProcessOutcome::Died(cause)
+        Outcome::Died(cause)
     }
 }
 
@@ -519,7 +485,7 @@ fn watch(
 fn read_reply(
     stdout: &mut BufReader<ChildStdout>,
     running: &Running,
-) -> std::io::Result<Option<ProcessOutcome>> {
+) -> std::io::Result<Option<Outcome>> {
     loop {
         let Some((kind, payload)) = read_frame(stdout, MAX_MESSAGE)? else {
             return Ok(None);
@@ -543,10 +509,10 @@ fn read_reply(
                     };
                     series.blocks.push(parse_block(kind, payload)?);
                 }
-                return Ok(Some(ProcessOutcome::Done { summary, series }));
+                return Ok(Some(Outcome::Done { summary, series }));
             }
-            Reply::Failed { message } => return Ok(Some(ProcessOutcome::Failed(message))),
-            Reply::Cancelled => return Ok(Some(ProcessOutcome::Cancelled)),
+            Reply::Failed { message } => return Ok(Some(Outcome::Failed(message))),
+            Reply::Cancelled => return Ok(Some(Outcome::Cancelled)),
         }
     }
 }

@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 use tokio::runtime::Handle;
 use tokio::sync::oneshot;
 
-use super::isolation::{ProcessOutcome, WorkerProcess};
+use super::engine::{AnyEngine, AnyJob};
+use super::isolation::WorkerProcess;
 use super::{RunFailure, RunHooks, Running, Service, StopReason, lock, ms, now_ms, panic_message};
 use crate::store::{Claimed, EncodedSeries, Ending, Heartbeat, NewResult};
 use meshdeploy_engine::Phase;
@@ -156,16 +157,7 @@ fn run_job(
     let outcome = if !held {
         Outcome::Cancelled
     } else if let Some(process) = process {
-        match process.run(&job.spec, &running) {
-            ProcessOutcome::Done { summary, series } => Outcome::Done(NewResult {
-                hash: job.hash.clone(),
-                summary,
-                series,
-            }),
-            ProcessOutcome::Failed(message) => Outcome::Failed(message),
-            ProcessOutcome::Cancelled => Outcome::Cancelled,
-            ProcessOutcome::Died(cause) => Outcome::Died(cause),
-        }
+        process.run(&job.spec, &running)
     } else {
         in_this_process(svc, &job, prepared, &running)
     };
@@ -176,7 +168,12 @@ fn run_job(
 
     // A cancel flag wins over a result that raced it only if the engine stopped.
     match outcome {
-        Outcome::Done(result) => {
+        Outcome::Done { summary, series } => {
+            let result = NewResult {
+                hash: job.hash.clone(),
+                summary,
+                series,
+            };
             svc.metrics.computed.inc();
             svc.metrics.duration.observe(elapsed.as_secs_f64());
             match rt.block_on(svc.store.complete(&job.id, worker, Some(&result), now_ms())) {
@@ -249,12 +246,19 @@ fn run_job(
     }
 }
 
-/// What one computation came to.
-enum Outcome {
-    Done(NewResult),
+/// What one computation came to, on a worker thread or in a worker process.
+#[derive(Debug)]
+pub(crate) enum Outcome {
+    /// The summary (JSON text) and the series, encoded as the store keeps it.
+    Done {
+        summary: String,
+        series: EncodedSeries,
+    },
     Failed(String),
+    /// The job stopped when asked (or its worker process was killed after
+    /// [`super::isolation::KILL_GRACE`]).
     Cancelled,
-    /// The worker process died.
+    /// The worker process died on its own: why, in words.
     Died(String),
 }
 
@@ -262,7 +266,7 @@ enum Outcome {
 fn in_this_process(
     svc: &Service,
     job: &Claimed,
-    prepared: Option<super::engine::AnyJob>,
+    prepared: Option<AnyJob>,
     running: &Running,
 ) -> Outcome {
     let progress = |phase: Phase, fraction: f64| {
@@ -272,17 +276,29 @@ fn in_this_process(
         progress: &progress,
         cancel: &running.cancel,
     };
+    compute(svc.engine.as_ref(), &job.spec, prepared, &hooks)
+}
+
+/// One computation: the job (prepared from `spec` unless `prepared` is given) run by
+/// `engine`, a panic caught as a failure, the result encoded for the store. The worker
+/// threads and the worker processes both compute through it.
+pub(crate) fn compute(
+    engine: &dyn AnyEngine,
+    spec: &str,
+    prepared: Option<AnyJob>,
+    hooks: &RunHooks,
+) -> Outcome {
     let computed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         let prepared = match prepared {
             Some(prepared) => prepared,
             None => {
-                svc.engine
-                    .prepare(&job.spec)
+                engine
+                    .prepare(spec)
                     .map_err(|e| RunFailure::Failed(e.to_string()))?
                     .job
             }
         };
-        svc.engine.run(&prepared, &hooks)
+        engine.run(&prepared, hooks)
     }))
     .unwrap_or_else(|panic| {
         Err(RunFailure::Failed(format!(
@@ -292,11 +308,10 @@ fn in_this_process(
     });
     match computed {
         Ok(computed) => match serde_json::to_string(&computed.summary) {
-            Ok(summary) => Outcome::Done(NewResult {
-                hash: job.hash.clone(),
+            Ok(summary) => Outcome::Done {
                 summary,
                 series: EncodedSeries::encode(&computed.series),
-            }),
+            },
             Err(e) => Outcome::Failed(format!("the result could not be encoded: {e}")),
         },
         Err(RunFailure::Failed(message)) => Outcome::Failed(message),
