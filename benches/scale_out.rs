@@ -79,6 +79,8 @@ fn bench(c: &mut Criterion) {
         batch_id: None,
         spec: "{}".into(),
         timeout_ms: 60_000,
+        tenant: String::new(),
+        key_id: None,
     };
     // Submission (durable: a synchronous commit) on its own.
     c.bench_function("submit_per_job", |b| {

@@ -1,1 +1,1 @@
-SELECT id, tenant, scopes, created_at, revoked_at FROM api_keys ORDER BY created_at, id
+SELECT id, tenant, scopes, created_at, revoked_at, rate_limit, queue_limit FROM api_keys ORDER BY created_at, id

@@ -34,8 +34,16 @@ pub enum KeysCommand {
         /// What the key may do, comma-separated: submit, read, admin.
         #[arg(long, default_value = "submit,read")]
         scope: String,
+        /// The key's own request rate [requests/s] [default: the server's --key-rate].
+        #[arg(long)]
+        rate: Option<f64>,
+        /// The key's own limit of queued plus running jobs [default: the server's
+        /// --key-queue].
+        #[arg(long)]
+        queue: Option<i64>,
     },
-    /// List the keys (id, tenant, scopes, created, revoked), never their tokens.
+    /// List the keys (id, tenant, scopes, created, revoked, own rate and queue quotas; `-`
+    /// for none), never their tokens.
     List,
     /// Revoke a key by its id.
     Revoke {
@@ -67,12 +75,16 @@ fn time(ms: i64) -> String {
 
 fn row(key: &ApiKey) -> String {
     format!(
-        "{}\t{}\t{}\t{}\t{}",
+        "{}\t{}\t{}\t{}\t{}\t{}\t{}",
         key.id,
         key.tenant,
         key.scopes_text(),
         time(key.created_at),
-        key.revoked_at.map_or_else(|| "-".to_string(), time)
+        key.revoked_at.map_or_else(|| "-".to_string(), time),
+        key.rate_limit
+            .map_or_else(|| "-".to_string(), |r| r.to_string()),
+        key.queue_limit
+            .map_or_else(|| "-".to_string(), |q| q.to_string())
     )
 }
 
@@ -81,10 +93,19 @@ async fn keys(args: &KeysArgs) -> Result<(), CliError> {
     let store = store::connect(&args.database).await.map_err(open)?;
     let failed = |e: store::StoreError| CliError::Failure(e.to_string());
     match &args.command {
-        KeysCommand::Create { tenant, scope } => {
+        KeysCommand::Create {
+            tenant,
+            scope,
+            rate,
+            queue,
+        } => {
             let scopes = auth::parse_scopes(scope).map_err(|e| CliError::Input(e.to_string()))?;
-            let (key, token, hash) = auth::generate(tenant, scopes, now_ms())
-                .map_err(|e| CliError::Input(e.to_string()))?;
+            let own = auth::Quotas {
+                rate: *rate,
+                queue: *queue,
+            };
+            let (key, token, hash) = auth::generate(tenant, scopes, own, now_ms())
+                .map_err(|e| CliError::Input(format!("--{e}")))?;
             store.insert_key(&key, &hash).await.map_err(failed)?;
             eprintln!(
                 "key {} for tenant {} ({}); its token, shown this once:",
@@ -95,7 +116,7 @@ async fn keys(args: &KeysArgs) -> Result<(), CliError> {
             println!("{token}");
         }
         KeysCommand::List => {
-            println!("id\ttenant\tscopes\tcreated\trevoked");
+            println!("id\ttenant\tscopes\tcreated\trevoked\trate\tqueue");
             for key in store.list_keys().await.map_err(failed)? {
                 println!("{}", row(&key));
             }

@@ -18,7 +18,7 @@ use clap::Args;
 
 use meshdeploy_engine::cost::parse_bytes;
 use meshdeploy_service::api::server::{ServerConfig, start};
-use meshdeploy_service::auth::AuthMode;
+use meshdeploy_service::auth::{AuthMode, Quotas};
 use meshdeploy_service::service::ServiceConfig;
 use meshdeploy_service::service::isolation::Isolation;
 use meshdeploy_service::service::physics::{Budgets, PhysicsEngine};
@@ -98,6 +98,15 @@ pub struct ServeArgs {
     /// on an address other than loopback.
     #[arg(long, env = "MESHDEPLOY_AUTH", value_enum, default_value_t = AuthChoice::Auto)]
     pub auth: AuthChoice,
+    /// Requests per second of each API key (a burst of one second's passes; beyond it,
+    /// HTTP 429 / RESOURCE_EXHAUSTED with a retry hint), unless the key has its own rate
+    /// (`keys create --rate`). Counted per server instance.
+    #[arg(long, env = "MESHDEPLOY_KEY_RATE", default_value_t = Quotas::DEFAULT.rate)]
+    pub key_rate: f64,
+    /// Queued plus running jobs of each API key beyond which its submissions get HTTP 429,
+    /// unless the key has its own quota (`keys create --queue`).
+    #[arg(long, env = "MESHDEPLOY_KEY_QUEUE", default_value_t = Quotas::DEFAULT.queue)]
+    pub key_queue: i64,
     /// Test hook: claimed jobs wait, marked running, until this file exists.
     #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
     pub hold_file: Option<PathBuf>,
@@ -174,8 +183,16 @@ impl ServeArgs {
             }
             AuthChoice::Auto => AuthMode::Required,
         };
+        meshdeploy_service::auth::check_rate(self.key_rate)
+            .map_err(|e| format!("--key-rate: {e}"))?;
+        meshdeploy_service::auth::check_queue(self.key_queue)
+            .map_err(|e| format!("--key-queue: {e}"))?;
         Ok(ServerConfig {
             auth,
+            quotas: Quotas {
+                rate: self.key_rate,
+                queue: self.key_queue,
+            },
             http: self.http,
             grpc: self.grpc,
             database: self.database.clone(),

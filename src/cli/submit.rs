@@ -108,8 +108,21 @@ pub enum JobsAction {
 const EXIT_JOB_FAILED: u8 = 1;
 const EXIT_USAGE: u8 = 2;
 const EXIT_SERVER: u8 = 3;
-/// Interval between two polls of a submitted job's state over REST.
+/// Interval between two polls of one submitted job's state over REST, with one job.
 const POLL: Duration = Duration::from_millis(100);
+/// Longest interval between two polls of one job.
+const POLL_MAX: Duration = Duration::from_secs(2);
+/// How long one request waits in all for the server's 429 retry hints (a full queue, a
+/// key over its quota) before the job counts as rejected.
+const PATIENCE: Duration = Duration::from_secs(600);
+
+/// The poll interval of each of `jobs` jobs followed at once: [`POLL`] per job up to
+/// [`POLL_MAX`], so that following many jobs asks about ten states a second in all and
+/// stays within a key's request rate.
+fn poll_interval(jobs: usize) -> Duration {
+    POLL.saturating_mul(u32::try_from(jobs.max(1)).unwrap_or(u32::MAX))
+        .min(POLL_MAX)
+}
 
 /// A failure of the whole command, with its exit status.
 struct Fatal(u8, String);
@@ -313,7 +326,8 @@ async fn run_rest(
 ) -> Result<Outcome, Fatal> {
     let mut client = RestClient::new(args.server_url())
         .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?
-        .with_poll_interval(POLL);
+        .with_poll_interval(poll_interval(args.jobs.len()))
+        .with_patience(PATIENCE);
     if let Some(token) = &args.token {
         client = client.with_token(token);
     }

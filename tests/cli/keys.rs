@@ -76,11 +76,41 @@ fn keys_are_created_listed_and_revoked_and_stored_as_hashes() {
         text(&again.stderr)
     );
 
+    // A key's own quotas are listed; `-` where the server's defaults apply.
+    let own = keys(
+        &database,
+        &["create", "--tenant", "lab", "--rate", "2.5", "--queue", "7"],
+    );
+    assert!(own.status.success(), "{}", text(&own.stderr));
+    let own_id = text(&own.stdout)[4..16].to_string();
+    let listed = text(&keys(&database, &["list"]).stdout);
+    let fields = |id: &str| -> Vec<String> {
+        let line = listed.lines().find(|l| l.starts_with(id)).unwrap();
+        line.split('\t').map(str::to_string).collect()
+    };
+    assert_eq!(fields(&own_id)[5..], ["2.5", "7"]);
+    assert_eq!(fields(&id)[5..], ["-", "-"]);
+
     for (args, field) in [
-        (["create", "--tenant", "a b", "--scope", "read"], "tenant:"),
-        (["create", "--tenant", "lab", "--scope", "write"], "scope:"),
+        (
+            &["create", "--tenant", "a b", "--scope", "read"][..],
+            "tenant:",
+        ),
+        (&["create", "--tenant", "lab", "--scope", "write"], "scope:"),
+        (
+            &["create", "--tenant", "lab", "--rate", "0"],
+            "--rate: must be",
+        ),
+        (
+            &["create", "--tenant", "lab", "--rate", "NaN"],
+            "--rate: must be",
+        ),
+        (
+            &["create", "--tenant", "lab", "--queue", "0"],
+            "--queue: must be",
+        ),
     ] {
-        let refused = keys(&database, &args);
+        let refused = keys(&database, args);
         assert_eq!(refused.status.code(), Some(2));
         assert!(
             text(&refused.stderr).contains(field),

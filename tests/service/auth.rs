@@ -16,7 +16,7 @@ use crate::common::paper_job;
 use crate::common::process::Serve;
 
 /// Runs `meshdeploy keys ARGS` on `database`; its stdout.
-fn keys(database: &str, args: &[&str]) -> String {
+pub fn keys(database: &str, args: &[&str]) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_meshdeploy"))
         .arg("keys")
         .args(["--database", database])

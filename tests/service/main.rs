@@ -4,7 +4,7 @@
 //! across restarts of the binary, and several instances scaling out on PostgreSQL.
 //!
 //! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
-//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`) one subject.
+//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`, `tenants::`) one subject.
 
 mod common;
 
@@ -18,3 +18,4 @@ mod restart;
 mod scale_out;
 mod storage;
 mod store;
+mod tenants;

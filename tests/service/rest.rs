@@ -713,7 +713,10 @@ async fn the_server_on_postgresql_caches_attaches_and_cancels() {
     s.stop().await;
     // The jobs were in the test's schema, not in the default one.
     let store = db.store().await;
-    assert_eq!(store.list_jobs(None, None, 100).await.unwrap().len(), 3);
+    assert_eq!(
+        store.list_jobs(None, None, None, 100).await.unwrap().len(),
+        3
+    );
     drop(store);
     db.drop().await;
 }

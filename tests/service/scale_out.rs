@@ -243,6 +243,8 @@ async fn the_database_announces_new_work_and_job_changes() {
         batch_id: None,
         spec: "{}".into(),
         timeout_ms: 60_000,
+        tenant: String::new(),
+        key_id: None,
     };
     store.submit(&job, 1).await.unwrap();
     let mut next = async || {

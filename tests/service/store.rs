@@ -58,6 +58,8 @@ fn new_job(hash: &str) -> NewJob {
         batch_id: None,
         spec: format!("{{\"h\":\"{hash}\"}}"),
         timeout_ms: 60_000,
+        tenant: String::new(),
+        key_id: None,
     }
 }
 
@@ -120,6 +122,7 @@ store_tests!(
     series_are_stored_in_blocks,
     retention_and_least_recently_used_eviction,
     api_keys_are_found_by_their_token_hash,
+    jobs_are_listed_per_tenant_and_counted_per_key,
 );
 
 async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
@@ -358,14 +361,17 @@ async fn list_pages_and_counts(s: &Arc<dyn Store>) {
     assert_eq!(batch, ids[2..5]);
     let c = s.claim("w", 100, 10_000).await.unwrap().unwrap();
     assert_eq!(c.id, ids[0]);
-    let page1 = s.list_jobs(None, None, 3).await.unwrap();
+    let page1 = s.list_jobs(None, None, None, 3).await.unwrap();
     let got: Vec<&str> = page1.iter().map(|j| j.id.as_str()).collect();
     assert_eq!(got, [ids[6].as_str(), ids[5].as_str(), ids[4].as_str()]);
-    let page2 = s.list_jobs(None, Some(page1[2].seq), 10).await.unwrap();
+    let page2 = s
+        .list_jobs(None, None, Some(page1[2].seq), 10)
+        .await
+        .unwrap();
     assert_eq!(page2.len(), 4);
     assert_eq!(page2[3].id, ids[0]);
     let running = s
-        .list_jobs(Some(JobStatus::Running), None, 10)
+        .list_jobs(None, Some(JobStatus::Running), None, 10)
         .await
         .unwrap();
     assert_eq!(running.len(), 1);
@@ -587,9 +593,18 @@ async fn retention_and_least_recently_used_eviction(s: &Arc<dyn Store>) {
 /// a revoked key is still found, with its revocation, and cannot be revoked twice.
 async fn api_keys_are_found_by_their_token_hash(s: &Arc<dyn Store>) {
     use meshdeploy::auth::{self, Scope};
-    let (a, token_a, hash_a) =
-        auth::generate("lab-a", vec![Scope::Submit, Scope::Read], 10).unwrap();
-    let (b, _, hash_b) = auth::generate("lab-b", vec![Scope::Admin], 20).unwrap();
+    let (a, token_a, hash_a) = auth::generate(
+        "lab-a",
+        vec![Scope::Submit, Scope::Read],
+        Default::default(),
+        10,
+    )
+    .unwrap();
+    let own = auth::Quotas {
+        rate: Some(2.5),
+        queue: Some(7),
+    };
+    let (b, _, hash_b) = auth::generate("lab-b", vec![Scope::Admin], own, 20).unwrap();
     s.insert_key(&a, &hash_a).await.unwrap();
     s.insert_key(&b, &hash_b).await.unwrap();
     assert_eq!(
@@ -614,4 +629,64 @@ async fn api_keys_are_found_by_their_token_hash(s: &Arc<dyn Store>) {
     assert!(!s.revoke_key("nope", 40).await.unwrap());
     let revoked = s.key_by_token_hash(&hash_a).await.unwrap().unwrap();
     assert_eq!(revoked.revoked_at, Some(30));
+}
+
+/// A tenant's listing holds its jobs only, newest first, paged; the active jobs of a key
+/// are counted by key; a tenant has the hashes of its own jobs only.
+async fn jobs_are_listed_per_tenant_and_counted_per_key(s: &Arc<dyn Store>) {
+    let mut of = std::collections::HashMap::<&str, Vec<String>>::new();
+    for (k, (tenant, key)) in [
+        ("a", "ka1"),
+        ("b", "kb"),
+        ("a", "ka2"),
+        ("a", "ka1"),
+        ("", ""),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut job = new_job(&format!("T{k}"));
+        job.tenant = tenant.into();
+        job.key_id = (!key.is_empty()).then(|| key.to_string());
+        s.submit(&job, i64::try_from(k).unwrap()).await.unwrap();
+        of.entry(tenant).or_default().push(job.id);
+    }
+    let ids = |jobs: Vec<meshdeploy::store::JobRecord>| {
+        jobs.into_iter().map(|j| j.id).collect::<Vec<_>>()
+    };
+    let mut newest_first = of["a"].clone();
+    newest_first.reverse();
+    assert_eq!(
+        ids(s.list_jobs(Some("a"), None, None, 10).await.unwrap()),
+        newest_first
+    );
+    let page = s.list_jobs(Some("a"), None, None, 2).await.unwrap();
+    assert_eq!(ids(page.clone()), newest_first[..2]);
+    assert_eq!(
+        ids(s
+            .list_jobs(Some("a"), None, Some(page[1].seq), 10)
+            .await
+            .unwrap()),
+        newest_first[2..]
+    );
+    assert_eq!(
+        ids(s.list_jobs(Some("b"), None, None, 10).await.unwrap()),
+        of["b"]
+    );
+    assert!(
+        s.list_jobs(Some("c"), None, None, 10)
+            .await
+            .unwrap()
+            .is_empty()
+    );
+    assert_eq!(s.list_jobs(None, None, None, 10).await.unwrap().len(), 5);
+    let record = s.get_job(&of["b"][0]).await.unwrap().unwrap();
+    assert_eq!(record.tenant, "b");
+    assert_eq!(s.count_active_by_key("ka1").await.unwrap(), 2);
+    assert_eq!(s.count_active_by_key("kb").await.unwrap(), 1);
+    s.cancel(&of["a"][0], 10).await.unwrap();
+    assert_eq!(s.count_active_by_key("ka1").await.unwrap(), 1);
+    assert!(s.tenant_has_hash("a", "T0").await.unwrap());
+    assert!(!s.tenant_has_hash("b", "T0").await.unwrap());
+    assert!(s.tenant_has_hash("", "T4").await.unwrap());
 }

@@ -11,8 +11,14 @@
 //! Bearer <token>`; gRPC: the `authorization` metadata, same form), and the
 //! [`Authenticator`] answers 401 / `UNAUTHENTICATED` for a missing, unknown or revoked
 //! key and 403 / `PERMISSION_DENIED` for a key without the request's [`Scope`].
+//!
+//! A key reaches the jobs of its tenant only ([`Principal::tenant`]), and it has quotas
+//! ([`Quotas`]): requests per second, checked here per instance (a token bucket of one
+//! second's requests, answered 429 / `RESOURCE_EXHAUSTED` with a retry hint beyond it),
+//! and queued plus running jobs, checked by the service at submission.
 
 use std::collections::HashMap;
+use std::num::NonZeroU32;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -37,7 +43,7 @@ meshdeploy_engine::named_enum! {
 }
 
 /// A key as the store lists it (never its token).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ApiKey {
     pub id: String,
     pub tenant: String,
@@ -45,6 +51,10 @@ pub struct ApiKey {
     /// Milliseconds since the Unix epoch.
     pub created_at: i64,
     pub revoked_at: Option<i64>,
+    /// The key's own request rate [requests/s]; `None`: the server's default.
+    pub rate_limit: Option<f64>,
+    /// The key's own limit of queued plus running jobs; `None`: the server's default.
+    pub queue_limit: Option<i64>,
 }
 
 impl ApiKey {
@@ -120,9 +130,22 @@ pub fn token_hash(token: &str) -> String {
 pub fn generate(
     tenant: &str,
     scopes: Vec<Scope>,
+    own: Quotas<Option<f64>, Option<i64>>,
     now_ms: i64,
 ) -> Result<(ApiKey, String, String), KeyError> {
     check_tenant(tenant)?;
+    if let Some(rate) = own.rate {
+        check_rate(rate).map_err(|message| KeyError {
+            field: "rate",
+            message,
+        })?;
+    }
+    if let Some(queue) = own.queue {
+        check_queue(queue).map_err(|message| KeyError {
+            field: "queue",
+            message,
+        })?;
+    }
     let id = uuid::Uuid::new_v4().simple().to_string()[..12].to_string();
     let secret = format!(
         "{}{}",
@@ -137,8 +160,60 @@ pub fn generate(
         scopes,
         created_at: now_ms,
         revoked_at: None,
+        rate_limit: own.rate,
+        queue_limit: own.queue,
     };
     Ok((key, token, hash))
+}
+
+/// A key's quotas: requests per second and queued plus running jobs. The server's
+/// defaults are `Quotas<f64, i64>`; a key's own, each optional, `Quotas<Option<f64>,
+/// Option<i64>>`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Quotas<R = f64, Q = i64> {
+    /// Requests per second [1/s]; a burst of one second's requests (at least one) passes.
+    pub rate: R,
+    /// Queued plus running jobs.
+    pub queue: Q,
+}
+
+impl Quotas {
+    /// The server's defaults: 50 requests per second, 200 active jobs per key.
+    pub const DEFAULT: Quotas = Quotas {
+        rate: 50.0,
+        queue: 200,
+    };
+
+    /// A key's quotas: its own where it has them, these defaults otherwise.
+    pub fn of(&self, key: &ApiKey) -> Quotas {
+        Quotas {
+            rate: key.rate_limit.unwrap_or(self.rate),
+            queue: key.queue_limit.unwrap_or(self.queue),
+        }
+    }
+}
+
+/// Highest request rate a quota may state [1/s].
+pub const MAX_RATE: f64 = 1e6;
+
+/// Checks a request rate [1/s]: finite, positive, at most [`MAX_RATE`].
+pub fn check_rate(rate: f64) -> Result<(), String> {
+    if rate.is_finite() && rate > 0.0 && rate <= MAX_RATE {
+        Ok(())
+    } else {
+        Err(format!(
+            "must be a number of requests per second above 0 and at most {MAX_RATE:e}, got {rate}"
+        ))
+    }
+}
+
+/// Checks a queue quota: at least one job.
+pub fn check_queue(queue: i64) -> Result<(), String> {
+    if queue >= 1 {
+        Ok(())
+    } else {
+        Err(format!("must be at least 1 job, got {queue}"))
+    }
 }
 
 /// Whether a server asks for keys.
@@ -158,6 +233,8 @@ pub struct Principal {
     pub key_id: String,
     pub tenant: String,
     pub scopes: Vec<Scope>,
+    /// Most queued plus running jobs of this key.
+    pub queue_limit: i64,
 }
 
 /// How long a looked-up key is trusted before the store is asked again: a revocation
@@ -167,21 +244,52 @@ pub const KEY_CACHE: Duration = Duration::from_secs(2);
 /// Most looked-up tokens kept (the map is emptied when full).
 const KEY_CACHE_ENTRIES: usize = 10_000;
 
-/// Checks the tokens of requests against the store's keys.
+type Limiter = governor::DefaultDirectRateLimiter;
+
+/// Checks the tokens of requests against the store's keys, and their request rates.
 pub struct Authenticator {
     mode: AuthMode,
     store: Arc<dyn Store>,
+    quotas: Quotas,
     /// Looked-up token hashes: when, and the key found (`None`: no such key).
     cache: Mutex<HashMap<String, (Instant, Option<ApiKey>)>>,
+    /// Each key's token bucket, by key id, with the rate it was made for.
+    limiters: Mutex<HashMap<String, (f64, Arc<Limiter>)>>,
 }
 
 impl Authenticator {
-    pub fn new(mode: AuthMode, store: Arc<dyn Store>) -> Self {
+    /// Checks keys if `mode` asks for them, with `quotas` for keys without their own.
+    pub fn new(mode: AuthMode, store: Arc<dyn Store>, quotas: Quotas) -> Self {
         Self {
             mode,
             store,
+            quotas,
             cache: Mutex::new(HashMap::new()),
+            limiters: Mutex::new(HashMap::new()),
         }
+    }
+
+    /// Takes one request from key `id`'s bucket (`rate` requests per second, a burst of
+    /// one second's): the seconds to wait if it is empty.
+    fn throttle(&self, id: &str, rate: f64) -> Option<f64> {
+        let limiter = {
+            let mut limiters = crate::service::lock(&self.limiters);
+            if limiters.len() >= KEY_CACHE_ENTRIES && !limiters.contains_key(id) {
+                limiters.clear();
+            }
+            let entry = limiters
+                .entry(id.to_string())
+                .or_insert_with(|| (rate, Arc::new(limiter(rate))));
+            if entry.0 != rate {
+                *entry = (rate, Arc::new(limiter(rate)));
+            }
+            Arc::clone(&entry.1)
+        };
+        let refused = limiter.check().err()?;
+        let wait = refused.wait_time_from(governor::clock::Clock::now(
+            &governor::clock::DefaultClock::default(),
+        ));
+        Some(wait.as_secs_f64())
     }
 
     pub fn mode(&self) -> AuthMode {
@@ -242,12 +350,41 @@ impl Authenticator {
                 scope.as_str()
             )));
         }
+        let quotas = self.quotas.of(&key);
+        if let Some(wait) = self.throttle(&key.id, quotas.rate) {
+            return Err(ServiceError::QuotaExceeded {
+                message: format!(
+                    "API key {} is over its rate of {} requests per second",
+                    key.id, quotas.rate
+                ),
+                retry_after_secs: retry_secs(wait),
+            });
+        }
         Ok(Some(Principal {
             key_id: key.id,
             tenant: key.tenant,
             scopes: key.scopes,
+            queue_limit: quotas.queue,
         }))
     }
+}
+
+/// A token bucket of `rate` requests per second holding one second's requests (at least
+/// one).
+fn limiter(rate: f64) -> Limiter {
+    let period = Duration::from_secs_f64(1.0 / rate.clamp(1.0 / 86_400.0, MAX_RATE));
+    // `rate` is at most MAX_RATE, so the burst fits; at least one request passes.
+    let burst =
+        NonZeroU32::new(rate.floor().clamp(1.0, MAX_RATE) as u32).unwrap_or(NonZeroU32::MIN);
+    let quota = governor::Quota::with_period(period)
+        .unwrap_or_else(|| governor::Quota::per_second(NonZeroU32::MIN))
+        .allow_burst(burst);
+    governor::RateLimiter::direct(quota)
+}
+
+/// A wait [s] as a `Retry-After` hint: whole seconds, at least one.
+fn retry_secs(wait: f64) -> u64 {
+    (wait.ceil() as u64).max(1)
 }
 
 /// The scope a REST request needs; `None` for the open endpoints.
@@ -301,7 +438,8 @@ mod tests {
 
     #[test]
     fn tokens_are_unique_and_only_their_hash_is_kept() {
-        let (key, token, hash) = generate("team-a", vec![Scope::Read], 1).unwrap();
+        let (key, token, hash) =
+            generate("team-a", vec![Scope::Read], Quotas::default(), 1).unwrap();
         assert!(token.starts_with(&format!("mdk_{}_", key.id)));
         assert_eq!(token.len(), 4 + 12 + 1 + 64);
         assert_eq!(hash, token_hash(&token));
@@ -310,7 +448,8 @@ mod tests {
             !hash.contains(&token[17..]),
             "the hash does not hold the secret"
         );
-        let (other, token2, _) = generate("team-a", vec![Scope::Read], 1).unwrap();
+        let (other, token2, _) =
+            generate("team-a", vec![Scope::Read], Quotas::default(), 1).unwrap();
         assert_ne!((key.id, token), (other.id, token2));
         // An independent check of the digest: SHA-256("abc").
         assert_eq!(

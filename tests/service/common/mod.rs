@@ -207,6 +207,7 @@ pub fn test_config(dir: &std::path::Path) -> ServerConfig {
             ..ServiceConfig::default()
         },
         auth: meshdeploy::auth::AuthMode::Off,
+        quotas: meshdeploy::auth::Quotas::DEFAULT,
     }
 }
 

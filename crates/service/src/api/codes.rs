@@ -65,6 +65,8 @@ error_codes! {
     Unauthenticated => "unauthenticated", "Unauthenticated", UNAUTHORIZED, Unauthenticated;
     /// An API key without the request's scope.
     Forbidden => "forbidden", "Forbidden", FORBIDDEN, PermissionDenied;
+    /// An API key over its request rate or its queue quota; retry after the hint.
+    QuotaExceeded => "quota-exceeded", "Quota exceeded", TOO_MANY_REQUESTS, ResourceExhausted;
     /// A failure of the server or its database.
     Internal => "internal", "Internal error", INTERNAL_SERVER_ERROR, Internal;
     /// A request body over the limit (REST; gRPC refuses such a message itself).
@@ -91,17 +93,21 @@ impl Code {
             ServiceError::ShuttingDown => Code::ShuttingDown,
             ServiceError::Unauthenticated(_) => Code::Unauthenticated,
             ServiceError::Forbidden(_) => Code::Forbidden,
+            ServiceError::QuotaExceeded { .. } => Code::QuotaExceeded,
             ServiceError::Store(e) if e.is_transient() => Code::DatabaseUnavailable,
             ServiceError::Store(_) | ServiceError::Internal(_) => Code::Internal,
         }
     }
 
-    /// The retry hint of an answer with this code to `e` [s]: a full queue's own, or
-    /// [`DATABASE_RETRY_AFTER_SECS`] while the database is unreachable.
+    /// The retry hint of an answer with this code to `e` [s]: a full queue's or a
+    /// quota's own, or [`DATABASE_RETRY_AFTER_SECS`] while the database is unreachable.
     pub fn retry_after(e: &ServiceError) -> Option<u64> {
         match (e, Code::of(e)) {
             (
                 ServiceError::QueueFull {
+                    retry_after_secs, ..
+                }
+                | ServiceError::QuotaExceeded {
                     retry_after_secs, ..
                 },
                 _,

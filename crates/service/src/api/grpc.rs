@@ -15,6 +15,7 @@ use futures::{Stream, StreamExt};
 use tonic::{Request, Response, Status};
 
 use super::codes::Code;
+use crate::auth::Principal;
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
 use crate::store::{JobRecord, JobStatus};
@@ -169,13 +170,18 @@ pub fn chunk_pb(offset: usize, series: &Series) -> pb::SeriesChunk {
 
 type EventStream = Pin<Box<dyn Stream<Item = Result<pb::JobEvent, Status>> + Send + 'static>>;
 
-fn event_stream(svc: &Arc<Service>, id: String, chunk_rows: u32) -> EventStream {
+fn event_stream(
+    svc: &Arc<Service>,
+    id: String,
+    who: Option<Principal>,
+    chunk_rows: u32,
+) -> EventStream {
     let rows = if chunk_rows == 0 {
         DEFAULT_CHUNK_ROWS
     } else {
         chunk_rows as usize
     };
-    let events = svc.events(id, rows, 0);
+    let events = svc.events(id, who, rows, 0);
     Box::pin(async_stream::stream! {
         futures::pin_mut!(events);
         while let Some(event) = events.next().await {
@@ -206,6 +212,11 @@ fn event_stream(svc: &Arc<Service>, id: String, chunk_rows: u32) -> EventStream 
     })
 }
 
+/// The caller of a call, when the server asks for keys (put there by [`AuthLayer`]).
+fn caller<T>(request: &Request<T>) -> Option<Principal> {
+    request.extensions().get::<Principal>().cloned()
+}
+
 /// The `meshdeploy.v1.Meshdeploy` implementation.
 pub struct GrpcApi {
     svc: Arc<Service>,
@@ -217,8 +228,9 @@ impl Meshdeploy for GrpcApi {
         &self,
         request: Request<pb::SubmitJobRequest>,
     ) -> Result<Response<pb::Job>, Status> {
+        let who = caller(&request);
         let job = request.into_inner().job_json;
-        let s = self.svc.submit(&job).await.map_err(status)?;
+        let s = self.svc.submit(&job, who.as_ref()).await.map_err(status)?;
         Ok(Response::new(submitted_pb(s)))
     }
 
@@ -226,8 +238,13 @@ impl Meshdeploy for GrpcApi {
         &self,
         request: Request<pb::SubmitBatchRequest>,
     ) -> Result<Response<pb::SubmitBatchResponse>, Status> {
+        let who = caller(&request);
         let jobs = request.into_inner().jobs_json;
-        let (batch_id, submitted) = self.svc.submit_batch(&jobs).await.map_err(status)?;
+        let (batch_id, submitted) = self
+            .svc
+            .submit_batch(&jobs, who.as_ref())
+            .await
+            .map_err(status)?;
         Ok(Response::new(pb::SubmitBatchResponse {
             batch_id,
             jobs: submitted.into_iter().map(submitted_pb).collect(),
@@ -238,9 +255,10 @@ impl Meshdeploy for GrpcApi {
         &self,
         request: Request<pb::GetJobRequest>,
     ) -> Result<Response<pb::Job>, Status> {
+        let who = caller(&request);
         let job = self
             .svc
-            .job(&request.into_inner().id)
+            .job(&request.into_inner().id, who.as_ref())
             .await
             .map_err(status)?;
         Ok(Response::new(job_pb(job)))
@@ -250,6 +268,7 @@ impl Meshdeploy for GrpcApi {
         &self,
         request: Request<pb::ListJobsRequest>,
     ) -> Result<Response<pb::ListJobsResponse>, Status> {
+        let who = caller(&request);
         let r = request.into_inner();
         let filter = match pb::JobStatus::try_from(r.status) {
             Ok(pb::JobStatus::Unspecified) => None,
@@ -264,7 +283,7 @@ impl Meshdeploy for GrpcApi {
         let limit = (r.limit != 0).then_some(r.limit);
         let (jobs, next) = self
             .svc
-            .list(filter, Some(r.cursor.as_str()), limit)
+            .list(who.as_ref(), filter, Some(r.cursor.as_str()), limit)
             .await
             .map_err(status)?;
         Ok(Response::new(pb::ListJobsResponse {
@@ -277,9 +296,10 @@ impl Meshdeploy for GrpcApi {
         &self,
         request: Request<pb::CancelJobRequest>,
     ) -> Result<Response<pb::Job>, Status> {
+        let who = caller(&request);
         let job = self
             .svc
-            .cancel(&request.into_inner().id)
+            .cancel(&request.into_inner().id, who.as_ref())
             .await
             .map_err(status)?;
         Ok(Response::new(job_pb(job)))
@@ -291,9 +311,15 @@ impl Meshdeploy for GrpcApi {
         &self,
         request: Request<pb::StreamSeriesRequest>,
     ) -> Result<Response<EventStream>, Status> {
+        let who = caller(&request);
         let r = request.into_inner();
-        self.svc.job(&r.id).await.map_err(status)?;
-        Ok(Response::new(event_stream(&self.svc, r.id, r.chunk_rows)))
+        self.svc.job(&r.id, who.as_ref()).await.map_err(status)?;
+        Ok(Response::new(event_stream(
+            &self.svc,
+            r.id,
+            who,
+            r.chunk_rows,
+        )))
     }
 
     type AnalyzeStream = EventStream;
@@ -302,11 +328,17 @@ impl Meshdeploy for GrpcApi {
         &self,
         request: Request<pb::AnalyzeRequest>,
     ) -> Result<Response<EventStream>, Status> {
+        let who = caller(&request);
         let r = request.into_inner();
-        let s = self.svc.submit(&r.job_json).await.map_err(status)?;
+        let s = self
+            .svc
+            .submit(&r.job_json, who.as_ref())
+            .await
+            .map_err(status)?;
         Ok(Response::new(event_stream(
             &self.svc,
             s.job.id,
+            who,
             r.chunk_rows,
         )))
     }
@@ -421,13 +453,18 @@ where
         let mut inner = std::mem::replace(&mut self.inner, clone);
         let auth = Arc::clone(&self.auth);
         Box::pin(async move {
+            let mut request = request;
             if let Some(scope) = crate::auth::grpc_scope(request.uri().path()) {
                 let header = request
                     .headers()
                     .get("authorization")
                     .and_then(|v| v.to_str().ok());
-                if let Err(e) = auth.check(header, scope).await {
-                    return Ok(status(e).into_http());
+                match auth.check(header, scope).await {
+                    Ok(Some(principal)) => {
+                        request.extensions_mut().insert(principal);
+                    }
+                    Ok(None) => {}
+                    Err(e) => return Ok(status(e).into_http()),
                 }
             }
             inner.call(request).await

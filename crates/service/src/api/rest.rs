@@ -15,7 +15,7 @@ use axum::http::{HeaderMap, HeaderValue, Request, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use axum::{Json, Router};
+use axum::{Extension, Json, Router};
 use futures::StreamExt;
 use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
@@ -26,7 +26,7 @@ use tower_http::trace::TraceLayer;
 use utoipa::{OpenApi, ToSchema};
 
 use super::codes::Code;
-use crate::auth::{self, Authenticator};
+use crate::auth::{self, Authenticator, Principal};
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
 use crate::store::{JobRecord, JobStatus};
@@ -254,27 +254,39 @@ const FINISHED_DOCS: usize = 10_000;
 /// its summary JSON again and serializing it.
 /// Each document is kept with its job's `finished_at`, so that it is dropped once the job
 /// is past the retention.
+/// Each is kept with its job's tenant too, and answers only that tenant's requests.
 #[derive(Default)]
-struct FinishedDocs(Mutex<HashMap<String, (Option<i64>, Bytes)>>);
+struct FinishedDocs(Mutex<HashMap<String, FinishedDoc>>);
+
+/// A finished job's document: its `finished_at`, its tenant, the JSON bytes.
+type FinishedDoc = (Option<i64>, String, Bytes);
 
 impl FinishedDocs {
-    fn get(&self, id: &str, svc: &Service) -> Option<Bytes> {
+    /// The document of job `id`, if kept, current, and `who`'s to see.
+    fn get(&self, id: &str, svc: &Service, who: Option<&Principal>) -> Option<Bytes> {
         let mut docs = crate::service::lock(&self.0);
-        let (finished_at, doc) = docs.get(id)?;
+        let (finished_at, tenant, doc) = docs.get(id)?;
         if svc.expired(*finished_at) {
             docs.remove(id);
             return None;
         }
-        Some(doc.clone())
+        who.is_none_or(|w| w.tenant == *tenant).then(|| doc.clone())
     }
 
-    fn insert(&self, id: String, finished_at: Option<i64>, doc: Bytes) {
+    fn insert(&self, id: String, doc: FinishedDoc) {
         let mut docs = crate::service::lock(&self.0);
         if docs.len() >= FINISHED_DOCS {
             docs.clear();
         }
-        docs.insert(id, (finished_at, doc));
+        docs.insert(id, doc);
     }
+}
+
+/// The caller of a request, when the server asks for keys (see [`authenticate`]).
+type Caller = Option<Extension<Principal>>;
+
+fn who(caller: &Caller) -> Option<&Principal> {
+    caller.as_ref().map(|Extension(p)| p)
 }
 
 /// The handlers' state.
@@ -386,10 +398,11 @@ pub fn router(svc: Arc<Service>, body_limit: usize, auth: Arc<Authenticator>) ->
     ))]
 async fn submit_job(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult<Response> {
     let body = body?;
-    let submitted = svc.submit(utf8(&body)?).await?;
+    let submitted = svc.submit(utf8(&body)?, who(&caller)).await?;
     let location = format!("/v1/jobs/{}", submitted.job.id);
     let mut res = (
         StatusCode::ACCEPTED,
@@ -414,6 +427,7 @@ async fn submit_job(
     ))]
 async fn submit_batch(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult<(StatusCode, Json<BatchView>)> {
     let body = body?;
@@ -429,7 +443,7 @@ async fn submit_batch(
         _ => return Err(ServiceError::Malformed(expected.into()).into()),
     };
     let jobs: Vec<String> = jobs.iter().map(serde_json::Value::to_string).collect();
-    let (batch_id, submitted) = svc.submit_batch(&jobs).await?;
+    let (batch_id, submitted) = svc.submit_batch(&jobs, who(&caller)).await?;
     Ok((
         StatusCode::ACCEPTED,
         Json(BatchView {
@@ -445,9 +459,10 @@ async fn submit_batch(
         (status = 404, description = "No such batch", body = Problem, content_type = "application/problem+json")))]
 async fn get_batch(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<Json<BatchView>> {
-    let jobs = svc.batch(&id).await?;
+    let jobs = svc.batch(&id, who(&caller)).await?;
     Ok(Json(BatchView {
         batch_id: id,
         jobs: jobs.into_iter().map(JobView::from_record).collect(),
@@ -458,19 +473,24 @@ async fn get_batch(
 #[utoipa::path(get, path = "/v1/jobs/{id}", params(("id" = String, Path)),
     responses((status = 200, description = "The job", body = JobView),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json")))]
-async fn get_job(State(st): State<RestState>, Path(id): Path<String>) -> ApiResult<Response> {
-    if let Some(doc) = st.docs.get(&id, &st.svc) {
+async fn get_job(
+    State(st): State<RestState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    if let Some(doc) = st.docs.get(&id, &st.svc, who(&caller)) {
         return Ok(json_response(doc));
     }
-    let job = st.svc.job(&id).await?;
+    let job = st.svc.job(&id, who(&caller)).await?;
     let finished = job.status().is_terminal();
     let finished_at = job.finished_at;
+    let tenant = job.tenant.clone();
     let doc = Bytes::from(
         serde_json::to_vec(&JobView::from_record(job))
             .map_err(|e| ServiceError::Internal(format!("serializing a job: {e}")))?,
     );
     if finished {
-        st.docs.insert(id, finished_at, doc.clone());
+        st.docs.insert(id, (finished_at, tenant, doc.clone()));
     }
     Ok(json_response(doc))
 }
@@ -492,6 +512,7 @@ struct ListQuery {
         (status = 400, description = "A bad query parameter", body = Problem, content_type = "application/problem+json")))]
 async fn list_jobs(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     q: Result<Query<ListQuery>, QueryRejection>,
 ) -> ApiResult<Json<JobPage>> {
     let Query(q) = q?;
@@ -503,7 +524,7 @@ async fn list_jobs(
         ),
     };
     let (jobs, next_cursor) = svc
-        .list(status, q.cursor.as_deref(), q.limit)
+        .list(who(&caller), status, q.cursor.as_deref(), q.limit)
         .await
         .map_err(|e| match e {
             ServiceError::Invalid(inv) => bad_query(&inv.path, inv.message),
@@ -523,11 +544,12 @@ async fn list_jobs(
         (status = 409, description = "The job has finished", body = Problem, content_type = "application/problem+json")))]
 async fn cancel_job(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<(StatusCode, Json<JobView>)> {
     Ok((
         StatusCode::ACCEPTED,
-        Json(JobView::from_record(svc.cancel(&id).await?)),
+        Json(JobView::from_record(svc.cancel(&id, who(&caller)).await?)),
     ))
 }
 
@@ -582,13 +604,14 @@ fn series_format(q: &SeriesQuery, headers: &HeaderMap) -> ApiResult<SeriesFormat
     ))]
 async fn get_series(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     Path(id): Path<String>,
     q: Result<Query<SeriesQuery>, QueryRejection>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
     let Query(q) = q?;
     let format = series_format(&q, &headers)?;
-    let (_, result) = svc.job_result(&id).await?;
+    let (_, result) = svc.job_result(&id, who(&caller)).await?;
     let series = svc.series(&result);
     let (content_type, body) = match format {
         SeriesFormat::Json => ("application/json", Body::from_stream(series.json())),
@@ -627,6 +650,7 @@ pub struct SeriesChunkView {
               (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json")))]
 async fn job_events(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     Path(id): Path<String>,
     headers: HeaderMap,
     q: Result<Query<EventsQuery>, QueryRejection>,
@@ -645,11 +669,17 @@ async fn job_events(
                 )
             })?,
     };
-    svc.job(&id).await?;
+    svc.job(&id, who(&caller)).await?;
     // Every event's id is the rows sent so far.
     let mut sent = from_row;
+    let principal = who(&caller).cloned();
     let events = svc
-        .events(id, q.chunk_rows.unwrap_or(DEFAULT_CHUNK_ROWS), from_row)
+        .events(
+            id,
+            principal,
+            q.chunk_rows.unwrap_or(DEFAULT_CHUNK_ROWS),
+            from_row,
+        )
         .map(move |e| -> Result<Event, axum::Error> {
             let event = match e {
                 Ok(JobEvent::Status(job)) => Event::default()
@@ -687,9 +717,10 @@ async fn job_events(
         (status = 404, description = "No such result", body = Problem, content_type = "application/problem+json")))]
 async fn get_result(
     State(svc): State<Arc<Service>>,
+    caller: Caller,
     Path(hash): Path<String>,
 ) -> ApiResult<Response> {
-    let r = svc.result(&hash).await?;
+    let r = svc.result(&hash, who(&caller)).await?;
     // The fields of `ResultView`, the series streamed.
     let head = format!(
         "{{\"hash\":{},\"samples\":{},\"summary\":{},\"series\":",

@@ -10,7 +10,7 @@ use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
-use crate::auth::{AuthMode, Authenticator};
+use crate::auth::{AuthMode, Authenticator, Quotas};
 use crate::service::{Engine, Service, ServiceConfig};
 
 /// What to start.
@@ -27,6 +27,8 @@ pub struct ServerConfig {
     pub service: ServiceConfig,
     /// Whether requests need API keys.
     pub auth: AuthMode,
+    /// Each key's request rate and queue quota, unless the key has its own.
+    pub quotas: Quotas,
 }
 
 /// A started server.
@@ -61,7 +63,11 @@ pub async fn start<E: Engine>(
     let grpc_addr = grpc.local_addr().map_err(|e| e.to_string())?;
     let (stop, _) = watch::channel(false);
 
-    let auth = Arc::new(Authenticator::new(config.auth, Arc::clone(service.store())));
+    let auth = Arc::new(Authenticator::new(
+        config.auth,
+        Arc::clone(service.store()),
+        config.quotas,
+    ));
     let router =
         crate::api::rest::router(Arc::clone(&service), config.body_limit, Arc::clone(&auth));
     let mut rx = stop.subscribe();

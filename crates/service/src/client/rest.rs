@@ -44,6 +44,9 @@ pub struct RestClient {
     poll: Duration,
     /// An API key sent as `Authorization: Bearer` with every request.
     token: Option<String>,
+    /// How long one request may wait in all for the server's `Retry-After` hints of 429
+    /// answers (a full queue, a key over its quota) before the 429 is the answer.
+    patience: Duration,
 }
 
 impl RestClient {
@@ -68,6 +71,7 @@ impl RestClient {
             base: base_url,
             poll: DEFAULT_POLL,
             token: None,
+            patience: Duration::ZERO,
         })
     }
 
@@ -83,6 +87,15 @@ impl RestClient {
             Some(token) => request.bearer_auth(token),
             None => request,
         }
+    }
+
+    /// The same client, retrying a request the server answers 429 (a full queue, a key
+    /// over its request rate or queue quota) after the answer's `Retry-After` (1 s
+    /// without one), as long as the waits add up to at most `patience`. Such an answer
+    /// accepted nothing, so retrying a submission cannot submit twice.
+    pub fn with_patience(mut self, patience: Duration) -> Self {
+        self.patience = patience;
+        self
     }
 
     /// The same client, polling every `interval` in [`RestClient::wait_until`] (default
@@ -113,7 +126,7 @@ impl RestClient {
             .request(reqwest::Method::POST, self.url(&["v1", "jobs"]))
             .header(CONTENT_TYPE, "application/json")
             .body(job_json.to_string());
-        json(send(request).await?)
+        json(self.send(request).await?)
     }
 
     /// Submits several jobs as one batch (sent as a JSON array of the job texts). The
@@ -132,20 +145,23 @@ impl RestClient {
             .request(reqwest::Method::POST, self.url(&["v1", "batches"]))
             .header(CONTENT_TYPE, "application/json")
             .body(body);
-        json(send(request).await?)
+        json(self.send(request).await?)
     }
 
     /// The jobs of a batch, in submission order.
     pub async fn batch(&self, batch_id: &str) -> Result<Batch, ClientError> {
         json(
-            send(self.request(reqwest::Method::GET, self.url(&["v1", "batches", batch_id])))
+            self.send(self.request(reqwest::Method::GET, self.url(&["v1", "batches", batch_id])))
                 .await?,
         )
     }
 
     /// One job, with its summary once succeeded.
     pub async fn job(&self, id: &str) -> Result<Job, ClientError> {
-        json(send(self.request(reqwest::Method::GET, self.url(&["v1", "jobs", id]))).await?)
+        json(
+            self.send(self.request(reqwest::Method::GET, self.url(&["v1", "jobs", id])))
+                .await?,
+        )
     }
 
     /// One page of jobs, newest first.
@@ -163,13 +179,16 @@ impl RestClient {
         let request = self
             .request(reqwest::Method::GET, self.url(&["v1", "jobs"]))
             .query(&params);
-        json(send(request).await?)
+        json(self.send(request).await?)
     }
 
     /// Cancels a job: a queued one at once, a running one within a second. Answers the
     /// job as it is right after the request.
     pub async fn cancel(&self, id: &str) -> Result<Job, ClientError> {
-        json(send(self.request(reqwest::Method::DELETE, self.url(&["v1", "jobs", id]))).await?)
+        json(
+            self.send(self.request(reqwest::Method::DELETE, self.url(&["v1", "jobs", id])))
+                .await?,
+        )
     }
 
     /// The series of a succeeded job.
@@ -189,17 +208,22 @@ impl RestClient {
                 self.url(&["v1", "jobs", id, "series"]),
             )
             .query(&[("format", format.as_str())]);
-        send(request).await
+        self.send(request).await
     }
 
     /// A stored result by parameter hash.
     pub async fn result(&self, hash: &str) -> Result<StoredResult, ClientError> {
-        json(send(self.request(reqwest::Method::GET, self.url(&["v1", "results", hash]))).await?)
+        json(
+            self.send(self.request(reqwest::Method::GET, self.url(&["v1", "results", hash])))
+                .await?,
+        )
     }
 
     /// The Prometheus metrics text of `GET /metrics`.
     pub async fn metrics(&self) -> Result<String, ClientError> {
-        let bytes = send(self.request(reqwest::Method::GET, self.url(&["metrics"]))).await?;
+        let bytes = self
+            .send(self.request(reqwest::Method::GET, self.url(&["metrics"])))
+            .await?;
         String::from_utf8(bytes).map_err(ClientError::decode)
     }
 
@@ -231,8 +255,7 @@ impl RestClient {
         if let Some(rows) = chunk_rows {
             request = request.query(&[("chunk_rows", rows)]);
         }
-        let response = request.send().await.map_err(ClientError::transport)?;
-        let response = success(response).await?;
+        let response = self.response(request).await?;
         Ok(Events {
             body: Box::pin(response.bytes_stream()),
             buffer: Vec::new(),
@@ -241,12 +264,44 @@ impl RestClient {
     }
 }
 
-/// Sends a request; the body of a success, the problem of an error status.
-async fn send(request: reqwest::RequestBuilder) -> Result<Vec<u8>, ClientError> {
-    let response = request.send().await.map_err(ClientError::transport)?;
-    let response = success(response).await?;
-    let body = response.bytes().await.map_err(ClientError::transport)?;
-    Ok(body.to_vec())
+impl RestClient {
+    /// Sends a request; the body of a success, the problem of an error status.
+    async fn send(&self, request: reqwest::RequestBuilder) -> Result<Vec<u8>, ClientError> {
+        let response = self.response(request).await?;
+        let body = response.bytes().await.map_err(ClientError::transport)?;
+        Ok(body.to_vec())
+    }
+
+    /// Sends a request, again after each 429's hint within the client's patience; the
+    /// response of a success, the problem of an error status.
+    async fn response(
+        &self,
+        mut request: reqwest::RequestBuilder,
+    ) -> Result<reqwest::Response, ClientError> {
+        let mut waited = Duration::ZERO;
+        loop {
+            let again = request.try_clone();
+            let response = request_send(request).await?;
+            match success(response).await {
+                Err(ClientError::Problem(problem)) if problem.status == 429 => {
+                    let wait = Duration::from_secs(problem.retry_after.unwrap_or(1).max(1));
+                    match again {
+                        Some(next) if waited + wait <= self.patience => {
+                            tokio::time::sleep(wait).await;
+                            waited += wait;
+                            request = next;
+                        }
+                        _ => return Err(ClientError::Problem(problem)),
+                    }
+                }
+                other => return other,
+            }
+        }
+    }
+}
+
+async fn request_send(request: reqwest::RequestBuilder) -> Result<reqwest::Response, ClientError> {
+    request.send().await.map_err(ClientError::transport)
 }
 
 /// The response if its status is a success, else its problem.

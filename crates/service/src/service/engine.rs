@@ -15,7 +15,9 @@
 //! label dropped: [`meshdeploy_engine::spec::JobSpec::normalized`]) with object keys sorted at
 //! every level and numbers in serde_json's shortest round-trip form. Two jobs that differ
 //! only in key order, number spelling (`1e3` and `1000.0`), label or defaults left out
-//! hash alike; a new model version changes every hash.
+//! hash alike; a new model version changes every hash. A job of a tenant (submitted with
+//! an API key) has the hash [`tenant_hash`] of that hash and the tenant's name, so no two
+//! tenants share a hash, and so no cached result.
 
 use std::any::Any;
 use std::sync::atomic::AtomicBool;
@@ -147,6 +149,21 @@ pub fn parameter_hash(normalized: &Value, model_version: &str) -> String {
     hex::encode(hasher.finalize())
 }
 
+/// The hash of a tenant's job of parameter hash `hash`: SHA-256 (hex) of
+/// `meshdeploy-tenant\n{tenant}\n{hash}`; `hash` itself for the empty tenant (a server
+/// without keys), so that such a server's results stay where they are.
+pub fn tenant_hash(hash: &str, tenant: &str) -> String {
+    if tenant.is_empty() {
+        return hash.to_string();
+    }
+    let mut hasher = Sha256::new();
+    hasher.update(b"meshdeploy-tenant\n");
+    hasher.update(tenant.as_bytes());
+    hasher.update(b"\n");
+    hasher.update(hash.as_bytes());
+    hex::encode(hasher.finalize())
+}
+
 /// JSON text with object keys sorted at every level, whatever the map implementation.
 pub fn write_canonical(value: &Value, out: &mut String) {
     match value {
@@ -182,6 +199,20 @@ pub fn write_canonical(value: &Value, out: &mut String) {
 mod tests {
     use super::*;
     use serde_json::json;
+
+    #[test]
+    fn a_tenant_hash_is_the_digest_of_the_tenant_and_the_hash() {
+        let h = "ab".repeat(32);
+        assert_eq!(tenant_hash(&h, ""), h, "no tenant: the hash itself");
+        let text = format!("meshdeploy-tenant\nlab-a\n{h}");
+        assert_eq!(
+            tenant_hash(&h, "lab-a"),
+            hex::encode(Sha256::digest(text.as_bytes()))
+        );
+        assert_ne!(tenant_hash(&h, "lab-a"), tenant_hash(&h, "lab-b"));
+        assert_ne!(tenant_hash(&h, "lab-a"), h);
+        assert_eq!(tenant_hash(&h, "lab-a").len(), 64);
+    }
 
     #[test]
     fn hash_ignores_key_order_and_follows_model_version() {

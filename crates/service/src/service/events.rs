@@ -19,6 +19,7 @@ use futures::Stream;
 use tokio::sync::broadcast::error::RecvError;
 
 use super::{Service, ServiceError};
+use crate::auth::Principal;
 use crate::store::{JobRecord, JobStatus};
 use meshdeploy_engine::output::Series;
 
@@ -37,11 +38,12 @@ pub enum JobEvent {
 }
 
 impl Service {
-    /// The event stream of job `id` (see the module documentation), its series from row
-    /// `from_row` on.
+    /// The event stream of job `id` for `who` (see the module documentation), its series
+    /// from row `from_row` on.
     pub fn events(
         self: &Arc<Self>,
         id: String,
+        who: Option<Principal>,
         chunk_rows: usize,
         from_row: usize,
     ) -> impl Stream<Item = Result<JobEvent, ServiceError>> + Send + 'static {
@@ -53,7 +55,7 @@ impl Service {
             let mut stopping = svc.stopping.subscribe();
             let mut last: Option<(JobStatus, Option<String>, u64)> = None;
             let job = loop {
-                let job = svc.job(&id).await?;
+                let job = svc.job(&id, who.as_ref()).await?;
                 let key = (job.status(), job.phase.clone(), job.progress.to_bits());
                 if last.as_ref() != Some(&key) {
                     last = Some(key);
@@ -86,7 +88,7 @@ impl Service {
                 .await;
             };
             if job.status() == JobStatus::Succeeded {
-                let (job, result) = svc.job_result(&job.id).await?;
+                let (job, result) = svc.job_result(&job.id, who.as_ref()).await?;
                 let pieces = svc.series(&result).rows(from_row, rows);
                 futures::pin_mut!(pieces);
                 while let Some((offset, series)) = futures::StreamExt::next(&mut pieces).await.transpose()? {

@@ -6,8 +6,14 @@
 //!   never reaches the store), hashes it, and hands it to the [`Store`]: a hash with a stored result is a
 //!   cache hit (`cached: true`, a job record that is already `succeeded`, nothing
 //!   computed); a hash with a queued or running job attaches to that job (same id); any
-//!   other job is queued, unless `queue_limit` jobs are already queued or running. The
+//!   other job is queued, unless `queue_limit` jobs are already queued or running (or the
+//!   submitting key's own quota of them is reached). The
 //!   prepared job of a queued job is kept for this process's workers ([`HANDOFF_BYTES`]).
+//! - Tenants: with API keys, a request acts for its key's tenant ([`Principal`]). The
+//!   tenant is part of a job's parameter hash ([`engine::tenant_hash`]), so a cache hit or
+//!   an attachment never crosses tenants, and a job, batch or result of another tenant is
+//!   answered as not found, the same answer as for one that does not exist. Without keys
+//!   (`None`) a request reaches every job.
 //! - Workers are plain OS threads ([`worker`]); each claims a job from the store, takes its
 //!   prepared job (or prepares the stored job text once, for a job submitted elsewhere or
 //!   before a restart), runs the engine on its own thread, renews its lease and records progress from a heartbeat
@@ -34,6 +40,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use tokio::sync::{Notify, broadcast, watch};
 
+use crate::auth::Principal;
 use crate::store::{JobRecord, JobStatus, NewJob, Store, StoreError, StoredResult, Submission};
 use engine::{AnyEngine, AnyJob};
 pub use engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks};
@@ -137,6 +144,12 @@ pub enum ServiceError {
     /// A key without the request's scope: HTTP 403.
     #[error("{0}")]
     Forbidden(String),
+    /// A key over its request rate or its queue quota: HTTP 429, retry after the hint.
+    #[error("{message}; retry in {retry_after_secs} s")]
+    QuotaExceeded {
+        message: String,
+        retry_after_secs: u64,
+    },
 }
 
 /// Why a running job's cancel flag was raised.
@@ -341,10 +354,14 @@ impl Service {
         !*self.stopping.borrow()
     }
 
-    /// Validates and submits one job.
-    pub async fn submit(&self, job_json: &str) -> Result<Submitted, ServiceError> {
-        let prepared = self.prepare(job_json)?;
-        if let Err(full) = self.check_queue(1).await {
+    /// Validates and submits one job for `who`.
+    pub async fn submit(
+        &self,
+        job_json: &str,
+        who: Option<&Principal>,
+    ) -> Result<Submitted, ServiceError> {
+        let prepared = self.prepare(job_json, who)?;
+        if let Err(full) = self.check_queue(1, who).await {
             // A job that attaches or is answered from the cache adds nothing to the queue.
             let hash = &prepared.hash;
             if self.store.result_samples(hash).await?.is_none()
@@ -353,7 +370,7 @@ impl Service {
                 return Err(full);
             }
         }
-        self.submit_prepared(job_json, prepared, None).await
+        self.submit_prepared(job_json, prepared, None, who).await
     }
 
     /// Validates every job (nothing is submitted if one is invalid; the error path is
@@ -361,6 +378,7 @@ impl Service {
     pub async fn submit_batch(
         &self,
         jobs: &[String],
+        who: Option<&Principal>,
     ) -> Result<(String, Vec<Submitted>), ServiceError> {
         if jobs.is_empty() {
             return Err(ServiceError::Invalid(InvalidJob {
@@ -370,7 +388,7 @@ impl Service {
         }
         let mut prepared = Vec::with_capacity(jobs.len());
         for (i, job) in jobs.iter().enumerate() {
-            prepared.push(self.prepare(job).map_err(|e| match e {
+            prepared.push(self.prepare(job, who).map_err(|e| match e {
                 ServiceError::Invalid(mut inv) => {
                     inv.path = if inv.path.is_empty() {
                         format!("jobs[{i}]")
@@ -383,33 +401,46 @@ impl Service {
                 other => other,
             })?);
         }
-        self.check_queue(i64::try_from(jobs.len()).unwrap_or(i64::MAX))
+        self.check_queue(i64::try_from(jobs.len()).unwrap_or(i64::MAX), who)
             .await?;
         let batch_id = uuid::Uuid::new_v4().to_string();
         let mut out = Vec::with_capacity(jobs.len());
         for (job, prep) in jobs.iter().zip(prepared) {
-            out.push(self.submit_prepared(job, prep, Some(&batch_id)).await?);
+            out.push(
+                self.submit_prepared(job, prep, Some(&batch_id), who)
+                    .await?,
+            );
         }
         let ids: Vec<String> = out.iter().map(|s| s.job.id.clone()).collect();
         self.store.add_batch(&batch_id, &ids).await?;
         Ok((batch_id, out))
     }
 
-    /// The engine's prepared job. A job the engine refuses is read once more, to tell
-    /// malformed JSON (HTTP 400) from an invalid job (HTTP 422).
-    fn prepare(&self, job_json: &str) -> Result<Prepared<AnyJob>, ServiceError> {
+    /// The engine's prepared job, its hash that of `who`'s tenant. A job the engine
+    /// refuses is read once more, to tell malformed JSON (HTTP 400) from an invalid job
+    /// (HTTP 422).
+    fn prepare(
+        &self,
+        job_json: &str,
+        who: Option<&Principal>,
+    ) -> Result<Prepared<AnyJob>, ServiceError> {
         if !self.accepting() {
             return Err(ServiceError::ShuttingDown);
         }
-        self.engine.prepare(job_json).map_err(|invalid| {
+        let mut prepared = self.engine.prepare(job_json).map_err(|invalid| {
             match serde_json::from_str::<serde::de::IgnoredAny>(job_json) {
                 Err(e) if e.is_syntax() || e.is_eof() => ServiceError::Malformed(e.to_string()),
                 _ => ServiceError::Invalid(invalid),
             }
-        })
+        })?;
+        if let Some(who) = who {
+            prepared.hash = engine::tenant_hash(&prepared.hash, &who.tenant);
+        }
+        Ok(prepared)
     }
 
-    async fn check_queue(&self, adding: i64) -> Result<(), ServiceError> {
+    /// Room for `adding` more active jobs: in the queue, and in `who`'s queue quota.
+    async fn check_queue(&self, adding: i64, who: Option<&Principal>) -> Result<(), ServiceError> {
         let active = self.store.count_active().await?;
         if active + adding > self.config.queue_limit {
             return Err(ServiceError::QueueFull {
@@ -418,7 +449,25 @@ impl Service {
                 retry_after_secs: self.config.retry_after_secs,
             });
         }
+        if let Some(who) = who {
+            let own = self.store.count_active_by_key(&who.key_id).await?;
+            if own + adding > who.queue_limit {
+                return Err(ServiceError::QuotaExceeded {
+                    message: format!(
+                        "API key {} has {own} jobs queued or running, and its quota is {} \
+                         (this submission adds {adding})",
+                        who.key_id, who.queue_limit
+                    ),
+                    retry_after_secs: self.config.retry_after_secs,
+                });
+            }
+        }
         Ok(())
+    }
+
+    /// Whether `who` may see `job`: its tenant's, or any job without keys.
+    fn visible(job: &JobRecord, who: Option<&Principal>) -> bool {
+        who.is_none_or(|w| w.tenant == job.tenant)
     }
 
     async fn submit_prepared(
@@ -426,6 +475,7 @@ impl Service {
         job_json: &str,
         prepared: Prepared<AnyJob>,
         batch_id: Option<&str>,
+        who: Option<&Principal>,
     ) -> Result<Submitted, ServiceError> {
         let new = NewJob {
             id: uuid::Uuid::new_v4().to_string(),
@@ -434,6 +484,8 @@ impl Service {
             batch_id: batch_id.map(str::to_string),
             spec: job_json.to_string(),
             timeout_ms: i64::try_from(self.config.job_timeout.as_millis()).unwrap_or(i64::MAX),
+            tenant: who.map(|w| w.tenant.clone()).unwrap_or_default(),
+            key_id: who.map(|w| w.key_id.clone()),
         };
         self.metrics.submitted.inc();
         // Kept before the job is in the store, so that a worker claiming it at once finds
@@ -471,7 +523,18 @@ impl Service {
         })
     }
 
-    pub async fn job(&self, id: &str) -> Result<JobRecord, ServiceError> {
+    /// Job `id`, if `who` may see it (another tenant's job is not found).
+    pub async fn job(&self, id: &str, who: Option<&Principal>) -> Result<JobRecord, ServiceError> {
+        let job = self.job_record(id).await?;
+        if Self::visible(&job, who) {
+            Ok(job)
+        } else {
+            Err(ServiceError::NotFound(format!("job {id}")))
+        }
+    }
+
+    /// Job `id`, whoever's.
+    pub(crate) async fn job_record(&self, id: &str) -> Result<JobRecord, ServiceError> {
         {
             let mut memo = lock(&self.finished);
             if let Some(job) = memo.get(id) {
@@ -504,17 +567,24 @@ impl Service {
             .is_some_and(|r| finished_at.is_some_and(|f| f < now_ms() - ms(r)))
     }
 
-    pub async fn batch(&self, id: &str) -> Result<Vec<JobRecord>, ServiceError> {
+    /// The jobs of batch `id`, if `who` may see them (another tenant's batch is not
+    /// found).
+    pub async fn batch(
+        &self,
+        id: &str,
+        who: Option<&Principal>,
+    ) -> Result<Vec<JobRecord>, ServiceError> {
         let jobs = self.store.batch_jobs(id).await?;
-        if jobs.is_empty() {
+        if jobs.is_empty() || !jobs.iter().all(|j| Self::visible(j, who)) {
             return Err(ServiceError::NotFound(format!("batch {id}")));
         }
         Ok(jobs)
     }
 
-    /// A page of jobs, newest first, and the cursor of the next page.
+    /// A page of `who`'s jobs, newest first, and the cursor of the next page.
     pub async fn list(
         &self,
+        who: Option<&Principal>,
         status: Option<JobStatus>,
         cursor: Option<&str>,
         limit: Option<u32>,
@@ -535,7 +605,8 @@ impl Service {
                 })
             })?),
         };
-        let jobs = self.store.list_jobs(status, before, limit).await?;
+        let tenant = who.map(|w| w.tenant.as_str());
+        let jobs = self.store.list_jobs(tenant, status, before, limit).await?;
         let next = if i64::try_from(jobs.len()).unwrap_or(0) == limit {
             jobs.last().map(|j| j.seq.to_string())
         } else {
@@ -546,8 +617,12 @@ impl Service {
 
     /// Cancels a job: a queued one at once, a running one as soon as its worker sees the
     /// flag (at once in this process). A finished job is returned unchanged.
-    pub async fn cancel(&self, id: &str) -> Result<JobRecord, ServiceError> {
-        let job = self.job(id).await?;
+    pub async fn cancel(
+        &self,
+        id: &str,
+        who: Option<&Principal>,
+    ) -> Result<JobRecord, ServiceError> {
+        let job = self.job(id, who).await?;
         if job.status().is_terminal() {
             return Err(ServiceError::Conflict(format!(
                 "job {id} is already {}: only a queued or running job can be cancelled",
@@ -561,20 +636,34 @@ impl Service {
             running.stop(StopReason::User);
         }
         let _ = self.changes.send(id.to_string());
-        self.job(id).await
+        self.job_record(id).await
+    }
+
+    /// The stored result of a parameter hash, marked used, if `who` has a job with that
+    /// hash (another tenant's result is not found).
+    pub async fn result(
+        &self,
+        hash: &str,
+        who: Option<&Principal>,
+    ) -> Result<StoredResult, ServiceError> {
+        let not_found = || ServiceError::NotFound(format!("result {hash}"));
+        if let Some(who) = who
+            && !self.store.tenant_has_hash(&who.tenant, hash).await?
+        {
+            return Err(not_found());
+        }
+        self.stored_result(hash).await?.ok_or_else(not_found)
     }
 
     /// The stored result of a parameter hash, marked used.
-    pub async fn result(&self, hash: &str) -> Result<StoredResult, ServiceError> {
-        let result = self
-            .store
-            .get_result(hash)
-            .await?
-            .ok_or_else(|| ServiceError::NotFound(format!("result {hash}")))?;
+    async fn stored_result(&self, hash: &str) -> Result<Option<StoredResult>, ServiceError> {
+        let Some(result) = self.store.get_result(hash).await? else {
+            return Ok(None);
+        };
         if let Err(e) = self.store.touch_result(hash, now_ms()).await {
             tracing::warn!(error = %e, "marking a result used failed");
         }
-        Ok(result)
+        Ok(Some(result))
     }
 
     /// The series of a stored result, to read a chunk at a time.
@@ -586,9 +675,13 @@ impl Service {
         )
     }
 
-    /// The result of a succeeded job.
-    pub async fn job_result(&self, id: &str) -> Result<(JobRecord, StoredResult), ServiceError> {
-        let job = self.job(id).await?;
+    /// The result of a succeeded job `who` may see.
+    pub async fn job_result(
+        &self,
+        id: &str,
+        who: Option<&Principal>,
+    ) -> Result<(JobRecord, StoredResult), ServiceError> {
+        let job = self.job(id, who).await?;
         if job.status() != JobStatus::Succeeded {
             return Err(ServiceError::NoResult(format!(
                 "job {id} is {}, it has no series{}",
@@ -599,12 +692,11 @@ impl Service {
                     .unwrap_or_default()
             )));
         }
-        let result = self.result(&job.hash).await.map_err(|e| match e {
-            ServiceError::NotFound(_) => ServiceError::NoResult(format!(
+        let result = self.stored_result(&job.hash).await?.ok_or_else(|| {
+            ServiceError::NoResult(format!(
                 "job {id} succeeded, but its result has been evicted from the result cache \
                  (the server's --cache-size); submitting the job again computes it"
-            )),
-            other => other,
+            ))
         })?;
         Ok((job, result))
     }

@@ -42,6 +42,7 @@ macro_rules! all_sql_files {
             CLAIM_JOB = "claim_job",
             COMPLETE_JOB = "complete_job",
             COUNT_ACTIVE = "count_active",
+            COUNT_ACTIVE_BY_KEY = "count_active_by_key",
             COUNT_BY_STATUS = "count_by_status",
             DELETE_RESULT = "delete_result",
             EVICTION_CANDIDATES = "eviction_candidates",
@@ -71,6 +72,7 @@ macro_rules! all_sql_files {
             SERIES_CHUNK = "series_chunk",
             SET_LAYOUT = "set_layout",
             STORE_BYTES = "store_bytes",
+            TENANT_HAS_HASH = "tenant_has_hash",
             TOUCH_RESULT = "touch_result",
         );
     };
@@ -254,6 +256,8 @@ macro_rules! impl_store {
                         .bind(job.timeout_ms)
                         .bind(now_ms)
                         .bind(finished)
+                        .bind(&job.tenant)
+                        .bind(&job.key_id)
                         .execute(&mut *tx)
                         .await?
                         .rows_affected();
@@ -318,6 +322,7 @@ macro_rules! impl_store {
 
             async fn list_jobs(
                 &self,
+                tenant: Option<&str>,
                 status: Option<JobStatus>,
                 before_seq: Option<i64>,
                 limit: i64,
@@ -326,12 +331,28 @@ macro_rules! impl_store {
                     .bind(status.map(JobStatus::as_str))
                     .bind(before_seq)
                     .bind(limit)
+                    .bind(tenant)
                     .fetch_all(&self.read)
                     .await?)
             }
 
             async fn count_active(&self) -> Result<i64, StoreError> {
                 Ok(sqlx::query_scalar($sql::COUNT_ACTIVE)
+                    .fetch_one(&self.read)
+                    .await?)
+            }
+
+            async fn count_active_by_key(&self, key_id: &str) -> Result<i64, StoreError> {
+                Ok(sqlx::query_scalar($sql::COUNT_ACTIVE_BY_KEY)
+                    .bind(key_id)
+                    .fetch_one(&self.read)
+                    .await?)
+            }
+
+            async fn tenant_has_hash(&self, tenant: &str, hash: &str) -> Result<bool, StoreError> {
+                Ok(sqlx::query_scalar($sql::TENANT_HAS_HASH)
+                    .bind(tenant)
+                    .bind(hash)
                     .fetch_one(&self.read)
                     .await?)
             }
@@ -585,6 +606,8 @@ macro_rules! impl_store {
                     .bind(key.scopes_text())
                     .bind(token_hash)
                     .bind(key.created_at)
+                    .bind(key.rate_limit)
+                    .bind(key.queue_limit)
                     .execute(&self.write)
                     .await?;
                 Ok(())
@@ -727,10 +750,21 @@ macro_rules! insert_blocks {
     };
 }
 
-/// A row of `api_keys` without the token hash: id, tenant, scopes, created, revoked.
-type KeyRow = (String, String, String, i64, Option<i64>);
+/// A row of `api_keys` without the token hash: id, tenant, scopes, created, revoked, and
+/// the key's own quotas.
+type KeyRow = (
+    String,
+    String,
+    String,
+    i64,
+    Option<i64>,
+    Option<f64>,
+    Option<i64>,
+);
 
-fn key_of((id, tenant, scopes, created_at, revoked_at): KeyRow) -> Result<ApiKey, StoreError> {
+fn key_of(
+    (id, tenant, scopes, created_at, revoked_at, rate_limit, queue_limit): KeyRow,
+) -> Result<ApiKey, StoreError> {
     let scopes = crate::auth::parse_scopes(&scopes)
         .map_err(|e| StoreError::Corrupt(format!("API key {id}: {e}")))?;
     Ok(ApiKey {
@@ -739,6 +773,8 @@ fn key_of((id, tenant, scopes, created_at, revoked_at): KeyRow) -> Result<ApiKey
         scopes,
         created_at,
         revoked_at,
+        rate_limit,
+        queue_limit,
     })
 }
 

@@ -78,6 +78,8 @@ pub struct JobRecord {
     pub created_at: i64,
     pub started_at: Option<i64>,
     pub finished_at: Option<i64>,
+    /// The tenant of the key that submitted the job (`""` when the server asks for none).
+    pub tenant: String,
     /// Engine summary (JSON text), only from [`Store::get_job`] of a succeeded job.
     pub summary: Option<String>,
     pub samples: Option<i64>,
@@ -118,6 +120,10 @@ pub struct NewJob {
     pub spec: String,
     /// Per-job time limit [ms].
     pub timeout_ms: i64,
+    /// The submitting key's tenant (`""` without keys); part of `hash` already.
+    pub tenant: String,
+    /// The submitting key, whose queue quota the job counts against.
+    pub key_id: Option<String>,
 }
 
 /// How a submission was taken.
@@ -243,15 +249,21 @@ pub trait Store: Send + Sync + 'static {
     async fn add_batch(&self, batch_id: &str, job_ids: &[String]) -> Result<(), StoreError>;
     async fn batch_jobs(&self, batch_id: &str) -> Result<Vec<JobRecord>, StoreError>;
     async fn get_job(&self, id: &str) -> Result<Option<JobRecord>, StoreError>;
-    /// Newest first; `before_seq` is the cursor (seq of the last job of the previous page).
+    /// Newest first; `before_seq` is the cursor (seq of the last job of the previous page);
+    /// only `tenant`'s jobs if it is given.
     async fn list_jobs(
         &self,
+        tenant: Option<&str>,
         status: Option<JobStatus>,
         before_seq: Option<i64>,
         limit: i64,
     ) -> Result<Vec<JobRecord>, StoreError>;
     /// Queued plus running.
     async fn count_active(&self) -> Result<i64, StoreError>;
+    /// Queued plus running jobs submitted with key `key_id`.
+    async fn count_active_by_key(&self, key_id: &str) -> Result<i64, StoreError>;
+    /// Whether `tenant` has a job record with parameter hash `hash`.
+    async fn tenant_has_hash(&self, tenant: &str, hash: &str) -> Result<bool, StoreError>;
     async fn count_by_status(&self) -> Result<Vec<(JobStatus, i64)>, StoreError>;
     /// Cancels a queued job (returns true) or flags a running one for its worker (false).
     async fn cancel(&self, id: &str, now_ms: i64) -> Result<bool, StoreError>;
