@@ -404,7 +404,23 @@ async fn run_grpc(
             .with_token(token)
             .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?;
     }
-    let mut events = match client.analyze(&text, 0).await {
+    let mut waited = Duration::ZERO;
+    let answer = loop {
+        match client.analyze(&text, 0).await {
+            // A full queue or a key over its quota: nothing was accepted; wait for the hint.
+            Err(ClientError::Grpc {
+                code: tonic::Code::ResourceExhausted,
+                retry_after: Some(secs),
+                ..
+            }) if waited + Duration::from_secs(secs.max(1)) <= PATIENCE => {
+                let wait = Duration::from_secs(secs.max(1));
+                tokio::time::sleep(wait).await;
+                waited += wait;
+            }
+            other => break other,
+        }
+    };
+    let mut events = match answer {
         Ok(events) => events,
         Err(e)
             if matches!(

@@ -301,3 +301,57 @@ async fn keys_over_their_quotas_get_429_with_a_retry_hint() {
     );
     drop(p);
 }
+
+/// `meshdeploy submit` over REST and over gRPC, with a key whose queue quota is one job:
+/// the second job's submission is answered 429 until the first is done, and `submit`
+/// waits out the retry hints, so both jobs succeed.
+#[test]
+fn submit_waits_out_a_full_queue_quota() {
+    let dir = tempfile::tempdir().unwrap();
+    let database = format!("sqlite:{}", dir.path().join("jobs.db").display());
+    let token = keys(&database, &["create", "--tenant", "lab", "--queue", "1"]);
+    let p = Serve::new(&database)
+        .workers(1)
+        .option("--auth", "required")
+        .log(&dir.path().join("stderr.log"), "warn")
+        .spawn();
+    // Distinct jobs for each front end, so that none is answered from the cache.
+    for (grpc, out, samples) in [(false, "rest", [1001, 1002]), (true, "grpc", [1003, 1004])] {
+        let files: Vec<_> = samples
+            .iter()
+            .map(|n| {
+                let file = dir.path().join(format!("paper-{n}.json"));
+                std::fs::write(&file, paper_job(*n)).unwrap();
+                file
+            })
+            .collect();
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_meshdeploy"));
+        cmd.arg("submit")
+            .args(["--server", if grpc { &p.grpc } else { &p.http }])
+            .args(["--token", &token, "--quiet", "--out"])
+            .arg(dir.path().join(out))
+            .args(&files)
+            .env_remove("MESHDEPLOY_TOKEN")
+            .env_remove("MESHDEPLOY_SERVER");
+        if grpc {
+            cmd.arg("--grpc");
+        }
+        let done = cmd.output().unwrap();
+        assert!(
+            done.status.success(),
+            "grpc {grpc}: {}",
+            String::from_utf8_lossy(&done.stderr)
+        );
+        for n in samples {
+            let written: Value = serde_json::from_str(
+                &std::fs::read_to_string(dir.path().join(out).join(format!("paper-{n}.json")))
+                    .unwrap(),
+            )
+            .unwrap();
+            assert_eq!(written["summary"]["samples"], n, "grpc {grpc}");
+        }
+    }
+    let log = p.log();
+    drop(p);
+    assert!(!log.contains("panicked"), "{log}");
+}
