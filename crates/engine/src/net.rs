@@ -36,6 +36,7 @@ use meshdeploy_model::truss::{Truss, TrussParams};
 
 /// The `cable_net` elastic model of a job: exactly one of `net`, `file`, `generate`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct CableNetSpec {
     /// The net inline (the net file format of the README).
@@ -53,6 +54,7 @@ pub struct CableNetSpec {
     pub tensions: TensionSelection,
     /// Relative energy tolerance of the adaptive angle stepping, in `[1e-10, 1e-2]`.
     /// Default 1e-5.
+    #[cfg_attr(feature = "openapi", schema(minimum = 1e-10, maximum = 1e-2))]
     #[serde(default = "default_energy_tolerance")]
     pub energy_tolerance: f64,
     /// How the stepping estimates the curve's interpolation error: `"neighbour"` (default;
@@ -71,6 +73,7 @@ fn default_energy_tolerance() -> f64 {
 
 /// Element tension histories to output.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum TensionSelection {
     /// `"none"` (default).
@@ -86,6 +89,7 @@ pub enum TensionSelection {
 
 /// Peak element tension over the solved angles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct PeakTension {
     /// Tension [N].
     pub value: f64,
@@ -98,6 +102,7 @@ pub struct PeakTension {
 
 /// What the summary of a run with a cable net gains.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct NetSummary {
     /// Elements and free nodes.
     pub elements: usize,

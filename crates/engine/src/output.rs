@@ -178,6 +178,7 @@ impl<'de> Deserialize<'de> for Series {
 
 /// A value of a series at one time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Extremum {
     /// The value (unit of the quantity).
     pub value: f64,
@@ -189,6 +190,7 @@ pub struct Extremum {
 
 /// Energies at the end of the motion [J].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Energies {
     pub kinetic: f64,
     pub elastic: f64,
@@ -201,6 +203,7 @@ pub struct Energies {
 
 /// A time interval of the motion.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Interval {
     /// Start and end [s].
     pub t_start: f64,
@@ -221,6 +224,7 @@ pub struct Interval {
 
 /// Whether a cable that can only pull can follow the predesigned motion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Feasibility {
     /// Driving force >= `min_tension` at every sample.
     pub feasible: bool,
@@ -234,6 +238,7 @@ pub struct Feasibility {
 
 /// The actual motion under a cable that cannot push.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ActualSummary {
     /// When the truss latches [s].
     pub latch_time: f64,
@@ -258,6 +263,7 @@ pub struct ActualSummary {
 /// The evaluation of a motion: force extremes, energies and feasibility (absent only for
 /// a plan that found no motion).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Evaluation {
     /// Largest and least driving force [N].
     pub peak_driving_force: Extremum,
@@ -276,6 +282,7 @@ pub struct Evaluation {
 
 /// The summary of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Summary {
     /// The job's label, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -287,7 +294,10 @@ pub struct Summary {
     /// Number of output samples (0 for a plan that found no motion).
     pub samples: usize,
     /// The motion's evaluation; its fields sit at the top level of the summary
-    /// (`summary.peak_driving_force`, `summary.feasibility`, ...).
+    /// (`summary.peak_driving_force`, `summary.feasibility`, ...). The schema leaves them
+    /// out (the `Evaluation` schema has them): they are absent for a plan that found no
+    /// motion, which a flattened schema cannot say.
+    #[cfg_attr(feature = "openapi", schema(ignore))]
     #[serde(flatten)]
     pub evaluation: Option<Evaluation>,
     /// The actual motion, when asked for.

@@ -36,6 +36,7 @@ pub const MAX_GRID: usize = 1_000_000;
 
 /// What the plan optimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Objective {
     /// The fastest motion that meets every limit (default).
@@ -49,6 +50,7 @@ pub enum Objective {
 
 /// The limits of a planned motion (`motion.plan.limits`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct PlanLimits {
     /// Cable capacity [N], above `min_force`. Required.
@@ -72,12 +74,14 @@ pub struct PlanLimits {
     /// Share of the force range `max_force - min_force` kept free at both ends when
     /// planning, in [0, 0.5): headroom against scatter in damping and net stiffness.
     /// Default 0.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, exclusive_maximum = 0.5))]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub margin: Option<f64>,
 }
 
 /// A planned motion (`motion.plan`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct PlanSpec {
     /// Start angle [deg], where the truss is at rest, in (0, end_deg). Default 1.
@@ -91,6 +95,7 @@ pub struct PlanSpec {
     pub objective: Objective,
     /// The ideal motion to stay near (`closest` only): a `three_stage`, `table` or `phase`
     /// motion covering the plan's angles.
+    #[cfg_attr(feature = "openapi", schema(no_recursion))]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<Box<MotionSpec>>,
     /// No longer than the reference (`closest` only). Default true.
@@ -98,6 +103,7 @@ pub struct PlanSpec {
     pub keep_duration: Option<bool>,
     pub limits: PlanLimits,
     /// Grid points, uniform in angle, in [3, 1,000,000]. Default 2001.
+    #[cfg_attr(feature = "openapi", schema(minimum = 3, maximum = 1_000_000))]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub grid: Option<usize>,
 }
@@ -238,6 +244,7 @@ impl PlanSpec {
 
 /// A force at an angle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ForceAt {
     /// [N].
     pub value: f64,
@@ -247,6 +254,7 @@ pub struct ForceAt {
 
 /// The smallest distance of the planned force from its bounds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ForceMargin {
     /// [N], to the nearer of `min_force` and `max_force` (the unmargined limits).
     pub value: f64,
@@ -258,6 +266,8 @@ pub struct ForceMargin {
 
 /// An angle interval and the limit that decides the motion on it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[cfg_attr(feature = "openapi", schema(as = PlanArc))]
 pub struct Arc {
     /// [deg].
     pub from_deg: f64,
@@ -271,6 +281,7 @@ pub struct Arc {
 /// The corridor per grid angle: the least and greatest speed from which a motion within
 /// every limit still reaches the latch (`null` where there is none).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct CorridorSummary {
     pub phi_deg: Vec<f64>,
     pub speed_min_deg: Vec<Option<f64>>,
@@ -279,6 +290,7 @@ pub struct CorridorSummary {
 
 /// A motion as a table in time (`{"t": [...], "phi_deg": [...]}`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct TimeTable {
     /// [s].
     pub t: Vec<f64>,
@@ -288,6 +300,7 @@ pub struct TimeTable {
 
 /// `summary.plan`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct PlanSummary {
     /// A motion meets every limit.
     pub feasible: bool,

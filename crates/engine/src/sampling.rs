@@ -14,6 +14,7 @@ use meshdeploy_model::motion::Motion;
 
 /// How the output samples are placed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Sampling {
     /// Evenly in time (default).

@@ -19,6 +19,7 @@ use meshdeploy_model::truss::TrussParams;
 
 /// Kinetic-energy model of the truss.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum KineticModel {
     /// Rods as homogeneous rigid bodies with their true angular velocity (default).
@@ -30,6 +31,7 @@ pub enum KineticModel {
 
 /// Elastic energy of the net (`elastic`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum ElasticSpec {
     /// No net: `{"none": {}}`.
@@ -64,6 +66,7 @@ impl Default for ElasticSpec {
 
 /// Unit of the hinge damping coefficient.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum DampingUnit {
     /// N*m*s/rad (SI, default).
     #[default]
@@ -76,9 +79,11 @@ pub enum DampingUnit {
 
 /// Viscous hinge damping: moment `4 n xi phidot` (Eq. 28).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct DampingSpec {
-    /// Damping coefficient xi of one hinge, >= 0, in `unit`. Default 0.
+    /// Damping coefficient xi of one hinge, >= 0, in `unit`, at most 1e9 N*m*s/rad. Default 0.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0))]
     pub hinge: f64,
     /// Unit of `hinge`. Default `"N*m*s/rad"`.
     #[serde(default)]
@@ -214,30 +219,89 @@ impl From<SplineEnds> for serde_json::Value {
     }
 }
 
+/// The schema of [`SplineEnds`], written out: serde parses it through `serde_json::Value`
+/// (`try_from`), so there is nothing for the derive to read.
+#[cfg(feature = "openapi")]
+impl utoipa::PartialSchema for SplineEnds {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{AdditionalProperties, ObjectBuilder, OneOfBuilder, Type};
+        let words = |words: &[&str]| {
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .enum_values(Some(words.iter().copied()))
+        };
+        let closed = || {
+            ObjectBuilder::new()
+                .schema_type(Type::Object)
+                .additional_properties(Some(AdditionalProperties::FreeForm(false)))
+        };
+        let end = || {
+            OneOfBuilder::new()
+                .description(Some(
+                    "`\"rest\"` (phidot = 0), `\"free\"` (phiddot = 0) or `{\"speed_deg\": v}` \
+                     (phidot = v [deg/s])",
+                ))
+                .item(words(&["rest", "free"]))
+                .item(
+                    closed()
+                        .property("speed_deg", ObjectBuilder::new().schema_type(Type::Number))
+                        .required("speed_deg"),
+                )
+        };
+        OneOfBuilder::new()
+            .description(Some(
+                "How the spline ends: `\"natural\"` (default) or `\"rest\"` for both ends, or \
+                 each end on its own, `{\"start\": END, \"end\": END}`",
+            ))
+            .item(words(&["natural", "rest"]))
+            .item(
+                closed()
+                    .property("start", end())
+                    .property("end", end())
+                    .required("start")
+                    .required("end"),
+            )
+            .into()
+    }
+}
+
+#[cfg(feature = "openapi")]
+impl utoipa::ToSchema for SplineEnds {}
+
 /// The predesigned motion `phi(t)` (`motion`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum MotionSpec {
     /// The paper's Eq. 32, generalised: quintic-smoothstep speed ramps of
     /// `ramp_fraction * duration` at both ends, constant speed between.
     ThreeStage {
         /// Total duration T [s], > 0.
+        #[cfg_attr(feature = "openapi", schema(exclusive_minimum = 0))]
         duration: f64,
         /// Start angle [deg], in (0, end_deg). Default 1.
+        #[cfg_attr(
+            feature = "openapi",
+            schema(exclusive_minimum = 0, exclusive_maximum = 90)
+        )]
         #[serde(default = "default_start_deg")]
         start_deg: f64,
         /// End (latching) angle [deg], in (start_deg, 90]. Default 90.
+        #[cfg_attr(feature = "openapi", schema(exclusive_minimum = 0, maximum = 90))]
         #[serde(default = "default_end_deg")]
         end_deg: f64,
         /// Each ramp's share of the duration, in (0, 0.5]. Default 0.2 (Eq. 32).
+        #[cfg_attr(feature = "openapi", schema(exclusive_minimum = 0, maximum = 0.5))]
         #[serde(default = "default_ramp_fraction")]
         ramp_fraction: f64,
     },
     /// A table fitted by a C2 cubic spline.
     Table {
         /// Times [s], strictly increasing, starting anywhere; at least two.
+        #[cfg_attr(feature = "openapi", schema(min_items = 2))]
         t: Vec<f64>,
-        /// Angles [deg], each in (0, 90].
+        /// Angles [deg], each in (0, 90], as many as times.
+        #[cfg_attr(feature = "openapi", schema(min_items = 2))]
         phi_deg: Vec<f64>,
         /// Spline end conditions ([`SplineEnds`]). Default `"natural"`.
         #[serde(default)]
@@ -250,6 +314,7 @@ pub enum MotionSpec {
     /// form of a planned motion, which may switch between limits abruptly).
     Phase {
         /// Angles [deg], strictly increasing, each in (0, 90]; at least two.
+        #[cfg_attr(feature = "openapi", schema(min_items = 2))]
         phi_deg: Vec<f64>,
         /// Speeds at those angles [deg/s], >= 0, never zero at two angles in a row (but
         /// across a held cell).
@@ -335,12 +400,15 @@ fn default_diagonals() -> u32 {
 
 /// The drive (`drive`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct DriveSpec {
     /// Number of diagonals k the motor cable shortens at once, >= 1. Default 1 (Eq. 31).
+    #[cfg_attr(feature = "openapi", schema(minimum = 1))]
     #[serde(default = "default_diagonals")]
     pub diagonals: u32,
-    /// Least cable tension counted as feasible [N], >= 0. Default 0.
+    /// Least cable tension counted as feasible [N], from 0 to 1e12. Default 0.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, maximum = 1e12))]
     #[serde(default)]
     pub min_tension: f64,
 }
@@ -360,6 +428,7 @@ fn default_samples() -> usize {
 
 /// One analysis.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
     /// Optional label, echoed in results; not part of the parameter hash.
@@ -371,7 +440,8 @@ pub struct JobSpec {
     #[serde(default)]
     pub kinetic_model: KineticModel,
     /// Gravity vector in the truss frame [m/s^2]. Default `[0, 0, 0]`; the paper's ground
-    /// test is `[0, -9.8, 0]`.
+    /// test is `[0, -9.8, 0]`. Each component from -1e3 to 1e3.
+    #[cfg_attr(feature = "openapi", schema(min_items = 3, max_items = 3))]
     #[serde(default)]
     pub gravity: [f64; 3],
     /// Elastic energy of the net. Default none.
@@ -385,7 +455,8 @@ pub struct JobSpec {
     /// The drive.
     #[serde(default)]
     pub drive: DriveSpec,
-    /// Number of output times, >= 2. Default 1001.
+    /// Number of output times, from 2 to 10,000,000. Default 1001.
+    #[cfg_attr(feature = "openapi", schema(minimum = 2, maximum = 10_000_000))]
     #[serde(default = "default_samples")]
     pub samples: usize,
     /// Where the samples go: `"time"` (evenly in time, default), `"angle"` (evenly in

@@ -81,6 +81,7 @@ pub struct ActualSample {
 
 /// The cable snapping taut on a truss slower than the schedule.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Snap {
     /// Time [s].
     pub t: f64,

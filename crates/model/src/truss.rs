@@ -22,31 +22,45 @@ use super::ModelError;
 
 /// Masses of the truss parts, one of each per bay [kg].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Masses {
-    /// Batten `A_j B_j`, m1 [kg], >= 0.
+    /// Batten `A_j B_j`, m1 [kg], from 0 to 1e4.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, maximum = 1e4))]
     pub batten: f64,
-    /// Each of the two longerons of a bay, m2 [kg], >= 0.
+    /// Each of the two longerons of a bay, m2 [kg], from 0 to 1e4.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, maximum = 1e4))]
     pub longeron: f64,
-    /// Telescoping diagonal, m3 [kg], >= 0.
+    /// Telescoping diagonal, m3 [kg], from 0 to 1e4.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, maximum = 1e4))]
     pub diagonal: f64,
-    /// Three-dimensional hinge at the top node `A_j`, m_t [kg], >= 0.
+    /// Three-dimensional hinge at the top node `A_j`, m_t [kg], from 0 to 1e4.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, maximum = 1e4))]
     pub hinge_3d: f64,
-    /// Five-dimensional hinge at the bottom node `B_j`, m_f [kg], >= 0.
+    /// Five-dimensional hinge at the bottom node `B_j`, m_f [kg], from 0 to 1e4.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, maximum = 1e4))]
     pub hinge_5d: f64,
-    /// Sleeve at the diagonal's midpoint, m_d [kg], >= 0.
+    /// Sleeve at the diagonal's midpoint, m_d [kg], from 0 to 1e4.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0, maximum = 1e4))]
     pub sleeve: f64,
 }
 
 /// Parameters of the ring truss, as a job gives them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct TrussParams {
-    /// Number of parallelograms n: even, >= 4.
+    /// Number of parallelograms n: even, from 4 to 10000.
+    #[cfg_attr(
+        feature = "openapi",
+        schema(minimum = 4, maximum = 10_000, multiple_of = 2)
+    )]
     pub bays: usize,
-    /// Batten length R1 [m], > 0.
+    /// Batten length R1 [m], from 1e-3 to 1e3.
+    #[cfg_attr(feature = "openapi", schema(minimum = 1e-3, maximum = 1e3))]
     pub batten_length: f64,
-    /// Longeron length R2 [m], > 0.
+    /// Longeron length R2 [m], from 1e-3 to 1e3.
+    #[cfg_attr(feature = "openapi", schema(minimum = 1e-3, maximum = 1e3))]
     pub longeron_length: f64,
     /// Masses per bay [kg].
     pub masses: Masses,
@@ -128,6 +142,7 @@ fn length(field: &str, v: f64) -> Result<(), ModelError> {
 
 /// Which end of a batten a node is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum End {
     /// `A_j`, the end at `+R1 e_y`.

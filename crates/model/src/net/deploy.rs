@@ -57,6 +57,7 @@ use continuation::Continuation;
 
 /// How the step control estimates the interpolation error of a cubic Hermite piece.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum ErrorEstimate {
     /// From the change of the piece's third derivative since the previous piece (the

@@ -22,6 +22,7 @@ use crate::truss::{End, Masses, NodeRef, Truss, TrussParams};
 
 /// A cable net as stored in a file or inlined in a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct NetFile {
     /// The truss geometry the net was made for (written by the generator). Optional; when
@@ -30,13 +31,16 @@ pub struct NetFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truss: Option<NetTruss>,
     /// Free and boundary nodes, at least one.
+    #[cfg_attr(feature = "openapi", schema(min_items = 1))]
     pub nodes: Vec<NetNode>,
     /// Cable elements, at least one.
+    #[cfg_attr(feature = "openapi", schema(min_items = 1))]
     pub elements: Vec<NetElement>,
 }
 
 /// Truss geometry recorded in a net file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct NetTruss {
     /// Number of bays n (even, >= 4).
@@ -77,12 +81,14 @@ impl NetTruss {
 
 /// One node of the net.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct NetNode {
     /// Identifier, unique among the nodes (any non-negative integer).
     pub id: u64,
     /// Deployed position of a free node [m], in the truss frame of Eq. 1 (B1 at the
     /// origin, y along the battens). Required for free nodes, absent for boundary nodes.
+    #[cfg_attr(feature = "openapi", schema(min_items = 3, max_items = 3))]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub position: Option<[f64; 3]>,
     /// Makes the node a boundary node that follows a batten end.
@@ -92,6 +98,7 @@ pub struct NetNode {
 
 /// The batten end a boundary node follows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Attach {
     /// Batten index j, 1-based, `1..=bays`.
@@ -102,11 +109,13 @@ pub struct Attach {
 
 /// One cable element.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct NetElement {
     /// Identifier, unique among the elements (any non-negative integer).
     pub id: u64,
     /// The ids of the two nodes it joins (distinct).
+    #[cfg_attr(feature = "openapi", schema(min_items = 2, max_items = 2))]
     pub nodes: [u64; 2],
     /// Rest length l [m], > 0. Required to solve; `net formfind` computes it (and ignores
     /// any given value).

@@ -59,6 +59,7 @@ const PROJECTION_TOLERANCE: f64 = 1e-14;
 
 /// Tension statistics of one group.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct GroupTension {
     /// Group name.
     pub group: String,
@@ -74,6 +75,7 @@ pub struct GroupTension {
 
 /// What form finding reports.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct FormFindReport {
     /// Largest free-node force residual `|A t|` of the tension state at the design [N].
     pub design_residual: f64,

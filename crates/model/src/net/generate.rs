@@ -52,10 +52,12 @@ pub const MAX_RINGS: usize = 250;
 
 /// Parameters of the generator (a job's `generate` object; the truss comes from the job).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct GenerateSpec {
     /// Rings of free nodes R inside the truss, `1..=250`. The paper's family has
     /// `bays = 6 (R+1)`; more rings than that give finer nets; `6 (R+1) < bays` is rejected.
+    #[cfg_attr(feature = "openapi", schema(minimum = 1, maximum = 250))]
     pub rings: usize,
     /// Focal length F of the front paraboloid [m], > 0, with `D_f = rho_rim^2/(4F) < R1`.
     pub focal_length: f64,
