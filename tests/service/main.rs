@@ -4,13 +4,14 @@
 //! across restarts of the binary, and several instances scaling out on PostgreSQL.
 //!
 //! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
-//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`) one subject.
+//! `openapi::`, `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`) one subject.
 
 mod common;
 
 mod auth;
 mod grpc;
 mod isolation;
+mod openapi;
 mod outage;
 mod physics;
 mod rest;

@@ -4,5 +4,6 @@
 
 pub mod codes;
 pub mod grpc;
+pub mod openapi;
 pub mod rest;
 pub mod server;

@@ -26,6 +26,7 @@ use tower_http::trace::TraceLayer;
 use utoipa::{OpenApi, ToSchema};
 
 use super::codes::Code;
+use super::openapi::{BatchBody, ClosedJobObjects, SharedErrors};
 use crate::auth::{self, Authenticator};
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
@@ -76,7 +77,7 @@ pub struct JobView {
     pub samples: Option<i64>,
     /// The engine summary, once succeeded (only from `GET /v1/jobs/{id}` and `done`
     /// events).
-    #[schema(value_type = Option<Object>)]
+    #[schema(value_type = Option<meshdeploy_engine::Summary>)]
     pub summary: Option<Box<RawValue>>,
     /// Why the job failed or was cancelled.
     pub error: Option<String>,
@@ -136,7 +137,7 @@ pub struct BatchView {
 pub struct ResultView {
     pub hash: String,
     pub samples: i64,
-    #[schema(value_type = Object)]
+    #[schema(value_type = meshdeploy_engine::Summary)]
     pub summary: Box<RawValue>,
     /// Columns of equal length: `{"t": [...], "phi": [...], ...}`.
     #[schema(value_type = Object)]
@@ -376,13 +377,12 @@ pub fn router(svc: Arc<Service>, body_limit: usize, auth: Arc<Authenticator>) ->
 
 /// Submit a job (the JSON job of `meshdeploy run`).
 #[utoipa::path(post, path = "/v1/jobs",
-    request_body(content = Object, description = "The job of `meshdeploy run`", content_type = "application/json"),
+    request_body(content = meshdeploy_engine::JobSpec, description = "The job of `meshdeploy run`", content_type = "application/json"),
     responses(
         (status = 202, description = "Queued, attached to an identical job, or answered from the cache", body = JobView),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body over the limit", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid job; `field` names it", body = Problem, content_type = "application/problem+json"),
-        (status = 429, description = "Queue full; see Retry-After", body = Problem, content_type = "application/problem+json"),
     ))]
 async fn submit_job(
     State(svc): State<Arc<Service>>,
@@ -405,12 +405,11 @@ async fn submit_job(
 /// Submit several jobs: a JSON array of jobs, or `{"jobs": [...]}`. Every job is validated
 /// before any is queued.
 #[utoipa::path(post, path = "/v1/batches",
-    request_body(content = Object, description = "`[job, ...]` or `{\"jobs\": [job, ...]}`", content_type = "application/json"),
+    request_body(content = BatchBody, description = "`[job, ...]` or `{\"jobs\": [job, ...]}`", content_type = "application/json"),
     responses(
         (status = 202, description = "Every job queued, attached or answered from the cache", body = BatchView),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "An invalid job; `field` is `jobs[i].<path>`", body = Problem, content_type = "application/problem+json"),
-        (status = 429, description = "The queue is full; retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json"),
     ))]
 async fn submit_batch(
     State(svc): State<Arc<Service>>,
@@ -481,6 +480,7 @@ struct ListQuery {
     /// Only jobs of this status.
     status: Option<String>,
     /// Page size, 1..=1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
     limit: Option<u32>,
     /// `next_cursor` of the previous page.
     cursor: Option<String>,
@@ -536,6 +536,7 @@ async fn cancel_job(
 struct SeriesQuery {
     /// `json` (columns), `csv` or `ndjson` (one object per sample); default from
     /// `Accept`, else `json`.
+    #[param(pattern = "^(json|csv|ndjson)$")]
     format: Option<String>,
 }
 
@@ -552,11 +553,10 @@ fn series_format(q: &SeriesQuery, headers: &HeaderMap) -> ApiResult<SeriesFormat
             "json" => Ok(SeriesFormat::Json),
             "csv" => Ok(SeriesFormat::Csv),
             "ndjson" => Ok(SeriesFormat::Ndjson),
-            other => Err(ServiceError::Invalid(crate::service::InvalidJob {
-                path: "format".into(),
-                message: format!("must be json, csv or ndjson; got {other:?}"),
-            })
-            .into()),
+            other => Err(bad_query(
+                "format",
+                format!("must be json, csv or ndjson; got {other:?}"),
+            )),
         };
     }
     let accept = headers
@@ -577,6 +577,7 @@ fn series_format(q: &SeriesQuery, headers: &HeaderMap) -> ApiResult<SeriesFormat
     responses(
         (status = 200, description = "The series: `application/json` (columns), `text/csv` or `application/x-ndjson`",
             content((Object = "application/json"), (String = "text/csv"), (String = "application/x-ndjson"))),
+        (status = 400, description = "A bad query parameter", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job has not succeeded", body = Problem, content_type = "application/problem+json"),
     ))]
@@ -759,9 +760,12 @@ async fn metrics(State(svc): State<Arc<Service>>) -> ApiResult<Response> {
         ResultView,
         Problem,
         SeriesChunkView,
-        JobStatus
+        JobStatus,
+        meshdeploy_engine::JobSpec,
+        meshdeploy_engine::Summary,
+        meshdeploy_engine::output::Evaluation
     )),
-    modifiers(&BearerKeys),
+    modifiers(&BearerKeys, &SharedErrors, &ClosedJobObjects),
     security(("api_key" = []))
 )]
 struct ApiDoc;
