@@ -41,6 +41,7 @@ fn bench(c: &mut Criterion) {
                 body_limit: 8 << 20,
                 service: ServiceConfig::default(),
                 auth: meshdeploy::auth::AuthMode::Off,
+                tls: None,
             },
             Arc::new(PhysicsEngine::default()),
         ))

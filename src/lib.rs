@@ -14,4 +14,4 @@ pub mod cli;
 
 pub use meshdeploy_engine as engine;
 pub use meshdeploy_model as model;
-pub use meshdeploy_service::{api, auth, client, service, store};
+pub use meshdeploy_service::{api, auth, client, service, store, tls};

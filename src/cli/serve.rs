@@ -5,11 +5,14 @@
 //! directory, created and migrated on first start). SIGTERM or SIGINT: stop accepting,
 //! checkpoint running jobs back to the queue, exit 0.
 //!
+//! With `--tls-cert FILE --tls-key FILE` both ports speak TLS only (`https://` for REST
+//! clients, TLS for gRPC clients).
+//!
 //! On start it prints one line to stdout, `listening http=ADDR grpc=ADDR`, with the bound
 //! addresses (useful with port 0).
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
@@ -22,6 +25,7 @@ use meshdeploy_service::auth::AuthMode;
 use meshdeploy_service::service::ServiceConfig;
 use meshdeploy_service::service::isolation::Isolation;
 use meshdeploy_service::service::physics::{Budgets, PhysicsEngine};
+use meshdeploy_service::tls::TlsConfig;
 
 /// Options of `meshdeploy serve`.
 #[derive(Debug, Clone, Args)]
@@ -98,6 +102,23 @@ pub struct ServeArgs {
     /// on an address other than loopback.
     #[arg(long, env = "MESHDEPLOY_AUTH", value_enum, default_value_t = AuthChoice::Auto)]
     pub auth: AuthChoice,
+    /// TLS certificate chain (PEM, leaf first): with --tls-key, both the HTTP and the
+    /// gRPC port speak TLS only.
+    #[arg(
+        long,
+        env = "MESHDEPLOY_TLS_CERT",
+        value_name = "FILE",
+        requires = "tls_key"
+    )]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS private key (PEM: PKCS#8, PKCS#1 or SEC1) of --tls-cert.
+    #[arg(
+        long,
+        env = "MESHDEPLOY_TLS_KEY",
+        value_name = "FILE",
+        requires = "tls_cert"
+    )]
+    pub tls_key: Option<PathBuf>,
     /// Test hook: claimed jobs wait, marked running, until this file exists.
     #[arg(long, env = "MESHDEPLOY_HOLD_FILE", hide = true)]
     pub hold_file: Option<PathBuf>,
@@ -174,8 +195,25 @@ impl ServeArgs {
             }
             AuthChoice::Auto => AuthMode::Required,
         };
+        let tls = match (&self.tls_cert, &self.tls_key) {
+            (Some(cert), Some(key)) => {
+                let read = |flag: &str, path: &Path| {
+                    std::fs::read(path)
+                        .map_err(|e| format!("--{flag}: cannot read {}: {e}", path.display()))
+                };
+                let (cert_pem, key_pem) = (read("tls-cert", cert)?, read("tls-key", key)?);
+                Some(
+                    TlsConfig::from_pem(cert, cert_pem, key, key_pem)
+                        .map_err(|e| format!("TLS: {e}"))?,
+                )
+            }
+            (None, None) => None,
+            (Some(_), None) => return Err("--tls-cert needs --tls-key (both or neither)".into()),
+            (None, Some(_)) => return Err("--tls-key needs --tls-cert (both or neither)".into()),
+        };
         Ok(ServerConfig {
             auth,
+            tls,
             http: self.http,
             grpc: self.grpc,
             database: self.database.clone(),

@@ -7,8 +7,9 @@
 //! `cached`, `output`, `error`) unless `--quiet`; progress bars go to stderr when it is a
 //! terminal. Exit status: 0 when every job succeeded; 1 when any job was rejected,
 //! failed or was cancelled (each named on stderr); 2 for a bad command line or an
-//! unreadable job file; 3 when the server cannot be reached or answers nonsense. Both
-//! commands talk to the server through [`meshdeploy_service::client`].
+//! unreadable job file or `--ca-cert`; 3 when the server cannot be reached (or its
+//! `https://` certificate is not trusted) or answers nonsense. Both commands talk to the
+//! server through [`meshdeploy_service::client`].
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -23,6 +24,7 @@ use meshdeploy_service::client::{
     ClientError, GrpcClient, Job, ListQuery, RestClient, SeriesBuilder, SeriesFormat,
 };
 use meshdeploy_service::store::JobStatus;
+use meshdeploy_service::tls::CaCert;
 
 /// Output format of `submit`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -45,6 +47,10 @@ pub struct SubmitArgs {
     /// API key for a server that asks for one (`meshdeploy keys create`).
     #[arg(long, env = "MESHDEPLOY_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// Certificates (PEM) an `https://` server's certificate is checked against in place
+    /// of the system's roots: a self-signed server certificate or its CA.
+    #[arg(long, env = "MESHDEPLOY_CA_CERT", value_name = "FILE")]
+    pub ca_cert: Option<PathBuf>,
     /// Directory for the results (created if missing).
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
@@ -82,6 +88,10 @@ pub struct JobsArgs {
     /// API key for a server that asks for one (`meshdeploy keys create`).
     #[arg(long, env = "MESHDEPLOY_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// Certificates (PEM) an `https://` server's certificate is checked against in place
+    /// of the system's roots: a self-signed server certificate or its CA.
+    #[arg(long, env = "MESHDEPLOY_CA_CERT", value_name = "FILE")]
+    pub ca_cert: Option<PathBuf>,
     #[command(subcommand)]
     pub action: JobsAction,
 }
@@ -113,6 +123,12 @@ const POLL: Duration = Duration::from_millis(100);
 
 /// A failure of the whole command, with its exit status.
 struct Fatal(u8, String);
+
+/// The certificates of `--ca-cert`, if given.
+fn ca_cert(path: Option<&Path>) -> Result<Option<CaCert>, Fatal> {
+    path.map(|p| CaCert::read(p).map_err(|e| Fatal(EXIT_USAGE, format!("--ca-cert: {e}"))))
+        .transpose()
+}
 
 fn server_error(e: impl std::fmt::Display) -> Fatal {
     Fatal(EXIT_SERVER, format!("server: {e}"))
@@ -224,6 +240,7 @@ async fn submit_all(args: &SubmitArgs) -> Result<ExitCode, Fatal> {
     } else {
         ProgressDrawTarget::stderr()
     });
+    let ca = ca_cert(args.ca_cert.as_deref())?;
     let mut tasks = Vec::new();
     for (file, text) in args.jobs.iter().zip(texts) {
         let bar = bars.add(ProgressBar::new(1000));
@@ -231,11 +248,12 @@ async fn submit_all(args: &SubmitArgs) -> Result<ExitCode, Fatal> {
         bar.set_prefix(stem(file));
         let file = file.clone();
         let args = args.clone();
+        let ca = ca.clone();
         tasks.push(tokio::spawn(async move {
             let outcome = if args.grpc {
-                run_grpc(&args, &file, text, &bar).await
+                run_grpc(&args, ca.as_ref(), &file, text, &bar).await
             } else {
-                run_rest(&args, &file, text, &bar).await
+                run_rest(&args, ca.as_ref(), &file, text, &bar).await
             };
             match &outcome {
                 Ok(o) => bar.finish_with_message(o.status.clone()),
@@ -307,11 +325,12 @@ fn show_progress(bar: &ProgressBar, status: &str, phase: Option<&str>, fraction:
 
 async fn run_rest(
     args: &SubmitArgs,
+    ca: Option<&CaCert>,
     file: &Path,
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let mut client = RestClient::new(args.server_url())
+    let mut client = RestClient::connect_with(args.server_url(), ca)
         .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?
         .with_poll_interval(POLL);
     if let Some(token) = &args.token {
@@ -378,11 +397,12 @@ async fn run_rest(
 
 async fn run_grpc(
     args: &SubmitArgs,
+    ca: Option<&CaCert>,
     file: &Path,
     text: String,
     bar: &ProgressBar,
 ) -> Result<Outcome, Fatal> {
-    let mut client = GrpcClient::connect(args.server_url())
+    let mut client = GrpcClient::connect_with(args.server_url(), ca)
         .await
         .map_err(server_error)?;
     if let Some(token) = &args.token {
@@ -478,7 +498,9 @@ async fn run_grpc(
 }
 
 async fn jobs_command(args: &JobsArgs) -> Result<ExitCode, Fatal> {
-    let mut client = RestClient::new(&args.server).map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?;
+    let ca = ca_cert(args.ca_cert.as_deref())?;
+    let mut client = RestClient::connect_with(&args.server, ca.as_ref())
+        .map_err(|e| Fatal(EXIT_USAGE, e.to_string()))?;
     if let Some(token) = &args.token {
         client = client.with_token(token);
     }

@@ -37,7 +37,7 @@ fn key_id(token: &str) -> &str {
 }
 
 async fn status(url: String, token: Option<&str>) -> (u16, Option<String>, serde_json::Value) {
-    let mut request = reqwest::Client::new().get(url);
+    let mut request = crate::common::raw_http().get(url);
     if let Some(token) = token {
         request = request.bearer_auth(token);
     }

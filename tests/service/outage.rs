@@ -35,6 +35,7 @@ async fn upstream(url: &str) -> SocketAddr {
 
 /// Polls `/readyz` of `p` until its status is `status`, for at most `limit`.
 async fn wait_ready(p: &ServerProcess, status: u16, limit: Duration) {
+    meshdeploy::tls::install_crypto_provider();
     let client = reqwest::Client::builder()
         .timeout(Duration::from_secs(5))
         .build()

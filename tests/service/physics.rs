@@ -116,7 +116,7 @@ fn generated_net_job() -> String {
 
 /// Submits a job over REST and polls it until it succeeds; returns the job document.
 async fn submit_and_wait(http: &str, job: &str) -> Value {
-    let client = reqwest::Client::new();
+    let client = crate::common::raw_http();
     let res = client
         .post(format!("{http}/v1/jobs"))
         .body(job.to_string())
@@ -185,7 +185,7 @@ async fn a_job_run_from_the_store_is_prepared_once_by_its_worker() {
     config.service.workers = 0;
     let submitter = Arc::new(CountingEngine::default());
     let server = start(config, Arc::clone(&submitter)).await.unwrap();
-    let res = reqwest::Client::new()
+    let res = crate::common::raw_http()
         .post(format!("{}/v1/jobs", server.http_url()))
         .body(generated_net_job())
         .send()
@@ -255,7 +255,7 @@ async fn rest_and_grpc_round_trips_match_meshdeploy_run() {
     let http = server.http_url();
     let job = paper_job(401);
     let reference = run_cli(dir.path(), &job);
-    let client = reqwest::Client::new();
+    let client = crate::common::raw_http();
 
     // REST.
     let res = client
@@ -453,7 +453,7 @@ async fn submit_cli_writes_results_and_names_failures() {
 async fn physics_bad_input_is_refused_by_field() {
     let dir = tempfile::tempdir().unwrap();
     let server = physics_server(dir.path()).await;
-    let client = reqwest::Client::new();
+    let client = crate::common::raw_http();
     let base: Value = serde_json::from_str(&paper_job(11)).unwrap();
     let with = |f: &dyn Fn(&mut Value)| {
         let mut v = base.clone();

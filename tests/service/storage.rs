@@ -90,7 +90,7 @@ async fn a_series_of_several_chunks_reads_back_the_same_everywhere() {
     assert_eq!(streamed, reference, "SSE");
 
     // Resumed after row 131,000 (`Last-Event-ID`): the rest only.
-    let response = reqwest::Client::new()
+    let response = crate::common::raw_http()
         .get(format!("{}/v1/jobs/{id}/events?chunk_rows=100000", p.http))
         .header("Last-Event-ID", "131000")
         .send()

@@ -207,7 +207,15 @@ pub fn test_config(dir: &std::path::Path) -> ServerConfig {
             ..ServiceConfig::default()
         },
         auth: meshdeploy::auth::AuthMode::Off,
+        tls: None,
     }
+}
+
+/// A plain reqwest client, for requests a [`RestClient`] would not send (its TLS takes
+/// the process's crypto provider, installed here).
+pub fn raw_http() -> reqwest::Client {
+    meshdeploy::tls::install_crypto_provider();
+    reqwest::Client::new()
 }
 
 pub async fn start_test_server(tweak: impl FnOnce(&mut ServerConfig)) -> TestServer {
@@ -216,7 +224,7 @@ pub async fn start_test_server(tweak: impl FnOnce(&mut ServerConfig)) -> TestSer
     tweak(&mut config);
     let engine = Arc::new(TestEngine::default());
     let server = start(config, engine.clone()).await.unwrap();
-    let raw = reqwest::Client::new();
+    let raw = raw_http();
     let http = server.http_url();
     TestServer {
         rest: RestClient::with_http(&http, raw.clone())

@@ -1,6 +1,7 @@
 //! Assembly of a running server: the store, the service with its workers, the HTTP
-//! listener (REST) and the gRPC listener, and their orderly shutdown. `meshdeploy serve`
-//! and the integration tests both start servers through [`start`].
+//! listener (REST) and the gRPC listener, both TLS-only when configured with a
+//! [`TlsConfig`], and their orderly shutdown. `meshdeploy serve` and the integration tests
+//! both start servers through [`start`].
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -12,6 +13,7 @@ use tokio::task::JoinHandle;
 
 use crate::auth::{AuthMode, Authenticator};
 use crate::service::{Engine, Service, ServiceConfig};
+use crate::tls::{TlsConfig, TlsListener};
 
 /// What to start.
 #[derive(Debug, Clone)]
@@ -27,6 +29,9 @@ pub struct ServerConfig {
     pub service: ServiceConfig,
     /// Whether requests need API keys.
     pub auth: AuthMode,
+    /// The certificate and key both listeners speak TLS with; `None` for plain HTTP and
+    /// gRPC.
+    pub tls: Option<TlsConfig>,
 }
 
 /// A started server.
@@ -34,6 +39,8 @@ pub struct RunningServer {
     pub http_addr: SocketAddr,
     pub grpc_addr: SocketAddr,
     pub service: Arc<Service>,
+    /// Both listeners speak TLS.
+    pub tls: bool,
     stop: watch::Sender<bool>,
     http_task: JoinHandle<std::io::Result<()>>,
     grpc_task: JoinHandle<Result<(), tonic::transport::Error>>,
@@ -45,6 +52,17 @@ pub async fn start<E: Engine>(
     config: ServerConfig,
     engine: Arc<E>,
 ) -> Result<RunningServer, String> {
+    let mut grpc_server = tonic::transport::Server::builder();
+    let rest_tls = match &config.tls {
+        Some(tls) => {
+            crate::tls::install_crypto_provider();
+            grpc_server = grpc_server
+                .tls_config(tls.grpc())
+                .map_err(|e| format!("TLS of the gRPC listener: {e}"))?;
+            Some(tls.rest()?)
+        }
+        None => None,
+    };
     let store = crate::store::connect(&config.database)
         .await
         .map_err(|e| format!("opening the database {}: {e}", config.database))?;
@@ -65,19 +83,30 @@ pub async fn start<E: Engine>(
     let router =
         crate::api::rest::router(Arc::clone(&service), config.body_limit, Arc::clone(&auth));
     let mut rx = stop.subscribe();
-    let http_task = tokio::spawn(async move {
-        axum::serve(http, router)
-            .with_graceful_shutdown(async move {
-                let _ = rx.wait_for(|s| *s).await;
+    let stopped = async move {
+        let _ = rx.wait_for(|s| *s).await;
+    };
+    let http_task = match rest_tls {
+        Some(tls) => {
+            let listener = TlsListener::new(http, tls).map_err(|e| e.to_string())?;
+            tokio::spawn(async move {
+                axum::serve(listener, router)
+                    .with_graceful_shutdown(stopped)
+                    .await
             })
-            .await
-    });
+        }
+        None => tokio::spawn(async move {
+            axum::serve(http, router)
+                .with_graceful_shutdown(stopped)
+                .await
+        }),
+    };
 
     let (routes, health) =
         crate::api::grpc::routes(Arc::clone(&service), config.body_limit).await?;
     let mut rx = stop.subscribe();
     let grpc_task = tokio::spawn(async move {
-        tonic::transport::Server::builder()
+        grpc_server
             .layer(crate::api::grpc::AuthLayer(auth))
             .add_routes(routes)
             .serve_with_incoming_shutdown(
@@ -89,11 +118,13 @@ pub async fn start<E: Engine>(
             .await
     });
     tracing::info!(%http_addr, %grpc_addr, database = %config.database,
-        workers = config.service.workers, auth = ?config.auth, "meshdeploy serving");
+        workers = config.service.workers, auth = ?config.auth, tls = config.tls.is_some(),
+        "meshdeploy serving");
     Ok(RunningServer {
         http_addr,
         grpc_addr,
         service,
+        tls: config.tls.is_some(),
         stop,
         http_task,
         grpc_task,
@@ -102,14 +133,18 @@ pub async fn start<E: Engine>(
 }
 
 impl RunningServer {
-    /// Base URL of the REST API, `http://ADDR`.
-    pub fn http_url(&self) -> String {
-        format!("http://{}", self.http_addr)
+    fn scheme(&self) -> &'static str {
+        if self.tls { "https" } else { "http" }
     }
 
-    /// Base URL of the gRPC API, `http://ADDR`.
+    /// Base URL of the REST API, `http://ADDR` (`https://ADDR` with TLS).
+    pub fn http_url(&self) -> String {
+        format!("{}://{}", self.scheme(), self.http_addr)
+    }
+
+    /// Base URL of the gRPC API, `http://ADDR` (`https://ADDR` with TLS).
     pub fn grpc_url(&self) -> String {
-        format!("http://{}", self.grpc_addr)
+        format!("{}://{}", self.scheme(), self.grpc_addr)
     }
 
     /// Graceful shutdown: readiness and health go to "not serving", submissions are

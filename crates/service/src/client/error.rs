@@ -103,11 +103,15 @@ pub enum ClientError {
     /// The answer is not what the API sends.
     #[error("unexpected answer from the server: {0}")]
     Decode(String),
+    /// The client's TLS cannot be set up with the certificates it was given.
+    #[error("TLS: {0}")]
+    Tls(String),
 }
 
 impl ClientError {
-    pub(crate) fn transport(e: impl std::fmt::Display) -> Self {
-        Self::Transport(e.to_string())
+    /// [`ClientError::Transport`] of an error and its sources.
+    pub(crate) fn transport_chain(e: &(dyn std::error::Error + 'static)) -> Self {
+        Self::Transport(error_chain(e))
     }
 
     pub(crate) fn decode(e: impl std::fmt::Display) -> Self {
@@ -138,6 +142,22 @@ impl ClientError {
             _ => None,
         }
     }
+}
+
+/// An error and its sources, each once (`error sending request: client error (Connect):
+/// invalid peer certificate: UnknownIssuer`).
+pub(crate) fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(cause) = source {
+        let cause_text = cause.to_string();
+        if !text.ends_with(&cause_text) {
+            text.push_str(": ");
+            text.push_str(&cause_text);
+        }
+        source = cause.source();
+    }
+    text
 }
 
 impl From<tonic::Status> for ClientError {

@@ -2,11 +2,13 @@
 //! its server streams read as [`GrpcEvents`], their series chunks assembled by
 //! [`SeriesBuilder`].
 
-use tonic::transport::{Channel, Endpoint};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
 use super::ClientError;
+use super::error::error_chain;
 use crate::api::grpc::pb;
 use crate::api::grpc::pb::meshdeploy_client::MeshdeployClient;
+use crate::tls::CaCert;
 use meshdeploy_engine::output::{Column, Series};
 
 /// Largest message the client accepts [bytes]: a series chunk of the default 500 rows is
@@ -41,13 +43,38 @@ pub struct GrpcClient {
 }
 
 impl GrpcClient {
-    /// Connects to the server at `url` (`http://host:port`).
+    /// Connects to the server at `url` (`http://host:port`, or `https://host:port` for
+    /// TLS, trusting the system's root certificates).
     pub async fn connect(url: &str) -> Result<Self, ClientError> {
-        let endpoint =
-            Endpoint::from_shared(url.to_string()).map_err(|e| ClientError::InvalidUrl {
-                url: url.to_string(),
-                reason: e.to_string(),
-            })?;
+        Self::connect_with(url, None).await
+    }
+
+    /// Connects to the server at `url`; an `https://` server's certificate is checked
+    /// against `ca` when given (a self-signed certificate or its CA), else against the
+    /// system's root certificates.
+    pub async fn connect_with(url: &str, ca: Option<&CaCert>) -> Result<Self, ClientError> {
+        let invalid = |reason: String| ClientError::InvalidUrl {
+            url: url.to_string(),
+            reason,
+        };
+        let mut endpoint =
+            Endpoint::from_shared(url.to_string()).map_err(|e| invalid(error_chain(&e)))?;
+        match endpoint.uri().scheme_str() {
+            Some("https") => {
+                crate::tls::install_crypto_provider();
+                let tls = match ca {
+                    Some(ca) => {
+                        ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca.pem()))
+                    }
+                    None => ClientTlsConfig::new().with_native_roots(),
+                };
+                endpoint = endpoint
+                    .tls_config(tls)
+                    .map_err(|e| ClientError::Tls(error_chain(&e)))?;
+            }
+            Some("http") => {}
+            _ => return Err(invalid("not an http:// or https:// URL".into())),
+        }
         let channel = endpoint.connect().await.map_err(transport_error)?;
         Ok(Self::new(channel))
     }
@@ -182,14 +209,7 @@ impl GrpcClient {
 
 /// A connection failure, with the causes tonic keeps behind its own message.
 fn transport_error(e: tonic::transport::Error) -> ClientError {
-    let mut text = e.to_string();
-    let mut source = std::error::Error::source(&e);
-    while let Some(cause) = source {
-        text.push_str(": ");
-        text.push_str(&cause.to_string());
-        source = cause.source();
-    }
-    ClientError::Transport(text)
+    ClientError::transport_chain(&e)
 }
 
 /// The events of one job's gRPC stream.

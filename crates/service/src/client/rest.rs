@@ -9,9 +9,11 @@ use reqwest::Url;
 use reqwest::header::{CONTENT_TYPE, RETRY_AFTER};
 use serde::de::DeserializeOwned;
 
+use super::error::error_chain;
 use super::{
     Batch, ClientError, Job, JobPage, ListQuery, Problem, SeriesChunk, SeriesFormat, StoredResult,
 };
+use crate::tls::CaCert;
 use meshdeploy_engine::output::Series;
 
 /// Default interval between two polls of [`RestClient::wait_until`].
@@ -47,13 +49,35 @@ pub struct RestClient {
 }
 
 impl RestClient {
-    /// A client of the server at `base` (`http://host:port`, optionally with a path
-    /// prefix), with a connection pool of its own.
+    /// A client of the server at `base` (`http://host:port` or, for TLS,
+    /// `https://host:port`, optionally with a path prefix), with a connection pool of its
+    /// own. An `https://` server's certificate is checked against the system's root
+    /// certificates.
     pub fn new(base: &str) -> Result<Self, ClientError> {
-        Self::with_http(base, reqwest::Client::new())
+        Self::connect_with(base, None)
     }
 
-    /// A client of the server at `base` that sends its requests through `http`.
+    /// A client of the server at `base`; an `https://` server's certificate is checked
+    /// against `ca` when given (a self-signed certificate or its CA), else against the
+    /// system's root certificates.
+    pub fn connect_with(base: &str, ca: Option<&CaCert>) -> Result<Self, ClientError> {
+        crate::tls::install_crypto_provider();
+        let mut builder = reqwest::Client::builder();
+        if let Some(ca) = ca {
+            let certs = reqwest::Certificate::from_pem_bundle(ca.pem()).map_err(|e| {
+                ClientError::Tls(format!("{}: {}", ca.path().display(), error_chain(&e)))
+            })?;
+            builder = builder.tls_certs_only(certs);
+        }
+        let http = builder
+            .build()
+            .map_err(|e| ClientError::Tls(error_chain(&e)))?;
+        Self::with_http(base, http)
+    }
+
+    /// A client of the server at `base` that sends its requests through `http`. A
+    /// `reqwest::Client` takes its TLS from the process's default crypto provider:
+    /// [`crate::tls::install_crypto_provider`] installs it before the client is built.
     pub fn with_http(base: &str, http: reqwest::Client) -> Result<Self, ClientError> {
         let invalid = |reason: String| ClientError::InvalidUrl {
             url: base.to_string(),
@@ -61,7 +85,7 @@ impl RestClient {
         };
         let base_url = Url::parse(base).map_err(|e| invalid(e.to_string()))?;
         if base_url.cannot_be_a_base() || !matches!(base_url.scheme(), "http" | "https") {
-            return Err(invalid("not an http:// URL".into()));
+            return Err(invalid("not an http:// or https:// URL".into()));
         }
         Ok(Self {
             http,
@@ -231,7 +255,10 @@ impl RestClient {
         if let Some(rows) = chunk_rows {
             request = request.query(&[("chunk_rows", rows)]);
         }
-        let response = request.send().await.map_err(ClientError::transport)?;
+        let response = request
+            .send()
+            .await
+            .map_err(|e| ClientError::transport_chain(&e))?;
         let response = success(response).await?;
         Ok(Events {
             body: Box::pin(response.bytes_stream()),
@@ -243,9 +270,15 @@ impl RestClient {
 
 /// Sends a request; the body of a success, the problem of an error status.
 async fn send(request: reqwest::RequestBuilder) -> Result<Vec<u8>, ClientError> {
-    let response = request.send().await.map_err(ClientError::transport)?;
+    let response = request
+        .send()
+        .await
+        .map_err(|e| ClientError::transport_chain(&e))?;
     let response = success(response).await?;
-    let body = response.bytes().await.map_err(ClientError::transport)?;
+    let body = response
+        .bytes()
+        .await
+        .map_err(|e| ClientError::transport_chain(&e))?;
     Ok(body.to_vec())
 }
 
@@ -260,7 +293,10 @@ async fn success(response: reqwest::Response) -> Result<reqwest::Response, Clien
         .get(RETRY_AFTER)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.trim().parse().ok());
-    let body = response.bytes().await.map_err(ClientError::transport)?;
+    let body = response
+        .bytes()
+        .await
+        .map_err(|e| ClientError::transport_chain(&e))?;
     Err(ClientError::Problem(Box::new(Problem::from_response(
         status.as_u16(),
         &body,
@@ -325,7 +361,7 @@ impl Events {
                 Some(Ok(bytes)) => self.buffer.extend_from_slice(&bytes),
                 Some(Err(e)) => {
                     self.ended = true;
-                    return Some(Err(ClientError::transport(e)));
+                    return Some(Err(ClientError::transport_chain(&e)));
                 }
                 None => return None,
             }
