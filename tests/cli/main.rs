@@ -1,6 +1,6 @@
 //! The `meshdeploy` binary end to end, as one test binary: `run` and the server commands
-//! without a server ([`run`]), the net commands ([`net`]), `plan` ([`plan`]) and the API
-//! keys ([`keys`]).
+//! without a server ([`run`]), the net commands ([`net`]), `plan` ([`plan`]), the API
+//! keys ([`keys`]) and the TLS options ([`tls`]).
 //!
 //! `cargo test --release --test cli`.
 
@@ -8,3 +8,4 @@ mod keys;
 mod net;
 mod plan;
 mod run;
+mod tls;

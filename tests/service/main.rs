@@ -1,10 +1,12 @@
 //! The service end to end, as one test binary (one link of the service for all of them):
 //! the store's queue semantics on SQLite and PostgreSQL, the REST and gRPC APIs against a
 //! real server with the test engine, the real engine through every front end, durability
-//! across restarts of the binary, and several instances scaling out on PostgreSQL.
+//! across restarts of the binary, several instances scaling out on PostgreSQL, and TLS on
+//! both ports.
 //!
 //! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
-//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`) one subject.
+//! `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`,
+//! `tls::`) one subject.
 
 mod common;
 
@@ -18,3 +20,4 @@ mod restart;
 mod scale_out;
 mod storage;
 mod store;
+mod tls;
