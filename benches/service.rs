@@ -42,6 +42,7 @@ fn bench(c: &mut Criterion) {
                 service: ServiceConfig::default(),
                 auth: meshdeploy::auth::AuthMode::Off,
                 quotas: meshdeploy::auth::Quotas::DEFAULT,
+                tls: None,
             },
             Arc::new(PhysicsEngine::default()),
         ))

@@ -21,7 +21,7 @@ use crate::common::process::Serve;
 
 /// Status and problem document (or JSON body) of a request with `token`.
 async fn request(method: reqwest::Method, url: &str, token: &str) -> (u16, Value) {
-    let response = reqwest::Client::new()
+    let response = crate::common::raw_http()
         .request(method, url)
         .bearer_auth(token)
         .send()
@@ -254,7 +254,7 @@ async fn keys_over_their_quotas_get_429_with_a_retry_hint() {
     let mut codes = Vec::new();
     let mut hint = None;
     for _ in 0..4 {
-        let response = reqwest::Client::new()
+        let response = crate::common::raw_http()
             .get(&url)
             .bearer_auth(&slow)
             .send()
