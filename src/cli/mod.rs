@@ -34,7 +34,7 @@ pub enum Command {
     /// (`--plot`).
     Plan(plan::PlanArgs),
     /// Serve the analysis over REST and gRPC on a persisted job queue.
-    Serve(serve::ServeArgs),
+    Serve(Box<serve::ServeArgs>),
     /// Submit job files to a running server and collect their results.
     Submit(submit::SubmitArgs),
     /// List, inspect or cancel jobs on a running server.
