@@ -1,7 +1,9 @@
 -- Tenants and quotas. A job belongs to the tenant of the key that submitted it (''
 -- when the server asks for no keys); its parameter hash includes the tenant, so results
 -- and cache hits never cross tenants. `key_id` counts a key's active jobs against its
--- queue quota. A key's own quotas, when set, replace the server's defaults.
+-- queue quota. A key's own quotas, when set, replace the server's defaults. Jobs stored
+-- before this migration belong to no tenant (''): a server without keys sees them, a
+-- key's tenant does not.
 ALTER TABLE jobs ADD COLUMN tenant TEXT NOT NULL DEFAULT '';
 ALTER TABLE jobs ADD COLUMN key_id TEXT;
 CREATE INDEX jobs_tenant_seq ON jobs (tenant, seq);

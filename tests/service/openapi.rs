@@ -230,3 +230,53 @@ async fn every_authenticated_path_declares_the_shared_errors() {
     assert!(responses["Unavailable"]["headers"]["Retry-After"].is_object());
     assert!(responses["Unauthenticated"]["headers"]["WWW-Authenticate"].is_object());
 }
+
+/// The links of the submission answers name operations of the document, by parameters
+/// those operations have, from fields the answer's schema has.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_links_of_submissions_name_operations_and_their_parameters() {
+    let s = start_test_server(|_| {}).await;
+    let (code, doc) = s.get("/openapi.json").await;
+    s.stop().await;
+    assert_eq!(code, 200);
+    let mut operations = std::collections::HashMap::new();
+    for item in doc["paths"].as_object().unwrap().values() {
+        for op in item.as_object().unwrap().values() {
+            if let Some(id) = op["operationId"].as_str() {
+                operations.insert(id.to_string(), op.clone());
+            }
+        }
+    }
+    let mut checked = 0;
+    for (path, fields) in [
+        ("/v1/jobs", ["id", "hash"].as_slice()),
+        ("/v1/batches", ["batch_id"].as_slice()),
+    ] {
+        let accepted = &doc["paths"][path]["post"]["responses"]["202"];
+        let links = accepted["links"].as_object().expect("links");
+        for (name, link) in links {
+            let target = &operations[link["operationId"].as_str().unwrap()];
+            for (parameter, expression) in link["parameters"].as_object().unwrap() {
+                let declared = target["parameters"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|p| p["name"] == *parameter && p["in"] == "path");
+                assert!(declared, "{path} {name}: {parameter}");
+                let field = expression
+                    .as_str()
+                    .unwrap()
+                    .strip_prefix("$response.body#/")
+                    .unwrap();
+                assert!(fields.contains(&field), "{path} {name}: {field}");
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 5);
+    // The statuses in the answers' schema are the names the answers carry.
+    assert_eq!(
+        doc["components"]["schemas"]["JobStatus"]["enum"],
+        json!(["queued", "running", "succeeded", "failed", "cancelled"])
+    );
+}

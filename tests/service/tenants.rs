@@ -236,6 +236,16 @@ async fn keys_over_their_quotas_get_429_with_a_retry_hint() {
         Err(ClientError::Problem(problem)) => assert_eq!(problem.status, 429),
         other => panic!("a batch over the quota: {other:?}"),
     }
+    // A batch larger than the whole quota never fits: 422, no retry hint.
+    let three = [paper_job(1007), paper_job(1008), paper_job(1009)];
+    match c.submit_batch(&three).await {
+        Err(ClientError::Problem(problem)) => {
+            assert_eq!((problem.status, problem.retry_after), (422, None));
+            assert_eq!(problem.field.as_deref(), Some("jobs"));
+            assert!(problem.detail.contains("queue quota of 2"), "{problem:?}");
+        }
+        other => panic!("a batch larger than the quota: {other:?}"),
+    }
     // A key's own quota, 1, replaces the default.
     let s = rest(&small);
     s.submit(&paper_job(1005)).await.unwrap();

@@ -196,13 +196,17 @@ impl Quotas {
 /// Highest request rate a quota may state [1/s].
 pub const MAX_RATE: f64 = 1e6;
 
-/// Checks a request rate [1/s]: finite, positive, at most [`MAX_RATE`].
+/// Lowest request rate a quota may state [1/s]: one request a day.
+pub const MIN_RATE: f64 = 1.0 / 86_400.0;
+
+/// Checks a request rate [1/s]: from [`MIN_RATE`] (one a day) to [`MAX_RATE`].
 pub fn check_rate(rate: f64) -> Result<(), String> {
-    if rate.is_finite() && rate > 0.0 && rate <= MAX_RATE {
+    if (MIN_RATE..=MAX_RATE).contains(&rate) {
         Ok(())
     } else {
         Err(format!(
-            "must be a number of requests per second above 0 and at most {MAX_RATE:e}, got {rate}"
+            "must be a number of requests per second from 1/86400 (one a day) to {MAX_RATE:e}, \
+             got {rate}"
         ))
     }
 }
@@ -286,9 +290,7 @@ impl Authenticator {
             Arc::clone(&entry.1)
         };
         let refused = limiter.check().err()?;
-        let wait = refused.wait_time_from(governor::clock::Clock::now(
-            &governor::clock::DefaultClock::default(),
-        ));
+        let wait = refused.wait_time_from(governor::clock::Clock::now(limiter.clock()));
         Some(wait.as_secs_f64())
     }
 
@@ -372,7 +374,14 @@ impl Authenticator {
 /// A token bucket of `rate` requests per second holding one second's requests (at least
 /// one).
 fn limiter(rate: f64) -> Limiter {
-    let period = Duration::from_secs_f64(1.0 / rate.clamp(1.0 / 86_400.0, MAX_RATE));
+    // A rate the checks let through is in range; one edited into the store by hand is
+    // brought into it, a NaN taken as the lowest rate.
+    let rate = if rate.is_nan() {
+        MIN_RATE
+    } else {
+        rate.clamp(MIN_RATE, MAX_RATE)
+    };
+    let period = Duration::from_secs_f64(1.0 / rate);
     // `rate` is at most MAX_RATE, so the burst fits; at least one request passes.
     let burst =
         NonZeroU32::new(rate.floor().clamp(1.0, MAX_RATE) as u32).unwrap_or(NonZeroU32::MIN);

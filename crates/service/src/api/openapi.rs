@@ -1,6 +1,7 @@
 //! The parts of the OpenAPI document that no handler attribute states: the error answers
-//! every authenticated path shares ([`SharedErrors`]) and the closed objects of the job
-//! schema ([`ClosedJobObjects`]).
+//! every authenticated path shares ([`SharedErrors`]), the closed objects of the job
+//! schema ([`ClosedJobObjects`]) and the links from a submission's answer to the job's
+//! other operations ([`JobLinks`]).
 
 use std::collections::BTreeSet;
 
@@ -125,6 +126,46 @@ fn is_open(op: &Operation) -> bool {
         reqs.iter()
             .all(|r| serde_json::to_value(r).is_ok_and(|v| v == serde_json::json!({})))
     })
+}
+
+/// Links from the answers of `POST /v1/jobs` and `POST /v1/batches` to the operations on
+/// what they made: the job by its `id` (get, cancel, its series), its result by its
+/// `hash`, the batch by its `batch_id`. Clients and contract testers (schemathesis's
+/// stateful phase) follow them from a submission to the job's own paths. The event stream
+/// has no link: it stays open while a job is queued.
+pub struct JobLinks;
+
+impl utoipa::Modify for JobLinks {
+    fn modify(&self, openapi: &mut OpenApi) {
+        use utoipa::openapi::link::LinkBuilder;
+        let link = |operation: &str, parameter: &str, field: &str| {
+            LinkBuilder::new()
+                .operation_id(operation)
+                .parameter(parameter, format!("$response.body#/{field}"))
+                .build()
+        };
+        let submitted = [
+            ("GetJob", link("get_job", "id", "id")),
+            ("CancelJob", link("cancel_job", "id", "id")),
+            ("GetSeries", link("get_series", "id", "id")),
+            ("GetResult", link("get_result", "hash", "hash")),
+        ];
+        let batch = [("GetBatch", link("get_batch", "id", "batch_id"))];
+        for (path, links) in [("/v1/jobs", &submitted[..]), ("/v1/batches", &batch[..])] {
+            let Some(RefOr::T(accepted)) = openapi
+                .paths
+                .paths
+                .get_mut(path)
+                .and_then(|item| item.post.as_mut())
+                .and_then(|op| op.responses.responses.get_mut("202"))
+            else {
+                continue;
+            };
+            for (name, link) in links {
+                accepted.links.insert((*name).into(), link.clone().into());
+            }
+        }
+    }
 }
 
 /// Closes every object of the job schema (`JobSpec` and every schema it references) to

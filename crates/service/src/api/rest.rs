@@ -26,7 +26,7 @@ use tower_http::trace::TraceLayer;
 use utoipa::{OpenApi, ToSchema};
 
 use super::codes::Code;
-use super::openapi::{BatchBody, ClosedJobObjects, SharedErrors};
+use super::openapi::{BatchBody, ClosedJobObjects, JobLinks, SharedErrors};
 use crate::auth::{self, Authenticator, Principal};
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
@@ -796,7 +796,7 @@ async fn metrics(State(svc): State<Arc<Service>>) -> ApiResult<Response> {
         meshdeploy_engine::Summary,
         meshdeploy_engine::output::Evaluation
     )),
-    modifiers(&BearerKeys, &SharedErrors, &ClosedJobObjects),
+    modifiers(&BearerKeys, &SharedErrors, &ClosedJobObjects, &JobLinks),
     security(("api_key" = []))
 )]
 struct ApiDoc;

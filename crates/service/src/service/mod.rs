@@ -220,6 +220,10 @@ pub struct Service {
     finished: Mutex<HashMap<String, JobRecord>>,
     /// Prepared jobs of queued jobs, by job id, for this process's workers.
     pub(crate) handoff: Mutex<Handoff>,
+    /// One lock per API key, held from the check of its queue quota to the end of its
+    /// submission, so that concurrent submissions of one key through this instance cannot
+    /// pass the check together.
+    quota_locks: Mutex<HashMap<String, Arc<tokio::sync::Mutex<()>>>>,
 }
 
 /// Most finished jobs kept in memory (the map is emptied when full).
@@ -318,6 +322,7 @@ impl Service {
             workers: Mutex::new(Vec::new()),
             finished: Mutex::new(HashMap::new()),
             handoff: Mutex::new(Handoff::default()),
+            quota_locks: Mutex::new(HashMap::new()),
             config,
         });
         let handle = tokio::runtime::Handle::current();
@@ -361,6 +366,7 @@ impl Service {
         who: Option<&Principal>,
     ) -> Result<Submitted, ServiceError> {
         let prepared = self.prepare(job_json, who)?;
+        let _quota = self.quota_lock(who).await;
         if let Err(full) = self.check_queue(1, who).await {
             // A job that attaches or is answered from the cache adds nothing to the queue.
             let hash = &prepared.hash;
@@ -401,8 +407,27 @@ impl Service {
                 other => other,
             })?);
         }
-        self.check_queue(i64::try_from(jobs.len()).unwrap_or(i64::MAX), who)
-            .await?;
+        let adding = i64::try_from(jobs.len()).unwrap_or(i64::MAX);
+        // A batch larger than the whole queue or quota never fits: no retry can help.
+        let room = who.map_or(self.config.queue_limit, |w| {
+            w.queue_limit.min(self.config.queue_limit)
+        });
+        if adding > room {
+            return Err(ServiceError::Invalid(InvalidJob {
+                path: "jobs".into(),
+                message: format!(
+                    "a batch of {adding} jobs is larger than the {} of {room} queued or \
+                     running jobs; submit it in parts",
+                    if who.is_some_and(|w| w.queue_limit < self.config.queue_limit) {
+                        "API key's queue quota"
+                    } else {
+                        "server's queue limit"
+                    }
+                ),
+            }));
+        }
+        let _quota = self.quota_lock(who).await;
+        self.check_queue(adding, who).await?;
         let batch_id = uuid::Uuid::new_v4().to_string();
         let mut out = Vec::with_capacity(jobs.len());
         for (job, prep) in jobs.iter().zip(prepared) {
@@ -437,6 +462,23 @@ impl Service {
             prepared.hash = engine::tenant_hash(&prepared.hash, &who.tenant);
         }
         Ok(prepared)
+    }
+
+    /// The lock of `who`'s key (see `quota_locks`); nothing without keys.
+    async fn quota_lock(
+        &self,
+        who: Option<&Principal>,
+    ) -> Option<tokio::sync::OwnedMutexGuard<()>> {
+        let who = who?;
+        let lock = {
+            let mut locks = lock(&self.quota_locks);
+            if locks.len() >= FINISHED_MEMO {
+                // Locks nobody holds or waits for.
+                locks.retain(|_, l| Arc::strong_count(l) > 1);
+            }
+            Arc::clone(locks.entry(who.key_id.clone()).or_default())
+        };
+        Some(lock.lock_owned().await)
     }
 
     /// Room for `adding` more active jobs: in the queue, and in `who`'s queue quota.

@@ -61,6 +61,7 @@ macro_rules! all_sql_files {
             KEY_BY_TOKEN_HASH = "key_by_token_hash",
             LIST_KEYS = "list_keys",
             LIST_JOBS = "list_jobs",
+            LIST_TENANT_JOBS = "list_tenant_jobs",
             PING = "ping",
             RECOVER_RUNNING = "recover_running",
             REQUEUE_JOB = "requeue_job",
@@ -327,13 +328,19 @@ macro_rules! impl_store {
                 before_seq: Option<i64>,
                 limit: i64,
             ) -> Result<Vec<JobRecord>, StoreError> {
-                Ok(sqlx::query_as($sql::LIST_JOBS)
-                    .bind(status.map(JobStatus::as_str))
-                    .bind(before_seq)
-                    .bind(limit)
-                    .bind(tenant)
-                    .fetch_all(&self.read)
-                    .await?)
+                // One query each, so that a tenant's page walks the tenant's index.
+                let query = match tenant {
+                    Some(tenant) => sqlx::query_as($sql::LIST_TENANT_JOBS)
+                        .bind(status.map(JobStatus::as_str))
+                        .bind(before_seq)
+                        .bind(limit)
+                        .bind(tenant),
+                    None => sqlx::query_as($sql::LIST_JOBS)
+                        .bind(status.map(JobStatus::as_str))
+                        .bind(before_seq)
+                        .bind(limit),
+                };
+                Ok(query.fetch_all(&self.read).await?)
             }
 
             async fn count_active(&self) -> Result<i64, StoreError> {

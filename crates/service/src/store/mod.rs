@@ -35,7 +35,7 @@ use crate::auth::ApiKey;
 meshdeploy_engine::named_enum! {
     /// Status of a job. Its name is the one string form of the status: the `status` column,
     /// the REST field and query parameter, and SSE event names.
-    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
     pub enum JobStatus {
         /// Waiting for a worker.
         Queued => "queued",
@@ -49,6 +49,24 @@ meshdeploy_engine::named_enum! {
         Cancelled => "cancelled",
     }
 }
+
+/// The schema of a status: a string, one of the names. Stated by hand from
+/// [`JobStatus::NAMES`], the serde form, which the derive would not see through the
+/// `named_enum!` macro (it would state the variants' Rust names).
+impl utoipa::PartialSchema for JobStatus {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, Type};
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .enum_values(Some(JobStatus::NAMES))
+            .description(Some(
+                "Status of a job: queued, running, succeeded, failed or cancelled",
+            ))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for JobStatus {}
 
 impl JobStatus {
     /// Succeeded, failed or cancelled: nothing will change any more.
