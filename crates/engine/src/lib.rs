@@ -23,6 +23,7 @@ pub mod prepared;
 pub mod run;
 pub mod sampling;
 pub mod spec;
+pub mod study;
 
 pub use names::UnknownName;
 pub use output::{RunOutput, Series, Summary};
