@@ -15,6 +15,7 @@ pub mod plot;
 pub mod progress;
 pub mod run;
 pub mod serve;
+pub mod study;
 pub mod submit;
 pub mod worker;
 
@@ -33,6 +34,8 @@ pub enum Command {
     /// Plan a job's `plan` motion: the report, the motion (`--out`), the phase plane
     /// (`--plot`).
     Plan(plan::PlanArgs),
+    /// Run a design study: every point of a base job's axes, ranked, as a table.
+    Study(study::StudyArgs),
     /// Serve the analysis over REST and gRPC on a persisted job queue.
     Serve(Box<serve::ServeArgs>),
     /// Submit job files to a running server and collect their results.
@@ -83,6 +86,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => run::run(&args),
         Command::Plan(args) => plan::plan(&args),
+        Command::Study(args) => study::study(&args),
         Command::Serve(args) => return serve::run(&args),
         Command::Worker(args) => return worker::run(&args),
         Command::Submit(args) => return submit::submit(&args),

@@ -1,6 +1,6 @@
 //! The `meshdeploy` binary end to end, as one test binary: `run` and the server commands
-//! without a server ([`run`]), the net commands ([`net`]), `plan` ([`plan`]), the API
-//! keys ([`keys`]) and the TLS options ([`tls`]).
+//! without a server ([`run`]), the net commands ([`net`]), `plan` ([`plan`]), design
+//! studies ([`study`]), the API keys ([`keys`]) and the TLS options ([`tls`]).
 //!
 //! `cargo test --release --test cli`.
 
@@ -8,4 +8,5 @@ mod keys;
 mod net;
 mod plan;
 mod run;
+mod study;
 mod tls;
