@@ -62,7 +62,12 @@ fn example_jobs() -> Vec<(String, Value)> {
         .map(|p| {
             let text = std::fs::read_to_string(&p).unwrap();
             let name = p.file_name().unwrap().to_string_lossy().into_owned();
-            (name, serde_json::from_str(&text).unwrap())
+            let value: Value = serde_json::from_str(&text).unwrap();
+            // A design study's job is its base.
+            match value.get("base") {
+                Some(base) if value.get("axes").is_some() => (format!("{name}#base"), base.clone()),
+                _ => (name, value),
+            }
         })
         .collect();
     jobs.sort_by(|a, b| a.0.cmp(&b.0));
