@@ -203,11 +203,13 @@ async fn keys_over_their_quotas_get_429_with_a_retry_hint() {
     let plain = keys(&database, &["create", "--tenant", "lab"]);
     let small = keys(&database, &["create", "--tenant", "lab", "--queue", "1"]);
     let slow = keys(&database, &["create", "--tenant", "lab", "--rate", "2"]);
+    let big = keys(&database, &["create", "--tenant", "lab", "--queue", "10"]);
     // No workers: submitted jobs stay queued, so the queue quotas fill.
     let p = Serve::new(&database)
         .workers(0)
         .option("--auth", "required")
         .option("--key-queue", 2)
+        .option("--queue-limit", 4)
         .option("--key-rate", 1000)
         .log(&dir.path().join("stderr.log"), "warn")
         .spawn();
@@ -258,6 +260,16 @@ async fn keys_over_their_quotas_get_429_with_a_retry_hint() {
     c.cancel(&first).await.unwrap();
     let after = c.submit(&paper_job(1003)).await;
     assert!(after.is_ok(), "after a cancellation: {after:?}");
+    // The server's queue (4) full: a key with room gets 429 queue-full, which does not
+    // tell it how many jobs (mostly other tenants') are queued.
+    let b = rest(&big);
+    b.submit(&paper_job(1010)).await.unwrap();
+    let full = quota(b.submit(&paper_job(1011)).await);
+    assert_eq!(full.kind, "urn:meshdeploy:problem:queue-full");
+    assert_eq!(
+        full.detail,
+        "queue full: the server's limit of 4 jobs queued or running is reached; retry in 5 s"
+    );
 
     // The rate: 2 requests per second, a burst of 2, then 429 until a token returns.
     let url = format!("{base}/v1/jobs");

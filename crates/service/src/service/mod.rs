@@ -116,11 +116,11 @@ pub enum ServiceError {
     /// JSON, but not a valid job: HTTP 422, naming the field.
     #[error("{0}")]
     Invalid(InvalidJob),
-    #[error(
-        "queue full: {active} jobs queued or running (limit {limit}); retry in {retry_after_secs} s"
-    )]
+    /// The queue is full: HTTP 429. `active` (the queued and running jobs) is told only to
+    /// a request without keys, since with keys they are mostly other tenants' jobs.
+    #[error("{}", queue_full(*.active, *.limit, *.retry_after_secs))]
     QueueFull {
-        active: i64,
+        active: Option<i64>,
         limit: i64,
         retry_after_secs: u64,
     },
@@ -150,6 +150,20 @@ pub enum ServiceError {
         message: String,
         retry_after_secs: u64,
     },
+}
+
+/// The message of a full queue.
+fn queue_full(active: Option<i64>, limit: i64, retry_after_secs: u64) -> String {
+    match active {
+        Some(active) => format!(
+            "queue full: {active} jobs queued or running (limit {limit}); retry in \
+             {retry_after_secs} s"
+        ),
+        None => format!(
+            "queue full: the server's limit of {limit} jobs queued or running is reached; \
+             retry in {retry_after_secs} s"
+        ),
+    }
 }
 
 /// Why a running job's cancel flag was raised.
@@ -486,7 +500,7 @@ impl Service {
         let active = self.store.count_active().await?;
         if active + adding > self.config.queue_limit {
             return Err(ServiceError::QueueFull {
-                active,
+                active: who.is_none().then_some(active),
                 limit: self.config.queue_limit,
                 retry_after_secs: self.config.retry_after_secs,
             });
