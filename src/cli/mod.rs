@@ -119,6 +119,19 @@ fn log_to_stderr() {
         .try_init();
 }
 
+/// Writes `bytes` to `out` atomically ([`write_atomically`]), or to stdout without one.
+pub fn emit(out: Option<&std::path::Path>, bytes: &[u8]) -> Result<(), CliError> {
+    match out {
+        Some(p) => write_atomically(p, bytes),
+        None => {
+            use std::io::Write;
+            std::io::stdout()
+                .write_all(bytes)
+                .map_err(|e| CliError::Failure(format!("stdout: {e}")))
+        }
+    }
+}
+
 /// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a
 /// rename), so that a failure never leaves a half-written result.
 pub fn write_atomically(path: &std::path::Path, bytes: &[u8]) -> Result<(), CliError> {

@@ -125,18 +125,6 @@ fn to_json<T: Serialize>(v: &T) -> Result<Vec<u8>, CliError> {
     Ok(b)
 }
 
-fn emit(out: Option<&Path>, bytes: &[u8]) -> Result<(), CliError> {
-    match out {
-        Some(p) => write_atomically(p, bytes),
-        None => {
-            use std::io::Write;
-            std::io::stdout()
-                .write_all(bytes)
-                .map_err(|e| CliError::Failure(format!("stdout: {e}")))
-        }
-    }
-}
-
 pub fn run(cmd: &NetCommand) -> Result<(), CliError> {
     match cmd {
         NetCommand::Generate(a) => generate(a),
@@ -171,7 +159,7 @@ fn generate(a: &GenerateArgs) -> Result<(), CliError> {
             .map_err(|e| CliError::Failure(format!("serialising: {e}")))?;
         eprintln!("form finding: {text}");
     }
-    emit(a.out.as_deref(), &to_json(&file)?)
+    super::emit(a.out.as_deref(), &to_json(&file)?)
 }
 
 fn read_net(path: &Path) -> Result<NetFile, CliError> {
@@ -256,7 +244,7 @@ fn formfind(a: &FormfindArgs) -> Result<(), CliError> {
         a.net.with_file_name(format!("{stem}.formfound.json"))
     });
     write_atomically(&out, &to_json(&file)?)?;
-    emit(None, &to_json(&found.report)?)
+    super::emit(None, &to_json(&found.report)?)
 }
 
 /// One solved angle of `meshdeploy equilibrium`.
@@ -360,5 +348,5 @@ pub fn equilibrium(a: &EquilibriumArgs) -> Result<(), CliError> {
         states: Vec<StateOut>,
     }
     let out = Out { states };
-    emit(None, &to_json(&out)?)
+    super::emit(None, &to_json(&out)?)
 }

@@ -110,13 +110,5 @@ pub fn run(args: &RunArgs) -> Result<(), CliError> {
         let svg = super::plot::svg(&out).map_err(CliError::Failure)?;
         write_atomically(p, svg.as_bytes())?;
     }
-    match &args.out {
-        Some(p) => write_atomically(p, &bytes),
-        None => {
-            use std::io::Write;
-            std::io::stdout()
-                .write_all(&bytes)
-                .map_err(|e| CliError::Failure(format!("stdout: {e}")))
-        }
-    }
+    super::emit(args.out.as_deref(), &bytes)
 }

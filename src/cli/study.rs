@@ -12,7 +12,7 @@ use serde::Serialize;
 use serde::ser::SerializeMap;
 use serde_json::Value;
 
-use super::{CliError, write_atomically};
+use super::CliError;
 use meshdeploy_engine::study::{self, Goal, Point, StudySpec};
 use meshdeploy_engine::{PreparedJob, RunContext};
 
@@ -380,13 +380,5 @@ pub fn study(args: &StudyArgs) -> Result<(), CliError> {
             b
         }
     };
-    match &args.out {
-        Some(p) => write_atomically(p, &bytes),
-        None => {
-            use std::io::Write;
-            std::io::stdout()
-                .write_all(&bytes)
-                .map_err(|e| CliError::Failure(format!("stdout: {e}")))
-        }
-    }
+    super::emit(args.out.as_deref(), &bytes)
 }
