@@ -74,6 +74,13 @@ BENCHES = {
         "each) of `GET /v1/jobs/{id}` and `GET /healthz`, with CPU time and memory; not a "
         "criterion bench, it prints its figures.",
     },
+    "study": {
+        "about": "Design studies through an in-process server (SQLite, the real engine, a "
+        "worker per core): a 1,000-point grid over the paper's 18-bay Eq. 33 job cold and "
+        "fully cached, a 100-point study over a generated net of about 1,000 elements "
+        "beside the same jobs run on as many threads without the service, and the "
+        "submission of a 10,000-point grid to its 202 answer.",
+    },
 }
 
 BEGIN = "<!-- bench-report:{}:begin -->"

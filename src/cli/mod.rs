@@ -16,7 +16,10 @@ pub mod progress;
 pub mod run;
 pub mod serve;
 pub mod study;
+pub mod study_plot;
+pub mod study_remote;
 pub mod submit;
+pub mod svg;
 pub mod worker;
 
 /// Deployment dynamics of mesh reflector antennas.
@@ -42,7 +45,7 @@ pub enum Command {
     Submit(submit::SubmitArgs),
     /// List, inspect or cancel jobs on a running server.
     Jobs(submit::JobsArgs),
-    /// Cable nets: generate, form-find.
+    /// Cable nets: generate, form-find, import from tables.
     #[command(subcommand)]
     Net(net::NetCommand),
     /// Solve a job's cable net at given angles and print the states as JSON.

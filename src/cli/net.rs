@@ -3,6 +3,8 @@
 //! - `net generate --bays N --batten-length R1 --longeron-length R2 --rings R
 //!   --focal-length F [...]` writes a form-found net (JSON) to stdout or `--out`, and the
 //!   form-finding report to stderr (unless `--quiet`).
+//! - `net import --nodes NODES.csv --elements ELEMENTS.csv [--out PATH]` makes a net file
+//!   from two tables (`meshdeploy_engine::net_table`), errors naming file, line and column.
 //! - `net formfind NET.json [--out PATH]` form-finds a net with positions and target
 //!   tensions on the truss recorded in the file (or given by flags), prints the report
 //!   (JSON) on stdout and writes the net with rest lengths.
@@ -18,12 +20,14 @@ use serde::Serialize;
 use super::progress::Reporter;
 use super::run::load_job;
 use super::{CliError, write_atomically};
-use meshdeploy_engine::net::{build_net, geometry_truss};
+use meshdeploy_engine::net::{build_net, geometry_truss, net_warnings};
+use meshdeploy_engine::net_table::{Table, net_from_tables};
 use meshdeploy_engine::spec::ElasticSpec;
 use meshdeploy_engine::{Phase, Progress};
 use meshdeploy_model::net::{
-    Callbacks, CurveOptions, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss, Paraboloid,
-    RestLengths, SolverOptions, equilibria_at, form_find, generate_form_found,
+    Callbacks, CurveOptions, EdgeCables, EquilibriumSolver, GenerateSpec, Net, NetFile, NetTruss,
+    Paraboloid, RestLengths, SolverOptions, TieLayout, equilibria_at, form_find,
+    generate_form_found,
 };
 use meshdeploy_model::truss::Truss;
 
@@ -33,6 +37,16 @@ pub enum NetCommand {
     Generate(GenerateArgs),
     /// Form-find a net: tensions at the design and rest lengths.
     Formfind(FormfindArgs),
+    /// Make a net file from a node table and an element table (CSV).
+    Import(ImportArgs),
+}
+
+/// A snake_case name of one of `T`'s variants, as the job's JSON spells it.
+fn parse_name<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    serde_json::from_value(serde_json::Value::String(text.to_string())).map_err(|e| {
+        // serde's message lists the names it expects.
+        e.to_string()
+    })
 }
 
 #[derive(Debug, Args)]
@@ -64,10 +78,83 @@ pub struct GenerateArgs {
     /// Depth of the rear paraboloid D_r [m] (default min(D_f/2, (R1 - D_f)/2)).
     #[arg(long)]
     pub rear_depth: Option<f64>,
+    /// Rings of free nodes of the rear net (default --rings).
+    #[arg(long)]
+    pub rear_rings: Option<usize>,
+    /// Which front nodes get ties: all, every_other_ring (rings R, R-2, ...) or rim (ring
+    /// R only).
+    #[arg(long, default_value = "all", value_parser = parse_name::<TieLayout>)]
+    pub ties: TieLayout,
+    /// Spring constant of the ties [N/m] (default --stiffness).
+    #[arg(long)]
+    pub tie_stiffness: Option<f64>,
+    /// Cables between neighbouring batten ends: none, front (tops), rear (bottoms), both.
+    #[arg(long, default_value = "none", value_parser = parse_name::<EdgeCables>)]
+    pub edge_cables: EdgeCables,
+    /// Spring constant of the edge cables [N/m] (default --stiffness).
+    #[arg(long)]
+    pub edge_stiffness: Option<f64>,
+    /// Target tension of the edge cables [N] (default that of the net they border).
+    #[arg(long)]
+    pub edge_tension: Option<f64>,
     /// Write the net here instead of stdout.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// No report on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// A truss geometry by flags, all three or none.
+#[derive(Debug, Args)]
+pub struct TrussFlags {
+    /// Truss bays n (with --batten-length and --longeron-length).
+    #[arg(long)]
+    pub bays: Option<usize>,
+    /// Batten length R1 [m].
+    #[arg(long)]
+    pub batten_length: Option<f64>,
+    /// Longeron length R2 [m].
+    #[arg(long)]
+    pub longeron_length: Option<f64>,
+}
+
+impl TrussFlags {
+    /// The geometry of the three flags, `None` without them; an error names them when only
+    /// some are given.
+    fn geometry(&self) -> Result<Option<NetTruss>, CliError> {
+        match (self.bays, self.batten_length, self.longeron_length) {
+            (Some(bays), Some(r1), Some(r2)) => Ok(Some(NetTruss {
+                bays,
+                batten_length: r1,
+                longeron_length: r2,
+            })),
+            (None, None, None) => Ok(None),
+            _ => Err(CliError::Input(
+                "--bays, --batten-length and --longeron-length go together: give all three \
+                 or none"
+                    .into(),
+            )),
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The node table (CSV): id, x, y, z [m], batten, end.
+    #[arg(long)]
+    pub nodes: PathBuf,
+    /// The element table (CSV): id, node_a, node_b, stiffness [N/m], and optionally
+    /// rest_length [m], target_tension [N], group.
+    #[arg(long)]
+    pub elements: PathBuf,
+    /// Write the net file here instead of stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The truss recorded in the net file (its batten indices checked against its bays).
+    #[command(flatten)]
+    pub truss: TrussFlags,
+    /// No warnings on stderr.
     #[arg(long, short)]
     pub quiet: bool,
 }
@@ -79,15 +166,9 @@ pub struct FormfindArgs {
     /// Where to write the net with rest lengths (default NET stem + `.formfound.json`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Truss bays, if the file records no truss.
-    #[arg(long)]
-    pub bays: Option<usize>,
-    /// Batten length R1 [m], if the file records no truss.
-    #[arg(long)]
-    pub batten_length: Option<f64>,
-    /// Longeron length R2 [m], if the file records no truss.
-    #[arg(long)]
-    pub longeron_length: Option<f64>,
+    /// The truss, if the file records none.
+    #[command(flatten)]
+    pub truss: TrussFlags,
     /// Focal length of the front paraboloid [m], for the surface RMS in the report.
     #[arg(long)]
     pub focal_length: Option<f64>,
@@ -129,6 +210,7 @@ pub fn run(cmd: &NetCommand) -> Result<(), CliError> {
     match cmd {
         NetCommand::Generate(a) => generate(a),
         NetCommand::Formfind(a) => formfind(a),
+        NetCommand::Import(a) => import(a),
     }
 }
 
@@ -145,6 +227,12 @@ fn generate(a: &GenerateArgs) -> Result<(), CliError> {
         front_tension: a.front_tension,
         rear_tension: a.rear_tension,
         rear_depth: a.rear_depth,
+        rear_rings: a.rear_rings,
+        ties: a.ties,
+        tie_stiffness: a.tie_stiffness,
+        edge_cables: a.edge_cables,
+        edge_stiffness: a.edge_stiffness,
+        edge_tension: a.edge_tension,
     };
     let (file, report) = generate_form_found(&truss, &spec).map_err(|e| {
         if e.path.contains(['[', '.']) || e.path.is_empty() {
@@ -158,6 +246,48 @@ fn generate(a: &GenerateArgs) -> Result<(), CliError> {
         let text = serde_json::to_string(&report)
             .map_err(|e| CliError::Failure(format!("serialising: {e}")))?;
         eprintln!("form finding: {text}");
+        warn(&file, &truss, "generated net");
+    }
+    super::emit(a.out.as_deref(), &to_json(&file)?)
+}
+
+/// Prints the warnings about `file`'s net on `truss` to stderr, each after `name`.
+fn warn(file: &NetFile, truss: &Truss, name: &str) {
+    if let Ok(net) = file.compile(truss.bays(), RestLengths::Optional) {
+        for w in net_warnings(&net, truss, name) {
+            eprintln!("warning: {w}");
+        }
+    }
+}
+
+fn import(a: &ImportArgs) -> Result<(), CliError> {
+    let read = |path: &Path| {
+        std::fs::read_to_string(path)
+            .map_err(|e| CliError::Input(format!("{}: cannot read: {e}", path.display())))
+    };
+    let (nodes, elements) = (read(&a.nodes)?, read(&a.elements)?);
+    let geom = a.truss.geometry()?;
+    let truss = geom.as_ref().map(truss_of).transpose()?;
+    let (nodes_name, elements_name) = (
+        a.nodes.display().to_string(),
+        a.elements.display().to_string(),
+    );
+    let file = net_from_tables(
+        Table {
+            name: &nodes_name,
+            text: &nodes,
+        },
+        Table {
+            name: &elements_name,
+            text: &elements,
+        },
+        geom,
+    )
+    .map_err(|e| CliError::Input(e.to_string()))?;
+    if let Some(truss) = &truss
+        && !a.quiet
+    {
+        warn(&file, truss, &nodes_name);
     }
     super::emit(a.out.as_deref(), &to_json(&file)?)
 }
@@ -209,14 +339,10 @@ fn formfind(a: &FormfindArgs) -> Result<(), CliError> {
             a.net.display()
         )));
     }
-    let geom = match (file.truss, a.bays, a.batten_length, a.longeron_length) {
-        (_, Some(bays), Some(r1), Some(r2)) => NetTruss {
-            bays,
-            batten_length: r1,
-            longeron_length: r2,
-        },
-        (Some(t), None, None, None) => t,
-        _ => {
+    let geom = match (a.truss.geometry()?, file.truss) {
+        (Some(flags), _) => flags,
+        (None, Some(t)) => t,
+        (None, None) => {
             return Err(CliError::Input(format!(
                 "{}: the file records no truss: give --bays, --batten-length and \
                  --longeron-length",
@@ -233,6 +359,9 @@ fn formfind(a: &FormfindArgs) -> Result<(), CliError> {
     let surface = a.focal_length.map(|f| Paraboloid::front(&truss, f));
     let found =
         form_find(&net, &truss, std::f64::consts::FRAC_PI_2, surface.as_ref()).map_err(bad)?;
+    for w in net_warnings(&net, &truss, &a.net.display().to_string()) {
+        eprintln!("warning: {w}");
+    }
     Net::write_rest_lengths(&mut file, &found.rest_lengths);
     file.truss = Some(geom);
     let out = a.out.clone().unwrap_or_else(|| {

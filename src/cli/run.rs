@@ -1,4 +1,4 @@
-//! `meshdeploy run JOB.json`: one analysis, JSON or CSV out, an optional SVG plot.
+//! `meshdeploy run JOB.json`: one analysis, JSON or CSV out, an optional SVG or PNG plot.
 
 use std::path::PathBuf;
 
@@ -13,7 +13,7 @@ use meshdeploy_engine::{self as engine, PreparedJob, RunContext, RunOutput};
 pub enum Format {
     /// `{"summary": {...}, "series": {"t": [...], ...}}`.
     Json,
-    /// The series, with a header of the series names.
+    /// The series, with a header of the series names and their units (`t [s]`).
     Csv,
 }
 
@@ -27,7 +27,8 @@ pub struct RunArgs {
     /// Write the result here instead of stdout.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Also draw the driving force and the energies into this SVG file.
+    /// Also draw the driving force and the energies, against time and against the angle,
+    /// into this file: SVG or PNG by its extension (`.svg`, `.png`).
     #[arg(long)]
     pub plot: Option<PathBuf>,
     /// No progress on stderr.
@@ -88,6 +89,12 @@ pub fn compute(job: &PreparedJob, quiet: bool) -> Result<RunOutput, CliError> {
 }
 
 pub fn run(args: &RunArgs) -> Result<(), CliError> {
+    let plot_format = args
+        .plot
+        .as_deref()
+        .map(super::plot::Format::of)
+        .transpose()
+        .map_err(CliError::Input)?;
     let job = prepare_job(&args.job)?;
     let out = compute(&job, args.quiet)?;
     let bytes = match args.format {
@@ -100,15 +107,16 @@ pub fn run(args: &RunArgs) -> Result<(), CliError> {
         Format::Csv => {
             let mut b = Vec::new();
             out.series
-                .write_csv(&mut b)
+                .write_csv_with_units(&mut b)
                 .map_err(|e| CliError::Failure(format!("writing CSV: {e}")))?;
             b
         }
     };
     // The plot first: a failing plot leaves no result behind either.
-    if let Some(p) = &args.plot {
-        let svg = super::plot::svg(&out).map_err(CliError::Failure)?;
-        write_atomically(p, svg.as_bytes())?;
+    if let (Some(p), Some(format)) = (&args.plot, plot_format) {
+        let stem = args.job.file_stem().unwrap_or_default().to_string_lossy();
+        let bytes = super::plot::plot(&out, &stem, format).map_err(CliError::Failure)?;
+        write_atomically(p, &bytes)?;
     }
     super::emit(args.out.as_deref(), &bytes)
 }

@@ -52,6 +52,11 @@ pub struct ServeArgs {
     /// RESOURCE_EXHAUSTED.
     #[arg(long, env = "MESHDEPLOY_QUEUE_LIMIT", default_value_t = 1000)]
     pub queue_limit: i64,
+    /// Most points of one design study, frontier points included; a larger study gets
+    /// HTTP 422 / INVALID_ARGUMENT.
+    #[arg(long, env = "MESHDEPLOY_STUDY_LIMIT", default_value_t = meshdeploy_service::service::study::DEFAULT_STUDY_LIMIT as u32,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub study_limit: u32,
     /// Per-job time limit [s]; a job still computing then fails.
     #[arg(long, env = "MESHDEPLOY_JOB_TIMEOUT", default_value_t = 600.0)]
     pub job_timeout: f64,
@@ -238,6 +243,7 @@ impl ServeArgs {
             service: ServiceConfig {
                 workers: self.workers.unwrap_or(defaults.workers),
                 queue_limit: self.queue_limit,
+                study_limit: self.study_limit as usize,
                 job_timeout: seconds("job-timeout", self.job_timeout)?,
                 lease: seconds("lease", self.lease)?,
                 hold_file: self.hold_file.clone(),

@@ -227,9 +227,10 @@ fn json_csv_and_plot_outputs() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "t,phi,phi_dot,phi_ddot,kinetic_energy,elastic_energy,gravity_energy,\
-         dissipated_energy,drive_work,generalized_moment,driving_force,cable_payout,\
-         cable_speed,feasible"
+        "t [s],phi [rad],phi_dot [rad/s],phi_ddot [rad/s^2],kinetic_energy [J],\
+         elastic_energy [J],gravity_energy [J],dissipated_energy [J],drive_work [J],\
+         generalized_moment [N m],driving_force [N],cable_payout [m],cable_speed [m/s],\
+         feasible"
     );
     assert_eq!(lines.count(), 201);
     let svg = std::fs::read_to_string(&svg).unwrap();

@@ -77,7 +77,7 @@ async fn keys_are_required_checked_and_scoped() {
     let base = p.http.clone();
 
     // Open endpoints.
-    for path in ["/healthz", "/readyz", "/openapi.json"] {
+    for path in ["/healthz", "/readyz", "/openapi.json", "/", "/ui/app.js"] {
         assert_eq!(status(format!("{base}{path}"), None).await.0, 200, "{path}");
     }
     // No token, an unknown one, a revoked one: 401 with a challenge.

@@ -408,7 +408,11 @@ async fn health_and_reflection_v1_and_v1alpha() {
                         "ListJobs",
                         "CancelJob",
                         "StreamSeries",
-                        "Analyze"
+                        "Analyze",
+                        "SubmitStudy",
+                        "GetStudy",
+                        "StreamStudy",
+                        "CancelStudy"
                     ]
                 );
             }

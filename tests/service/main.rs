@@ -4,15 +4,17 @@
 //! across restarts of the binary, several instances scaling out on PostgreSQL, and TLS on
 //! both ports.
 //!
-//! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `grpc::`,
-//! `openapi::`, `physics::`, `restart::`, `scale_out::`, `storage::`, `isolation::`, `outage::`,
-//! `tenants::`, `tls::`) one subject.
+//! `cargo test --release --test service` runs them; `-- store::` (or `rest::`, `browser::`,
+//! `grpc::`, `openapi::`, `net_state::`, `physics::`, `restart::`, `scale_out::`, `storage::`,
+//! `isolation::`, `outage::`, `studies::`, `tenants::`, `tls::`) one subject.
 
 mod common;
 
 mod auth;
+mod browser;
 mod grpc;
 mod isolation;
+mod net_state;
 mod openapi;
 mod outage;
 mod physics;
@@ -21,5 +23,6 @@ mod restart;
 mod scale_out;
 mod storage;
 mod store;
+mod studies;
 mod tenants;
 mod tls;

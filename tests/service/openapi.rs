@@ -13,14 +13,10 @@ use serde_json::{Value, json};
 /// each case's first errors, empty for a job the schema admits. `None` when the variable
 /// is unset outside CI.
 fn job_schema_errors(doc: &Value, cases: &[(String, Value)]) -> Option<Vec<Vec<String>>> {
-    let Some(python) = std::env::var_os("MESHDEPLOY_TEST_OPENAPI_VALIDATOR") else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must set MESHDEPLOY_TEST_OPENAPI_VALIDATOR (see .ci/run)"
-        );
-        eprintln!("MESHDEPLOY_TEST_OPENAPI_VALIDATOR not set: the job schema check skipped");
-        return None;
-    };
+    let python = crate::common::configured(
+        "MESHDEPLOY_TEST_OPENAPI_VALIDATOR",
+        "the job schema check skipped",
+    )?;
     let dir = tempfile::tempdir().unwrap();
     let schema = json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",

@@ -192,6 +192,16 @@ async fn submit_attaches_then_caches(s: &Arc<dyn Store>) {
     assert_eq!(read_series(s, "h1").await, two_samples());
     assert!(s.get_result("h2").await.unwrap().is_none());
     assert!(s.get_job("nope").await.unwrap().is_none());
+    // The job's text as submitted, for the original and the cached job alike.
+    assert_eq!(
+        s.job_spec(&a.id).await.unwrap().as_deref(),
+        Some("{\"h\":\"h1\"}")
+    );
+    assert_eq!(
+        s.job_spec(&hit.id).await.unwrap(),
+        s.job_spec(&a.id).await.unwrap()
+    );
+    assert_eq!(s.job_spec("nope").await.unwrap(), None);
 }
 
 async fn lease_fencing_protects_the_new_owner(s: &Arc<dyn Store>) {

@@ -1,8 +1,8 @@
 //! Tenants and quotas on a server started with `--auth required`: a tenant's jobs,
-//! batches, series, events and results are not found by another tenant (the same answer
-//! as for ids that do not exist), on REST and gRPC; the same job of two tenants is
-//! computed once for each, never a cache hit across them; two keys of one tenant share
-//! its jobs and its cache. A key over its queue quota or its request rate gets 429 with
+//! batches, series, net states, events and results are not found by another tenant (the
+//! same answer as for ids that do not exist), on REST and gRPC; the same job of two
+//! tenants is computed once for each, never a cache hit across them; two keys of one
+//! tenant share its jobs and its cache. A key over its queue quota or its request rate gets 429 with
 //! `Retry-After` (gRPC `RESOURCE_EXHAUSTED`).
 
 use std::time::Duration;
@@ -115,6 +115,11 @@ async fn a_tenant_neither_reads_nor_detects_another_tenants_jobs() {
             get.clone(),
             format!("/v1/jobs/{id_a}/series?format=csv"),
             format!("/v1/jobs/{missing}/series?format=csv"),
+        ),
+        (
+            get.clone(),
+            format!("/v1/jobs/{id_a}/net?phi_deg=80"),
+            format!("/v1/jobs/{missing}/net?phi_deg=80"),
         ),
         (
             get.clone(),

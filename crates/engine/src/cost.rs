@@ -111,7 +111,7 @@ pub fn net_elements_bound(spec: &JobSpec) -> usize {
     match &spec.elastic {
         ElasticSpec::CableNet(n) => match (&n.net, &n.generate) {
             (Some(net), _) => net.elements.len(),
-            (None, Some(g)) => 21 * (g.rings + 1) * (g.rings + 1),
+            (None, Some(g)) => g.elements_bound(),
             (None, None) => 0,
         },
         _ => 0,

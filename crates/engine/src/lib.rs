@@ -17,6 +17,8 @@ pub mod cost;
 pub mod finite;
 pub mod names;
 pub mod net;
+pub mod net_state;
+pub mod net_table;
 pub mod output;
 pub mod plan;
 pub mod prepared;

@@ -46,9 +46,10 @@ pub struct CableNetSpec {
     /// inlines it; the service rejects it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub file: Option<String>,
-    /// A generated net on the job's truss, form-found at 90 deg.
+    /// A generated net on the job's truss, form-found at 90 deg (boxed: the spec is large
+    /// beside the other sources).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub generate: Option<GenerateSpec>,
+    pub generate: Option<Box<GenerateSpec>>,
     /// Which element tension histories to output. Default none.
     #[serde(default)]
     pub tensions: TensionSelection,
@@ -151,6 +152,8 @@ pub struct NetCurve {
     pub curve: HermiteCurve,
     pub summary: NetSummary,
     pub tensions: Option<TensionHistory>,
+    /// The net's warnings, for the run's summary.
+    pub warnings: Vec<String>,
 }
 
 fn jerr(path: &str, e: ModelError) -> JobError {
@@ -242,6 +245,20 @@ fn compile_checked(
     Ok((net, selected))
 }
 
+/// The warnings about `net` on `truss` at the design angle (free nodes whose elements are
+/// coplanar with them, [`Net::stability_warnings`]), each naming the net's JSON `path`.
+pub fn net_warnings(net: &Net, truss: &Truss, path: &str) -> Vec<String> {
+    let boundary: Vec<_> = net
+        .boundary
+        .iter()
+        .map(|r| truss.node_position(r.batten, r.end, std::f64::consts::FRAC_PI_2))
+        .collect();
+    net.stability_warnings(&boundary)
+        .into_iter()
+        .map(|w| format!("{path}: {w}"))
+        .collect()
+}
+
 /// The net of a spec on a truss, compiled, with its file and the form-finding report of
 /// a generated one. Errors name the JSON path below `elastic.cable_net`. A job's run
 /// prepares its net with [`prepare`] instead, which keeps the generated net.
@@ -313,13 +330,18 @@ fn check_selection(
 pub struct SolvableNet {
     pub net: Net,
     pub form_finding: Option<FormFindReport>,
+    /// What the run's summary warns about the net ([`net_warnings`]).
+    pub warnings: Vec<String>,
 }
 
 /// Where a prepared net stands.
 #[derive(Debug)]
 enum Stage {
     /// Generated, not yet form-found.
-    Generated { file: NetFile, spec: GenerateSpec },
+    Generated {
+        file: NetFile,
+        spec: Box<GenerateSpec>,
+    },
     /// Compiled and ready (an inline net from the start, a generated one once form-found).
     Solvable(Arc<SolvableNet>),
 }
@@ -355,6 +377,24 @@ impl PreparedNet {
         self.elements
     }
 
+    /// The truss's geometry the net is solved on.
+    pub fn truss(&self) -> &Truss {
+        &self.truss
+    }
+
+    /// The options of the job's deployment curve over `motion`: from the motion's lowest
+    /// angle (just below 90 deg at the highest) up to 90 deg, with the job's tolerance and
+    /// error estimate.
+    pub fn curve_options(&self, motion: &Motion) -> CurveOptions {
+        let (lo, _) = motion.angle_range();
+        CurveOptions {
+            phi_start: lo.min(std::f64::consts::FRAC_PI_2 - 1e-6),
+            energy_tolerance: self.energy_tolerance,
+            error_estimate: self.error_estimate,
+            ..CurveOptions::default()
+        }
+    }
+
     /// How often the generator and form finding ran for this net: `(generations,
     /// form_findings)`, each 0 or 1 (1 for a generated net, once it has run).
     pub fn counts(&self) -> (usize, usize) {
@@ -378,9 +418,11 @@ impl PreparedNet {
             &format!("{BASE}.generate"),
             &self.tensions,
         )?;
+        let warnings = net_warnings(&net, &self.truss, &format!("{BASE}.generate"));
         let ready = Arc::new(SolvableNet {
             net,
             form_finding: Some(report),
+            warnings,
         });
         *stage = Stage::Solvable(Arc::clone(&ready));
         Ok(ready)
@@ -425,9 +467,11 @@ pub fn prepare(
             let (net, selected) =
                 compile_checked(file, &truss, &format!("{BASE}.net"), &spec.tensions)?;
             let elements = net.elements.len();
+            let warnings = net_warnings(&net, &truss, &format!("{BASE}.net"));
             let ready = SolvableNet {
                 net,
                 form_finding: None,
+                warnings,
             };
             (Stage::Solvable(Arc::new(ready)), selected, elements, 0)
         }
@@ -505,6 +549,15 @@ pub(crate) fn time_at(motion: &Motion, phi: f64, samples: usize) -> Option<f64> 
     ((motion.eval(t1).phi - phi).abs() <= 1e-9).then_some(t1)
 }
 
+/// The free coordinates of the net's design state [m], node-major (the continuation's
+/// start).
+pub(crate) fn design_coordinates(net: &Net) -> Vec<f64> {
+    net.free_positions
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect()
+}
+
 /// Solves a prepared net over the motion's angle range. `samples` is the job's number of
 /// output times (the tension histories' times are found on that grid); `span` is the part
 /// of the job's progress fraction this takes.
@@ -520,7 +573,6 @@ pub fn net_curve(
     let solvable = prepared.solvable()?;
     let net = &solvable.net;
     let truss = &prepared.truss;
-    let (lo, _) = motion.angle_range();
     let mut solver = EquilibriumSolver::new(net, truss, SolverOptions::default())
         .map_err(|e| EngineError::Numerical(format!("cable net: {e}")))?;
     let record: Vec<usize> = match &prepared.tensions {
@@ -539,17 +591,8 @@ pub fn net_curve(
             ids.iter().filter_map(|id| index.get(id).copied()).collect()
         }
     };
-    let options = CurveOptions {
-        phi_start: lo.min(std::f64::consts::FRAC_PI_2 - 1e-6),
-        energy_tolerance: prepared.energy_tolerance,
-        error_estimate: prepared.error_estimate,
-        ..CurveOptions::default()
-    };
-    let mut x: Vec<f64> = net
-        .free_positions
-        .iter()
-        .flat_map(|p| [p.x, p.y, p.z])
-        .collect();
+    let options = prepared.curve_options(motion);
+    let mut x = design_coordinates(net);
     // Progress at every accepted angle; the cancel flag before every solver iteration
     // (the one place it is read, so the engine's cancellation tests go through it).
     let mut observer = Callbacks {
@@ -607,5 +650,6 @@ pub fn net_curve(
         curve: hermite,
         summary,
         tensions,
+        warnings: solvable.warnings.clone(),
     })
 }

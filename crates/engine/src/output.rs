@@ -124,12 +124,29 @@ impl Series {
     pub fn write_csv<W: std::io::Write>(&self, w: W) -> csv::Result<()> {
         self.write_csv_rows(w, true)
     }
+    /// Writes the series as CSV with a header of the column names and their units,
+    /// `t [s]`, `driving_force [N]` ([`unit`]; a flag's name stands alone).
+    pub fn write_csv_with_units<W: std::io::Write>(&self, w: W) -> csv::Result<()> {
+        let header = self.names().map(|n| match unit(n) {
+            Some(u) => format!("{n} [{u}]"),
+            None => n.to_string(),
+        });
+        self.write_csv_header(w, Some(header.collect()))
+    }
     /// Writes the rows as CSV, after a header of the column names if `header`: a series
     /// written in pieces is one CSV document when only its first piece has the header.
     pub fn write_csv_rows<W: std::io::Write>(&self, w: W, header: bool) -> csv::Result<()> {
+        let names = header.then(|| self.names().map(str::to_string).collect());
+        self.write_csv_header(w, names)
+    }
+    fn write_csv_header<W: std::io::Write>(
+        &self,
+        w: W,
+        header: Option<Vec<String>>,
+    ) -> csv::Result<()> {
         let mut out = csv::Writer::from_writer(w);
-        if header {
-            out.write_record(self.names())?;
+        if let Some(names) = header {
+            out.write_record(names)?;
         }
         for i in 0..self.len() {
             out.write_record(self.columns.iter().map(|(_, c)| c.cell(i)))?;
@@ -137,6 +154,28 @@ impl Series {
         out.flush()?;
         Ok(())
     }
+}
+
+/// The SI unit of a series column of a run, by name (`None` for the flags `feasible`,
+/// `cable_slack`, `latched` and for names a run does not write). Angles are in radians.
+pub fn unit(name: &str) -> Option<&'static str> {
+    Some(match name {
+        "t" => "s",
+        "phi" | "actual_phi" | "actual_lead" => "rad",
+        "phi_dot" | "actual_phi_dot" => "rad/s",
+        "phi_ddot" => "rad/s^2",
+        "kinetic_energy"
+        | "elastic_energy"
+        | "gravity_energy"
+        | "dissipated_energy"
+        | "drive_work"
+        | "actual_kinetic_energy" => "J",
+        "generalized_moment" => "N m",
+        "driving_force" | "actual_driving_force" => "N",
+        "cable_payout" => "m",
+        "cable_speed" => "m/s",
+        _ => return None,
+    })
 }
 
 impl Serialize for Series {
@@ -329,4 +368,29 @@ pub struct RunOutput {
     /// Element tension histories of a cable net on its solved angles, when asked for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub net_tensions: Option<super::net::TensionHistory>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_numeric_column_has_a_unit_and_the_header_carries_it() {
+        for name in crate::run::SERIES {
+            assert_eq!(unit(name).is_none(), name == "feasible", "{name}");
+        }
+        let mut s = Series::new();
+        s.push("t", Column::F64(vec![0.0, 1000.0]));
+        s.push("driving_force", Column::F64(vec![0.1 + 0.2, -2.5e-7]));
+        s.push("feasible", Column::Bool(vec![true, false]));
+        let mut text = Vec::new();
+        s.write_csv_with_units(&mut text).unwrap();
+        assert_eq!(
+            String::from_utf8(text).unwrap(),
+            "t [s],driving_force [N],feasible\n0,0.30000000000000004,true\n1000,-0.00000025,false\n"
+        );
+        let mut bare = Vec::new();
+        s.write_csv_rows(&mut bare, true).unwrap();
+        assert!(bare.starts_with(b"t,driving_force,feasible\n"));
+    }
 }

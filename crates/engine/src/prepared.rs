@@ -66,6 +66,11 @@ impl PreparedJob {
         &self.spec
     }
 
+    /// The job's predesigned motion.
+    pub fn motion(&self) -> &Motion {
+        &self.motion
+    }
+
     /// The prepared cable net, for a job with one.
     pub fn net(&self) -> Option<&PreparedNet> {
         self.net.as_ref()

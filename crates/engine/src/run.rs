@@ -105,6 +105,9 @@ pub(crate) fn run_prepared(
             d.jump, d.phi
         ));
     }
+    if let Some(n) = &net {
+        warnings.extend(n.warnings.iter().cloned());
+    }
     if let Some(n) = &net
         && let (Some(onset), None) = (n.summary.onset_angle, n.summary.onset_slack_below)
     {

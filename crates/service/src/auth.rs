@@ -7,8 +7,9 @@
 //! gives no usable token.
 //!
 //! With [`AuthMode::Required`] every request but the open ones (`/healthz`, `/readyz`,
-//! `/openapi.json`, gRPC health and reflection) carries a token (REST: `Authorization:
-//! Bearer <token>`; gRPC: the `authorization` metadata, same form), and the
+//! `/openapi.json`, the dashboard's `GET /` and `GET /ui/...`, gRPC health and reflection)
+//! carries a token (REST: `Authorization: Bearer <token>`; gRPC: the `authorization`
+//! metadata, same form), and the
 //! [`Authenticator`] answers 401 / `UNAUTHENTICATED` for a missing, unknown or revoked
 //! key and 403 / `PERMISSION_DENIED` for a key without the request's [`Scope`].
 //!
@@ -400,6 +401,9 @@ fn retry_secs(wait: f64) -> u64 {
 pub fn rest_scope(method: &Method, path: &str) -> Option<Scope> {
     match path {
         "/healthz" | "/readyz" | "/openapi.json" => None,
+        // The dashboard's page and files: the page sends the key with its API calls.
+        "/" if *method == Method::GET => None,
+        _ if *method == Method::GET && path.starts_with("/ui/") => None,
         "/metrics" => Some(Scope::Admin),
         _ if *method == Method::POST || *method == Method::DELETE => Some(Scope::Submit),
         _ => Some(Scope::Read),
@@ -411,7 +415,9 @@ pub fn rest_scope(method: &Method, path: &str) -> Option<Scope> {
 pub fn grpc_scope(path: &str) -> Option<Scope> {
     let method = path.strip_prefix("/meshdeploy.v1.Meshdeploy/")?;
     Some(match method {
-        "SubmitJob" | "SubmitBatch" | "CancelJob" | "Analyze" => Scope::Submit,
+        "SubmitJob" | "SubmitBatch" | "CancelJob" | "Analyze" | "SubmitStudy" | "CancelStudy" => {
+            Scope::Submit
+        }
         _ => Scope::Read,
     })
 }
@@ -424,6 +430,10 @@ mod tests {
     fn each_request_needs_its_scope() {
         assert_eq!(rest_scope(&Method::GET, "/healthz"), None);
         assert_eq!(rest_scope(&Method::GET, "/openapi.json"), None);
+        assert_eq!(rest_scope(&Method::GET, "/"), None);
+        assert_eq!(rest_scope(&Method::GET, "/ui/app.js"), None);
+        assert_eq!(rest_scope(&Method::POST, "/"), Some(Scope::Submit));
+        assert_eq!(rest_scope(&Method::GET, "/v1/jobs"), Some(Scope::Read));
         assert_eq!(rest_scope(&Method::GET, "/metrics"), Some(Scope::Admin));
         assert_eq!(rest_scope(&Method::POST, "/v1/jobs"), Some(Scope::Submit));
         assert_eq!(

@@ -146,7 +146,8 @@ impl Engine for TestEngine {
         }
         (hooks.progress)(Phase::TimeSeries, 1.0);
         Ok(Computed {
-            summary: json!({"samples": job.samples, "peak_x": job.scale * (0.1 * (job.samples - 1) as f64).powi(2)}),
+            summary: json!({"samples": job.samples, "peak_x": job.scale * (0.1 * (job.samples - 1) as f64).powi(2),
+                            "over_2": job.scale > 2.0}),
             series: expected_series(job.samples, job.scale),
         })
     }
@@ -210,6 +211,21 @@ pub fn test_config(dir: &std::path::Path) -> ServerConfig {
         quotas: meshdeploy::auth::Quotas::DEFAULT,
         tls: None,
     }
+}
+
+/// The value of `var`, naming what a test needs from outside (a database, a browser, a
+/// validator): `None` when it is unset, and the test skips with `{var} not set: {skipped}`;
+/// under CI (`CI` set) an unset variable fails the test instead, so nothing skips there.
+pub fn configured(var: &str, skipped: &str) -> Option<String> {
+    let Ok(value) = std::env::var(var) else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must set {var} (see .ci/run)"
+        );
+        eprintln!("{var} not set: {skipped}");
+        return None;
+    };
+    Some(value)
 }
 
 /// A plain reqwest client, for requests a [`RestClient`] would not send (its TLS takes

@@ -17,14 +17,7 @@ impl TestDatabase {
     /// A fresh schema, created and migrated; `None` (the test skips) when no database is
     /// configured outside CI.
     pub async fn create() -> Option<TestDatabase> {
-        let Ok(url) = std::env::var("MESHDEPLOY_TEST_DATABASE_URL") else {
-            assert!(
-                std::env::var_os("CI").is_none(),
-                "CI must set MESHDEPLOY_TEST_DATABASE_URL (see .ci/run)"
-            );
-            eprintln!("MESHDEPLOY_TEST_DATABASE_URL not set: PostgreSQL test skipped");
-            return None;
-        };
+        let url = super::configured("MESHDEPLOY_TEST_DATABASE_URL", "PostgreSQL test skipped")?;
         let schema = format!("meshdeploy_test_{}", uuid::Uuid::new_v4().simple());
         PostgresStore::connect(&url, Some(&schema))
             .await

@@ -297,3 +297,46 @@ fn a_net_taut_at_the_start_angle_is_warned_of() {
     let out = meshdeploy_engine::run(&job, &RunContext::silent()).unwrap();
     assert!(taut(&out.summary.warnings), "{:?}", out.summary.warnings);
 }
+
+/// A job's summary warns about its net: a generated net with edge cables is taut at the
+/// start angle (the edge cables keep their tension, the warning the summary gives every
+/// net taut there), and the paper's 12-bay net with ties on its rim only has its centre
+/// nodes flat among their elements (named by id). The paper's net warns about neither.
+#[test]
+fn the_summary_warns_about_edge_cables_and_flat_untied_nodes() {
+    let warnings = |edit: &dyn Fn(&mut GenerateSpec)| {
+        let mut job = example("paper-12-bay-net.json");
+        let ElasticSpec::CableNet(net) = &mut job.elastic else {
+            panic!("a cable net")
+        };
+        net.tensions = TensionSelection::None;
+        edit(net.generate.as_mut().unwrap());
+        let out = meshdeploy_engine::run(&job, &RunContext::silent()).unwrap();
+        assert!(
+            out.summary
+                .evaluated()
+                .unwrap()
+                .energy_balance_relative
+                .abs()
+                <= 1e-6
+        );
+        out.summary.warnings
+    };
+    assert!(warnings(&|_| {}).is_empty());
+    let edge = warnings(&|g| g.edge_cables = meshdeploy_model::net::EdgeCables::Front);
+    assert_eq!(edge.len(), 1, "{edge:?}");
+    assert!(
+        edge[0].contains("already taut at the start angle"),
+        "{edge:?}"
+    );
+    let rim = warnings(&|g| g.ties = meshdeploy_model::net::TieLayout::Rim);
+    // 12 bays: boundary ids 1..=24, the front centre 25 and the rear centre 32.
+    assert_eq!(
+        rim,
+        [
+            "elastic.cable_net.generate: free nodes 25, 32: the elements of each lie in one \
+          plane through it, so only their tension holds it across that plane (it has no \
+          stiffness there while they are slack)"
+        ]
+    );
+}

@@ -182,6 +182,29 @@ pub enum RestLengths {
     Optional,
 }
 
+/// Smallest eigenvalue of the mean `u u^T` of a free node's element directions at or below
+/// which the elements count as coplanar with the node [-]: an RMS angle out of their best
+/// plane of 1e-6 rad, far above rounding (1e-16) and far below any deliberate slope.
+pub const COPLANAR_TOLERANCE: f64 = 1e-12;
+
+/// Most ids an error or warning lists before it says how many more there are.
+const LISTED_IDS: usize = 10;
+
+/// `ids` as `1, 2, 3` (at most [`LISTED_IDS`], then `and N more`).
+fn id_list(ids: impl Iterator<Item = u64>) -> String {
+    let ids: Vec<u64> = ids.collect();
+    let mut text = ids
+        .iter()
+        .take(LISTED_IDS)
+        .map(u64::to_string)
+        .collect::<Vec<_>>()
+        .join(", ");
+    if ids.len() > LISTED_IDS {
+        text.push_str(&format!(" and {} more", ids.len() - LISTED_IDS));
+    }
+    text
+}
+
 fn finite3(path: String, v: &[f64; 3]) -> Result<(), ModelError> {
     all_within(&path, v, (-MAX_NET_LENGTH, MAX_NET_LENGTH), "m")
 }
@@ -234,7 +257,9 @@ impl NetFile {
 impl Net {
     /// Validates `file` for a truss of `bays` bays: ids unique and known, no self-loops,
     /// positive finite stiffness and rest length, batten indices in `1..=bays`, free nodes
-    /// with finite positions, and every free node reached by an element.
+    /// with finite positions, every free node reached by at least two elements, and every
+    /// free node joined to a boundary node through the elements (else a part of the net
+    /// floats free). [`Net::stability_warnings`] adds what depends on the geometry.
     pub fn compile(file: &NetFile, bays: usize, rest: RestLengths) -> Result<Net, ModelError> {
         if file.nodes.is_empty() {
             return Err(ModelError::new("nodes", "a net needs at least one node"));
@@ -403,7 +428,136 @@ impl Net {
                 format!("free node {id} is reached by no element"),
             ));
         }
+        let node_path = |f: usize| format!("nodes[{}]", index[&net.free_ids[f]].0);
+        net.check_single_elements().map_err(|f| {
+            let id = net.free_ids[f];
+            let element = net
+                .elements
+                .iter()
+                .zip(&net.element_ids)
+                .find(|(e, _)| e.a == NodeIndex::Free(f) || e.b == NodeIndex::Free(f))
+                .map_or(0, |(_, &id)| id);
+            ModelError::new(
+                node_path(f),
+                format!(
+                    "free node {id} has one element ({element}): no tension can hold it (its \
+                     element must be slack, and then nothing fixes its position); give it at \
+                     least two more elements or remove it"
+                ),
+            )
+        })?;
+        net.check_connected().map_err(|loose| {
+            ModelError::new(
+                node_path(loose[0]),
+                format!(
+                    "free nodes {} are joined to no boundary node through the elements: \
+                     nothing holds them in place; connect them to a batten end or remove them",
+                    id_list(loose.iter().map(|&f| net.free_ids[f]))
+                ),
+            )
+        })?;
         Ok(net)
+    }
+
+    /// The first free node with exactly one element, as an error.
+    fn check_single_elements(&self) -> Result<(), usize> {
+        let mut degree = vec![0usize; self.free_count()];
+        for e in &self.elements {
+            for end in [e.a, e.b] {
+                if let NodeIndex::Free(f) = end {
+                    degree[f] += 1;
+                }
+            }
+        }
+        match degree.iter().position(|&d| d == 1) {
+            Some(f) => Err(f),
+            None => Ok(()),
+        }
+    }
+
+    /// The free nodes no path of elements joins to a boundary node, as an error (their
+    /// indices, in file order).
+    fn check_connected(&self) -> Result<(), Vec<usize>> {
+        let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); self.free_count()];
+        let mut held = vec![false; self.free_count()];
+        let mut queue = Vec::new();
+        for e in &self.elements {
+            match (e.a, e.b) {
+                (NodeIndex::Free(a), NodeIndex::Free(b)) => {
+                    neighbours[a].push(b);
+                    neighbours[b].push(a);
+                }
+                (NodeIndex::Free(f), NodeIndex::Boundary(_))
+                | (NodeIndex::Boundary(_), NodeIndex::Free(f)) => {
+                    if !held[f] {
+                        held[f] = true;
+                        queue.push(f);
+                    }
+                }
+                (NodeIndex::Boundary(_), NodeIndex::Boundary(_)) => {}
+            }
+        }
+        while let Some(f) = queue.pop() {
+            for &g in &neighbours[f] {
+                if !held[g] {
+                    held[g] = true;
+                    queue.push(g);
+                }
+            }
+        }
+        let loose: Vec<usize> = (0..self.free_count()).filter(|&f| !held[f]).collect();
+        if loose.is_empty() { Ok(()) } else { Err(loose) }
+    }
+
+    /// Warnings about free nodes whose elements all lie in one plane through them (every
+    /// node with two elements, and flat stars) with the boundary nodes at
+    /// `boundary_positions` (normally the design angle's): such a node is held across that
+    /// plane by the tension of its elements alone (geometric stiffness `sum t/L`), none
+    /// while they are slack, so it is in stable equilibrium only while they are taut.
+    /// Coplanar means the smallest eigenvalue of the mean of `u u^T` over its element
+    /// directions is at most [`COPLANAR_TOLERANCE`]. Empty when no node is.
+    pub fn stability_warnings(&self, boundary_positions: &[Vector3<f64>]) -> Vec<String> {
+        let position = |end: NodeIndex| match end {
+            NodeIndex::Free(f) => self.free_positions[f],
+            NodeIndex::Boundary(b) => boundary_positions[b],
+        };
+        let mut spread = vec![(nalgebra::Matrix3::<f64>::zeros(), 0usize); self.free_count()];
+        for e in &self.elements {
+            let span = position(e.b) - position(e.a);
+            let length = span.norm();
+            if length <= 0.0 {
+                continue;
+            }
+            let u = span / length;
+            for end in [e.a, e.b] {
+                if let NodeIndex::Free(f) = end {
+                    spread[f].0 += u * u.transpose();
+                    spread[f].1 += 1;
+                }
+            }
+        }
+        let flat: Vec<u64> = spread
+            .iter()
+            .enumerate()
+            .filter(|(_, (m, count))| {
+                *count > 0
+                    && (m / *count as f64)
+                        .symmetric_eigenvalues()
+                        .iter()
+                        .fold(f64::INFINITY, |a, &b| a.min(b))
+                        <= COPLANAR_TOLERANCE
+            })
+            .map(|(f, _)| self.free_ids[f])
+            .collect();
+        if flat.is_empty() {
+            return Vec::new();
+        }
+        vec![format!(
+            "free nodes {}: the elements of each lie in one plane through it, so only their \
+             tension holds it across that plane (it has no stiffness there while they are \
+             slack)",
+            id_list(flat.into_iter())
+        )]
     }
 
     /// Number of free nodes.
@@ -505,5 +659,83 @@ mod tests {
             let err = f.compile(4, RestLengths::Required).unwrap_err();
             assert_eq!(err.path, path, "{err}");
         }
+    }
+
+    /// A free node between two batten ends, plus `extra` elements.
+    fn with(extra: &str, nodes: &str) -> NetFile {
+        serde_json::from_str(&format!(
+            r#"{{"nodes": [{{"id": 0, "position": [0.0, 1.0, 0.0]}},
+                          {{"id": 101, "attach": {{"batten": 1, "end": "top"}}}},
+                          {{"id": 102, "attach": {{"batten": 2, "end": "bottom"}}}}{nodes}],
+                "elements": [{{"id": 1, "nodes": [0, 101], "rest_length": 0.5,
+                               "stiffness": 15000.0}},
+                             {{"id": 2, "nodes": [0, 102], "rest_length": 0.5,
+                               "stiffness": 15000.0}}{extra}]}}"#
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn a_free_node_with_one_element_is_refused_naming_it() {
+        let f = with(
+            r#", {"id": 3, "nodes": [7, 101], "rest_length": 0.5, "stiffness": 1.0}"#,
+            r#", {"id": 7, "position": [1.0, 1.0, 0.0]}"#,
+        );
+        let e = f.compile(4, RestLengths::Required).unwrap_err();
+        assert_eq!(e.path, "nodes[3]");
+        assert!(
+            e.message.starts_with("free node 7 has one element (3)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_part_joined_to_no_boundary_node_is_refused_naming_its_nodes() {
+        // A triangle of free nodes 7, 8, 9 floating beside the net.
+        let element = |id: u64, a: u64, b: u64| {
+            format!(
+                r#", {{"id": {id}, "nodes": [{a}, {b}], "rest_length": 0.5, "stiffness": 1.0}}"#
+            )
+        };
+        let f = with(
+            &[element(3, 7, 8), element(4, 8, 9), element(5, 9, 7)].concat(),
+            r#", {"id": 7, "position": [1.0, 1.0, 0.0]}, {"id": 8, "position": [1.0, 2.0, 0.0]},
+                {"id": 9, "position": [2.0, 1.0, 0.0]}"#,
+        );
+        let e = f.compile(4, RestLengths::Required).unwrap_err();
+        assert_eq!(e.path, "nodes[3]");
+        assert!(
+            e.message
+                .starts_with("free nodes 7, 8, 9 are joined to no boundary node"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn coplanar_free_nodes_are_warned_about_by_id() {
+        let f = with("", "");
+        let net = f.compile(4, RestLengths::Required).unwrap();
+        // Node 0 has two elements: always in one plane through it.
+        let boundary = [Vector3::new(1.0, 1.6, 0.0), Vector3::new(-1.0, 0.0, 0.3)];
+        let warnings = net.stability_warnings(&boundary);
+        assert_eq!(warnings.len(), 1);
+        assert!(warnings[0].starts_with("free nodes 0: "), "{warnings:?}");
+        // A third element out of that plane: no warning.
+        let f = with(
+            r#", {"id": 3, "nodes": [0, 103], "rest_length": 0.5, "stiffness": 1.0}"#,
+            r#", {"id": 103, "attach": {"batten": 3, "end": "top"}}"#,
+        );
+        let net = f.compile(4, RestLengths::Required).unwrap();
+        let mut boundary = boundary.to_vec();
+        boundary.push(Vector3::new(0.0, 1.0, 1.0));
+        assert!(net.stability_warnings(&boundary).is_empty());
+        // ... and one in it (the plane through node 0 spanned by the first two): warned.
+        let (a, b) = (
+            boundary[0] - Vector3::new(0.0, 1.0, 0.0),
+            boundary[1] - Vector3::new(0.0, 1.0, 0.0),
+        );
+        boundary[2] = Vector3::new(0.0, 1.0, 0.0) + 0.7 * a - 0.2 * b;
+        let warnings = net.stability_warnings(&boundary);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
     }
 }

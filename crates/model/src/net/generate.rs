@@ -28,18 +28,37 @@
 //! `D_r = min(D_f/2, (R1 - D_f)/2)`. Each front free node is tied along `y` to the rear node
 //! below it; the smallest tie, at the centre, is `R1 - D_f - D_r`, which must be positive.
 //!
-//! Target tensions for form finding: `front_tension` on front elements, `rear_tension` on
-//! rear elements (default `front_tension D_f / D_r`, which balances the ties of two
-//! uniformly tensioned nets of the same lattice), ties free.
+//! Variations: the rear net may have a lattice of its own (`rear_rings` R_r, same rules as
+//! R); a tie then joins its front node to the rear free node nearest in plan (it leans by
+//! at most about half a rear lattice edge), several front nodes may share a rear node, and
+//! rear nodes no tie reaches are untied. `ties` ties a subset of the front nodes by ring
+//! ([`TieLayout`]). An untied node cannot stay on its paraboloid (on a convex surface no
+//! positive tensions balance a node), so it sits where its own elements balance it: the
+//! discrete harmonic surface between the tied nodes and the rim ([`relax`]). Edge cables
+//! ([`EdgeCables`]) join neighbouring batten ends `A_j A_{j+1}` (front) or `B_j B_{j+1}`
+//! (rear): in this truss those ends are joined by a rigid longeron, so the cable's length
+//! is `R2 = 2 rho_rim sin(pi/n)` at every angle and it keeps its design tension over the
+//! whole deployment (a constant in `E_c`, no moment).
 //!
-//! The generator in steps: [`GenerateSpec`] validated into the design's depths and
-//! tensions; the lattice of rings `0..=R+1` and its rim's assignment to battens; the
-//! plan layout that blends the lattice into circles; the nodes (batten ends, front and rear
-//! free nodes); the elements (front and rear lattices, ties).
+//! Target tensions for form finding: `front_tension` on front elements, `rear_tension` on
+//! rear elements (default `front_tension (D_f / D_r) (R+1)/(R_r+1)`, which balances the
+//! ties of two uniformly tensioned nets: a triangular lattice of edge `a` and element
+//! tension `t` is a membrane of stress `sqrt(3) t / a`, its pressure on the ties that
+//! stress times the curvature `4 D / rho_rim^2`), ties free, edge cables `edge_tension`.
+//!
+//! The generator in steps: [`GenerateSpec`] validated into the design's depths, tensions
+//! and stiffnesses; each net's lattice of rings `0..=R+1`, its rim's assignment to battens
+//! and the plan layout that blends it into circles; the ties; the nodes (batten ends, front
+//! and rear free nodes, the untied ones relaxed); the elements (front and rear lattices,
+//! ties, edge cables).
 
 mod lattice;
+mod relax;
+mod ties;
 
 use serde::{Deserialize, Serialize};
+
+pub use self::ties::{EdgeCables, TieLayout};
 
 use self::lattice::{Hex, Lattice, LatticeEnd, Rim, hex_ring};
 use super::file::{Attach, NetElement, NetFile, NetNode, NetTruss};
@@ -74,6 +93,32 @@ pub struct GenerateSpec {
     /// `min(D_f/2, (R1 - D_f)/2)`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rear_depth: Option<f64>,
+    /// Rings of free nodes of the rear net R_r, `1..=250` with `6 (R_r+1) >= bays`. Default
+    /// `rings` (both nets on one lattice, each tie straight along the ring axis).
+    #[cfg_attr(feature = "openapi", schema(minimum = 1, maximum = 250))]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rear_rings: Option<usize>,
+    /// Which front free nodes get a tie: `"all"` (default), `"every_other_ring"` (rings R,
+    /// R-2, ...) or `"rim"` (ring R only). Untied nodes of both nets sit where their own
+    /// elements balance them (off the paraboloids).
+    #[serde(default, skip_serializing_if = "TieLayout::is_default")]
+    pub ties: TieLayout,
+    /// Spring constant of the ties [N/m], > 0 and at most 1e12. Default `stiffness`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tie_stiffness: Option<f64>,
+    /// Cables between neighbouring batten ends along the rim: `"none"` (default),
+    /// `"front"` (tops), `"rear"` (bottoms) or `"both"`.
+    #[serde(default, skip_serializing_if = "EdgeCables::is_default")]
+    pub edge_cables: EdgeCables,
+    /// Spring constant of the edge cables [N/m], > 0 and at most 1e12. Default `stiffness`;
+    /// only with `edge_cables`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edge_stiffness: Option<f64>,
+    /// Target tension of the edge cables [N], > 0 and at most 1e9. Default the target of
+    /// the net whose rim they run along (`front_tension`, the rear tension); only with
+    /// `edge_cables`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edge_tension: Option<f64>,
 }
 
 fn default_stiffness() -> f64 {
@@ -102,7 +147,36 @@ impl GenerateSpec {
             front_tension: default_front_tension(),
             rear_tension: None,
             rear_depth: None,
+            rear_rings: None,
+            ties: TieLayout::All,
+            tie_stiffness: None,
+            edge_cables: EdgeCables::None,
+            edge_stiffness: None,
+            edge_tension: None,
         }
+    }
+
+    /// An upper bound of the number of elements the spec generates, before generating:
+    /// `21 (R+1)^2` for one lattice (each net's `3 (R+1)(3R+2)` edges and the
+    /// `3R(R+1) + 1` ties), with a rear lattice of its own `12 (R+1)^2 + 9 (R_r+1)^2`, and
+    /// `12 (max(R, R_r) + 1)` more with edge cables (2n at most, `n <= 6 (R+1)`).
+    pub fn elements_bound(&self) -> usize {
+        let front = self.rings.saturating_add(1);
+        let rear = self.rear_rings.map_or(front, |r| r.saturating_add(1));
+        let square = |r: usize| r.saturating_mul(r);
+        let lattices = if rear == front {
+            square(front).saturating_mul(21)
+        } else {
+            square(front)
+                .saturating_mul(12)
+                .saturating_add(square(rear).saturating_mul(9))
+        };
+        let edges = if self.edge_cables.is_default() {
+            0
+        } else {
+            front.max(rear).saturating_mul(12)
+        };
+        lattices.saturating_add(edges)
     }
 }
 
@@ -172,8 +246,9 @@ fn centre_and_radius(truss: &Truss) -> ([f64; 2], f64) {
 ///
 /// Node ids: the batten tops `A_j` are `1..=n`, the bottoms `B_j` `n+1..=2n`, then the
 /// free front nodes and the free rear nodes, both in lattice order (ring by ring from the
-/// centre). Element ids: the front lattice, the rear lattice (same edges, same order),
-/// then one tie per front node.
+/// centre). Element ids: the front lattice, the rear lattice (the same edges in the same
+/// order when both nets share a lattice), one tie per tied front node, then the edge
+/// cables.
 ///
 /// # Example
 ///
@@ -199,18 +274,33 @@ fn centre_and_radius(truss: &Truss) -> ([f64; 2], f64) {
 /// ```
 pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelError> {
     let truss = geom.truss().map_err(|e| e.under("truss"))?;
-    check_rings(spec.rings, geom.bays)?;
-    let design = Design::new(&truss, spec)?;
-    let lattice = Lattice::new(spec.rings);
-    let layout = PlanLayout::new(&truss, &design, spec.rings);
+    check_rings("rings", spec.rings, geom.bays)?;
+    let rear_rings = spec.rear_rings.unwrap_or(spec.rings);
+    check_rings("rear_rings", rear_rings, geom.bays)?;
+    let design = Design::new(&truss, spec, rear_rings)?;
+    let battens = batten_plan(&truss);
+    let front = NetLattice::new(&truss, &design, spec.rings, geom.bays, &battens);
+    let rear = if rear_rings == spec.rings {
+        front.clone()
+    } else {
+        NetLattice::new(&truss, &design, rear_rings, geom.bays, &battens)
+    };
+    let ties = tie_pairs(&front, &rear, spec.ties);
     let ids = NodeIds {
         bays: geom.bays,
-        free: lattice.free_nodes().len(),
+        front: front.plan.len(),
+        rear: rear.plan.len(),
     };
     let mut nodes = batten_end_nodes(geom.bays);
-    nodes.extend(free_nodes(&lattice, &layout, &design, &ids));
-    let edges = lattice.edges(&Rim::new(spec.rings, geom.bays));
-    let elements = elements(&edges, &ids, &design);
+    let mut front_tied = vec![false; ids.front];
+    let mut rear_tied = vec![false; ids.rear];
+    for &(f, r) in &ties {
+        front_tied[f] = true;
+        rear_tied[r] = true;
+    }
+    nodes.extend(free_nodes(Side::Front, &front, &front_tied, &design, &ids));
+    nodes.extend(free_nodes(Side::Rear, &rear, &rear_tied, &design, &ids));
+    let elements = elements(&front, &rear, &ties, &ids, &design);
     Ok(NetFile {
         truss: Some(*geom),
         nodes,
@@ -218,15 +308,113 @@ pub fn generate(geom: &NetTruss, spec: &GenerateSpec) -> Result<NetFile, ModelEr
     })
 }
 
-/// Checks the ring count: `1..=MAX_RINGS`, and enough rim nodes (`6 (R+1)`) to give every
-/// one of the `bays` batten ends one.
-fn check_rings(rings: usize, bays: usize) -> Result<(), ModelError> {
+/// Plan `(x, z)` of the batten ends at 90 deg [m], batten `j` at index `j - 1`.
+fn batten_plan(truss: &Truss) -> Vec<(f64, f64)> {
+    (1..=truss.bays())
+        .map(|j| {
+            let p = truss.node_position(j, End::Bottom, std::f64::consts::FRAC_PI_2);
+            (p.x, p.z)
+        })
+        .collect()
+}
+
+/// One net's lattice: its edges onto the batten ends, the plan of its free nodes, and the
+/// force densities `1/d` of its edges (`d` the plan length) that place its untied nodes.
+#[derive(Debug, Clone)]
+struct NetLattice {
+    /// Rings of free nodes R.
+    rings: usize,
+    /// `(ring, index in the ring)` of the free nodes, in the generator's numbering.
+    free: Vec<(usize, usize)>,
+    /// Plan `(x, z)` of the free nodes [m].
+    plan: Vec<(f64, f64)>,
+    /// The lattice edges, each once.
+    edges: Vec<(LatticeEnd, LatticeEnd)>,
+    /// `1/d` of each edge [1/m].
+    weights: Vec<f64>,
+    /// Lattice edge `rho_rim/(R+1)` [m].
+    edge: f64,
+}
+
+impl NetLattice {
+    fn new(
+        truss: &Truss,
+        design: &Design,
+        rings: usize,
+        bays: usize,
+        battens: &[(f64, f64)],
+    ) -> Self {
+        let lattice = Lattice::new(rings);
+        let layout = PlanLayout::new(truss, design, rings);
+        let free = lattice.free_nodes().to_vec();
+        let plan: Vec<(f64, f64)> = free
+            .iter()
+            .map(|&(ring, index)| layout.position(ring, index, lattice.hex(ring, index)))
+            .collect();
+        let edges = lattice.edges(&Rim::new(rings, bays));
+        let at = |end: LatticeEnd| match end {
+            LatticeEnd::Free(i) => plan[i],
+            LatticeEnd::Rim(j) => battens[j - 1],
+        };
+        let weights = edges
+            .iter()
+            .map(|&(a, b)| {
+                let ((xa, za), (xb, zb)) = (at(a), at(b));
+                1.0 / (xb - xa).hypot(zb - za)
+            })
+            .collect();
+        Self {
+            rings,
+            free,
+            plan,
+            edges,
+            weights,
+            edge: layout.edge,
+        }
+    }
+}
+
+/// The ties as `(front free node, rear free node)` index pairs, in front node order: each
+/// front node `layout` ties, to the rear node nearest to it in plan (the same index when
+/// both nets share a lattice). With two lattices, each rear node that no such tie reaches
+/// and whose nearest tied front node lies within one rear lattice edge is tied to that
+/// front node too, so that a finer rear net is held where the front net is.
+fn tie_pairs(front: &NetLattice, rear: &NetLattice, layout: TieLayout) -> Vec<(usize, usize)> {
+    let tied: Vec<usize> = (0..front.free.len())
+        .filter(|&i| layout.ties_ring(front.free[i].0, front.rings))
+        .collect();
+    if front.rings == rear.rings {
+        return tied.into_iter().map(|i| (i, i)).collect();
+    }
+    let points: Vec<(f64, f64)> = tied.iter().map(|&i| front.plan[i]).collect();
+    let nearest = ties::nearest_in_plan(&points, &rear.plan, rear.edge);
+    let mut pairs: Vec<(usize, usize)> = tied.iter().copied().zip(nearest).collect();
+    let mut reached = vec![false; rear.plan.len()];
+    for &(_, r) in &pairs {
+        reached[r] = true;
+    }
+    let loose: Vec<usize> = (0..rear.plan.len()).filter(|&r| !reached[r]).collect();
+    let loose_plan: Vec<(f64, f64)> = loose.iter().map(|&r| rear.plan[r]).collect();
+    let back = ties::nearest_in_plan(&loose_plan, &points, front.edge);
+    for (&r, k) in loose.iter().zip(back) {
+        let ((xr, zr), (xf, zf)) = (rear.plan[r], points[k]);
+        if (xf - xr).hypot(zf - zr) <= rear.edge {
+            pairs.push((tied[k], r));
+        }
+    }
+    pairs.sort_unstable();
+    pairs
+}
+
+/// Checks the ring count of the field `name`: `1..=MAX_RINGS`, and enough rim nodes
+/// (`6 (R+1)`) to give every one of the `bays` batten ends one.
+fn check_rings(name: &str, rings: usize, bays: usize) -> Result<(), ModelError> {
     if rings == 0 {
-        return Err(ModelError::new("rings", "must be at least 1"));
+        return Err(ModelError::new(name, "must be at least 1"));
     }
     if rings > MAX_RINGS {
         return Err(ModelError::new(
-            "rings",
+            name,
             format!(
                 "must be at most {MAX_RINGS} (about {:.1e} elements), got {rings}",
                 (21 * MAX_RINGS * MAX_RINGS) as f64
@@ -235,7 +423,7 @@ fn check_rings(rings: usize, bays: usize) -> Result<(), ModelError> {
     }
     if 6 * (rings + 1) < bays {
         return Err(ModelError::new(
-            "rings",
+            name,
             format!(
                 "{rings} rings give {} rim positions, fewer than the {bays} batten ends to \
                  serve; use at least {} rings for {bays} bays",
@@ -273,29 +461,61 @@ struct Design {
     front_depth: f64,
     /// Depth of the rear paraboloid `D_r` [m], `< R1 - D_f`.
     rear_depth: f64,
-    /// Spring constant of every element k [N/m].
+    /// Spring constant of the front and rear elements k [N/m].
     stiffness: f64,
+    /// Spring constant of the ties [N/m].
+    tie_stiffness: f64,
     /// Target tension of the front elements [N].
     front_tension: f64,
     /// Target tension of the rear elements [N].
     rear_tension: f64,
+    /// The edge cables, if any.
+    edges: Option<EdgeDesign>,
+}
+
+/// The edge cables of a generated net.
+#[derive(Debug, Clone, Copy)]
+struct EdgeDesign {
+    /// Along the front rim (tops) and the rear rim (bottoms).
+    front: bool,
+    rear: bool,
+    /// Spring constant [N/m].
+    stiffness: f64,
+    /// Target tension [N]; `None`: the tension of the net whose rim they run along.
+    tension: Option<f64>,
 }
 
 impl Design {
-    /// Validates `spec` on `truss` (the ring count is checked before) and fills in the
-    /// defaults of the rear depth and tension.
-    fn new(truss: &Truss, spec: &GenerateSpec) -> Result<Self, ModelError> {
+    /// Validates `spec` on `truss` (the ring counts are checked before; the rear net has
+    /// `rear_rings`) and fills in the defaults of the rear depth and tension, the tie
+    /// stiffness and the edge cables'.
+    fn new(truss: &Truss, spec: &GenerateSpec, rear_rings: usize) -> Result<Self, ModelError> {
         let focal_length = positive("focal_length", spec.focal_length, MAX_NET_LENGTH, "m")?;
         let stiffness = positive("stiffness", spec.stiffness, MAX_STIFFNESS, "N/m")?;
         let front_tension = positive("front_tension", spec.front_tension, MAX_TENSION, "N")?;
+        let tie_stiffness = match spec.tie_stiffness {
+            Some(k) => positive("tie_stiffness", k, MAX_STIFFNESS, "N/m")?,
+            None => stiffness,
+        };
         let (centre, rim_radius) = centre_and_radius(truss);
         let batten_length = truss.r1();
         let front_depth = front_depth(rim_radius, batten_length, focal_length)?;
         let rear_depth = rear_depth(spec.rear_depth, front_depth, batten_length)?;
+        // The ratio of the lattice edges a_r / a_f = (R+1)/(R_r+1), exactly 1 for one
+        // lattice.
+        let edge_ratio = (spec.rings + 1) as f64 / (rear_rings + 1) as f64;
         let rear_tension = match spec.rear_tension {
             Some(t) => positive("rear_tension", t, MAX_TENSION, "N")?,
-            None => front_tension * front_depth / rear_depth,
+            None => front_tension * front_depth / rear_depth * edge_ratio,
         };
+        if rear_tension > MAX_TENSION {
+            return Err(ModelError::new(
+                "rear_tension",
+                format!(
+                    "the default rear tension {rear_tension:.4e} N exceeds {MAX_TENSION} N;                      give a rear_tension"
+                ),
+            ));
+        }
         Ok(Self {
             centre,
             rim_radius,
@@ -303,10 +523,46 @@ impl Design {
             front_depth,
             rear_depth,
             stiffness,
+            tie_stiffness,
             front_tension,
             rear_tension,
+            edges: edge_design(spec, stiffness)?,
         })
     }
+}
+
+/// The edge cables of `spec` (`None` without), their stiffness defaulting to the nets'
+/// `stiffness`; their own stiffness or tension without `edge_cables` is an error (it would
+/// change nothing).
+fn edge_design(spec: &GenerateSpec, stiffness: f64) -> Result<Option<EdgeDesign>, ModelError> {
+    if spec.edge_cables.is_default() {
+        for (name, given) in [
+            ("edge_stiffness", spec.edge_stiffness.is_some()),
+            ("edge_tension", spec.edge_tension.is_some()),
+        ] {
+            if given {
+                return Err(ModelError::new(
+                    name,
+                    "applies to edge cables only: set edge_cables to \"front\", \"rear\" or \"both\", or leave it out",
+                ));
+            }
+        }
+        return Ok(None);
+    }
+    let stiffness = match spec.edge_stiffness {
+        Some(k) => positive("edge_stiffness", k, MAX_STIFFNESS, "N/m")?,
+        None => stiffness,
+    };
+    let tension = match spec.edge_tension {
+        Some(t) => Some(positive("edge_tension", t, MAX_TENSION, "N")?),
+        None => None,
+    };
+    Ok(Some(EdgeDesign {
+        front: spec.edge_cables.front(),
+        rear: spec.edge_cables.rear(),
+        stiffness,
+        tension,
+    }))
 }
 
 /// The front depth `D_f = rho_rim^2/(4F)` [m], which must be less than the batten length
@@ -464,8 +720,9 @@ impl Side {
 struct NodeIds {
     /// Batten count n: tops `1..=n`, bottoms `n+1..=2n`.
     bays: usize,
-    /// Free nodes of one net.
-    free: usize,
+    /// Free nodes of the front net and of the rear net.
+    front: usize,
+    rear: usize,
 }
 
 impl NodeIds {
@@ -473,7 +730,7 @@ impl NodeIds {
     fn free(&self, side: Side, i: usize) -> u64 {
         match side {
             Side::Front => (2 * self.bays + 1 + i) as u64,
-            Side::Rear => (2 * self.bays + 1 + self.free + i) as u64,
+            Side::Rear => (2 * self.bays + 1 + self.front + i) as u64,
         }
     }
 
@@ -500,62 +757,99 @@ fn batten_end_nodes(bays: usize) -> Vec<NetNode> {
     tops.chain(bottoms).collect()
 }
 
-/// The free nodes: the front net on `y = R1 - D_f (1 - rho^2/rho_rim^2)`, then the rear
-/// net on `y = D_r (1 - rho^2/rho_rim^2)`, both over the same plan positions.
+/// The free nodes of one side's `net`: the tied ones (`tied`) on the side's paraboloid,
+/// the front's `y = R1 - D_f (1 - rho^2/rho_rim^2)`, the rear's `y = D_r (1 -
+/// rho^2/rho_rim^2)`; the untied ones where their elements balance them ([`relax`]).
 fn free_nodes(
-    lattice: &Lattice,
-    layout: &PlanLayout,
+    side: Side,
+    net: &NetLattice,
+    tied: &[bool],
     design: &Design,
     ids: &NodeIds,
 ) -> Vec<NetNode> {
-    let count = lattice.free_nodes().len();
-    let mut front = Vec::with_capacity(count);
-    let mut rear = Vec::with_capacity(count);
-    for (i, &(ring, index)) in lattice.free_nodes().iter().enumerate() {
-        let (x, z) = layout.position(ring, index, lattice.hex(ring, index));
-        let [centre_x, centre_z] = design.centre;
+    let [centre_x, centre_z] = design.centre;
+    let height = |&(x, z): &(f64, f64)| {
         let rho = ((x - centre_x).powi(2) + (z - centre_z).powi(2)).sqrt();
         let shape = 1.0 - (rho / design.rim_radius).powi(2);
-        front.push(NetNode {
-            id: ids.free(Side::Front, i),
-            position: Some([x, design.batten_length - design.front_depth * shape, z]),
+        match side {
+            Side::Front => design.batten_length - design.front_depth * shape,
+            Side::Rear => design.rear_depth * shape,
+        }
+    };
+    let fixed: Vec<Option<f64>> = net
+        .plan
+        .iter()
+        .zip(tied)
+        .map(|(p, &t)| t.then(|| height(p)))
+        .collect();
+    let rim_height = match side {
+        Side::Front => design.batten_length,
+        Side::Rear => 0.0,
+    };
+    let heights = relax::relaxed_heights(&fixed, &net.edges, &net.weights, rim_height);
+    net.plan
+        .iter()
+        .zip(heights)
+        .enumerate()
+        .map(|(i, (&(x, z), y))| NetNode {
+            id: ids.free(side, i),
+            position: Some([x, y, z]),
             attach: None,
-        });
-        rear.push(NetNode {
-            id: ids.free(Side::Rear, i),
-            position: Some([x, design.rear_depth * shape, z]),
-            attach: None,
-        });
-    }
-    front.extend(rear);
-    front
+        })
+        .collect()
 }
 
-/// The elements, ids from 1: the lattice `edges` on the front net (group `front`, the
-/// front target tension), the same on the rear net (`rear`), then the ties (`tie`, no
-/// target), front free node `i` to rear free node `i`.
-fn elements(edges: &[(LatticeEnd, LatticeEnd)], ids: &NodeIds, design: &Design) -> Vec<NetElement> {
-    let element = |nodes: [u64; 2], group: &str, target_tension: Option<f64>| NetElement {
+/// The elements, ids from 1: the front lattice's edges (group `front`, the front target
+/// tension), the rear lattice's (`rear`), the ties (`tie`, no target) in front node order,
+/// then the edge cables (`front_edge` `A_j A_{j+1}`, then `rear_edge` `B_j B_{j+1}`).
+fn elements(
+    front: &NetLattice,
+    rear: &NetLattice,
+    ties: &[(usize, usize)],
+    ids: &NodeIds,
+    design: &Design,
+) -> Vec<NetElement> {
+    let element = |nodes: [u64; 2], stiffness: f64, group: &str, target: Option<f64>| NetElement {
         id: 0,
         nodes,
         rest_length: None,
-        stiffness: design.stiffness,
+        stiffness,
         group: group.to_string(),
-        target_tension,
+        target_tension: target,
     };
-    let mut elements = Vec::with_capacity(2 * edges.len() + ids.free);
-    for (side, tension) in [
-        (Side::Front, design.front_tension),
-        (Side::Rear, design.rear_tension),
+    let mut elements = Vec::with_capacity(front.edges.len() + rear.edges.len() + ties.len());
+    for (side, net, tension) in [
+        (Side::Front, front, design.front_tension),
+        (Side::Rear, rear, design.rear_tension),
     ] {
-        for &(a, b) in edges {
+        for &(a, b) in &net.edges {
             let nodes = [ids.of(side, a), ids.of(side, b)];
-            elements.push(element(nodes, side.group(), Some(tension)));
+            elements.push(element(
+                nodes,
+                design.stiffness,
+                side.group(),
+                Some(tension),
+            ));
         }
     }
-    for i in 0..ids.free {
-        let nodes = [ids.free(Side::Front, i), ids.free(Side::Rear, i)];
-        elements.push(element(nodes, "tie", None));
+    for &(f, r) in ties {
+        let nodes = [ids.free(Side::Front, f), ids.free(Side::Rear, r)];
+        elements.push(element(nodes, design.tie_stiffness, "tie", None));
+    }
+    if let Some(edge) = design.edges {
+        let n = ids.bays as u64;
+        for (on, offset, group, net_tension) in [
+            (edge.front, 0, "front_edge", design.front_tension),
+            (edge.rear, n, "rear_edge", design.rear_tension),
+        ] {
+            if on {
+                for j in 1..=n {
+                    let nodes = [offset + j, offset + j % n + 1];
+                    let target = edge.tension.unwrap_or(net_tension);
+                    elements.push(element(nodes, edge.stiffness, group, Some(target)));
+                }
+            }
+        }
     }
     for (id, element) in (1u64..).zip(&mut elements) {
         element.id = id;

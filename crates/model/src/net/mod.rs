@@ -28,7 +28,7 @@ pub use deploy::{
 };
 pub use file::{Attach, Net, NetElement, NetFile, NetNode, NetTruss, RestLengths};
 pub use formfind::{FormFindReport, FormFound, GroupTension, form_find};
-pub use generate::{GenerateSpec, Paraboloid, generate};
+pub use generate::{EdgeCables, GenerateSpec, Paraboloid, TieLayout, generate};
 pub use observe::{Callbacks, CurveEvent, CurveObserver, NoObserver};
 pub use solver::{Equilibrium, EquilibriumSolver, SolveError, SolverOptions};
 

@@ -52,3 +52,11 @@ pub fn full_curve(solver: &mut EquilibriumSolver, x: &mut [f64]) -> DeploymentCu
     let all: Vec<usize> = (0..solver.element_count()).collect();
     deployment_curve(solver, x, &CurveOptions::default(), &all, &mut NoObserver).unwrap()
 }
+
+/// The design state of `net`: its free nodes' positions, three values each [m].
+pub fn design_state(net: &Net) -> Vec<f64> {
+    net.free_positions
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect()
+}

@@ -135,3 +135,35 @@ fn finer_nets_than_the_family_form_find_and_deploy() {
         assert!(curve.onset_angle().unwrap() < curve.fully_taut_angle().unwrap());
     }
 }
+
+/// FNV-1a (64 bit) of `text`: a fingerprint of a net's JSON, whose numbers are in
+/// shortest round-trip form (so equal fingerprints mean bit-equal numbers).
+fn fingerprint(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// The paper's 12- and 18-bay nets, generated and form-found with every variation left at
+/// its default, are bit for bit the nets of the generator before the variations (the
+/// fingerprints of their JSON were taken from that generator).
+#[test]
+fn default_variations_generate_the_same_nets_bit_for_bit() {
+    let mut prints = Vec::new();
+    for bays in [12, 18] {
+        let t = paper_truss(bays);
+        let spec = GenerateSpec::paper(bays);
+        let plain = generate(&geom(&t), &spec).unwrap();
+        let (found, _) = generate_form_found(&t, &spec).unwrap();
+        for file in [plain, found] {
+            prints.push(fingerprint(&serde_json::to_string(&file).unwrap()));
+        }
+    }
+    let pinned: [u64; 4] = [
+        0xea81_bded_4460_cd31,
+        0x4bbd_1cfa_bf98_e4de,
+        0xbf31_e6f8_215d_75f0,
+        0xf7ea_4a69_27b1_2721,
+    ];
+    assert_eq!(prints, pinned, "{prints:x?}");
+}

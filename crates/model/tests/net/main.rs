@@ -15,3 +15,4 @@ mod generate;
 mod interior_point;
 mod slopes;
 mod trace;
+mod variations;

@@ -17,6 +17,7 @@ use tonic::{Request, Response, Status};
 use super::codes::Code;
 use crate::auth::Principal;
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
+use crate::service::study::{StudyEvent, StudyTable};
 use crate::service::{Service, ServiceError, Submitted};
 use crate::store::{JobRecord, JobStatus};
 use meshdeploy_engine::Phase;
@@ -212,6 +213,29 @@ fn event_stream(
     })
 }
 
+/// A study as protobuf; `cached` overrides the overview's count (a submission's answer
+/// states the points whose result was stored).
+pub fn study_pb(t: &StudyTable, cached: Option<usize>) -> pb::Study {
+    let o = t.overview();
+    let json = |v: Option<serde_json::Value>| v.map(|v| v.to_string()).unwrap_or_default();
+    pb::Study {
+        id: t.record.id.clone(),
+        name: t.record.name.clone().unwrap_or_default(),
+        state: t.record.state.clone(),
+        error: t.record.error.clone().unwrap_or_default(),
+        points: o.points as u64,
+        done: o.done as u64,
+        counts: o.counts.into_iter().map(|(k, v)| (k, v as u64)).collect(),
+        cached: cached.unwrap_or(o.cached) as u64,
+        ranking_json: json(o.ranking.and_then(|r| serde_json::to_value(r).ok())),
+        frontier_json: json(o.frontier.and_then(|f| serde_json::to_value(f).ok())),
+        created_at_ms: t.record.created_at,
+        finished_at_ms: t.record.finished_at.unwrap_or(0),
+    }
+}
+
+type StudyStream = Pin<Box<dyn Stream<Item = Result<pb::StudyEvent, Status>> + Send + 'static>>;
+
 /// The caller of a call, when the server asks for keys (put there by [`AuthLayer`]).
 fn caller<T>(request: &Request<T>) -> Option<Principal> {
     request.extensions().get::<Principal>().cloned()
@@ -341,6 +365,98 @@ impl Meshdeploy for GrpcApi {
             who,
             r.chunk_rows,
         )))
+    }
+
+    async fn submit_study(
+        &self,
+        request: Request<pb::SubmitStudyRequest>,
+    ) -> Result<Response<pb::Study>, Status> {
+        let who = caller(&request);
+        let json = request.into_inner().study_json;
+        let accepted = self
+            .svc
+            .submit_study(&json, who.as_ref())
+            .await
+            .map_err(status)?;
+        let table = self
+            .svc
+            .study(&accepted.study.id, who.as_ref())
+            .await
+            .map_err(status)?;
+        Ok(Response::new(study_pb(&table, Some(accepted.cached))))
+    }
+
+    async fn get_study(
+        &self,
+        request: Request<pb::GetStudyRequest>,
+    ) -> Result<Response<pb::Study>, Status> {
+        let who = caller(&request);
+        let id = request.into_inner().id;
+        Ok(Response::new(self.study_pb(&id, who.as_ref()).await?))
+    }
+
+    async fn cancel_study(
+        &self,
+        request: Request<pb::CancelStudyRequest>,
+    ) -> Result<Response<pb::Study>, Status> {
+        let who = caller(&request);
+        let id = request.into_inner().id;
+        let table = self
+            .svc
+            .cancel_study(&id, who.as_ref())
+            .await
+            .map_err(status)?;
+        Ok(Response::new(study_pb(&table, None)))
+    }
+
+    type StreamStudyStream = StudyStream;
+
+    async fn stream_study(
+        &self,
+        request: Request<pb::StreamStudyRequest>,
+    ) -> Result<Response<StudyStream>, Status> {
+        let who = caller(&request);
+        let r = request.into_inner();
+        let spec = self
+            .svc
+            .study(&r.id, who.as_ref())
+            .await
+            .map_err(status)?
+            .spec;
+        let events = self.svc.study_events(r.id, who, r.after_seq.max(0));
+        Ok(Response::new(Box::pin(async_stream::stream! {
+            futures::pin_mut!(events);
+            while let Some(event) = events.next().await {
+                use pb::study_event::Event as E;
+                match event {
+                    Ok(StudyEvent::Row { seq, row }) => {
+                        let row = pb::StudyRow {
+                            seq,
+                            index: row.index as u64,
+                            kind: serde_json::to_value(row.kind)
+                                .ok()
+                                .and_then(|k| k.as_str().map(str::to_string))
+                                .unwrap_or_default(),
+                            status: row.status.clone(),
+                            job_id: row.job_id.clone().unwrap_or_default(),
+                            row_json: serde_json::to_string(&spec.row_object(&row)).unwrap_or_default(),
+                        };
+                        yield Ok(pb::StudyEvent { event: Some(E::Row(row)) });
+                    }
+                    Ok(StudyEvent::Ended(table)) => {
+                        yield Ok(pb::StudyEvent { event: Some(E::Done(study_pb(&table, None))) });
+                    }
+                    Err(e) => yield Err(status(e)),
+                }
+            }
+        })))
+    }
+}
+
+impl GrpcApi {
+    async fn study_pb(&self, id: &str, who: Option<&Principal>) -> Result<pb::Study, Status> {
+        let table = self.svc.study(id, who).await.map_err(status)?;
+        Ok(study_pb(&table, None))
     }
 }
 

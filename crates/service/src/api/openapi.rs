@@ -265,3 +265,104 @@ impl utoipa::ToSchema for BatchBody {
         <meshdeploy_engine::JobSpec as utoipa::ToSchema>::schemas(schemas);
     }
 }
+
+/// The body of `POST /v1/studies`: a design study. Its `base` is a job (checked point by
+/// point with the axis values set, so the schema states only that it is an object).
+pub struct StudyBody;
+
+impl utoipa::PartialSchema for StudyBody {
+    fn schema() -> RefOr<Schema> {
+        use utoipa::openapi::schema::{ArrayBuilder, OneOfBuilder};
+        let string = || ObjectBuilder::new().schema_type(Type::String);
+        let strings = || ArrayBuilder::new().items(string());
+        let scalar = || {
+            ObjectBuilder::new().schema_type(utoipa::openapi::schema::SchemaType::Array(vec![
+                Type::Number,
+                Type::String,
+                Type::Boolean,
+                Type::Null,
+            ]))
+        };
+        let closed = || AdditionalProperties::FreeForm(false);
+        let axis = ObjectBuilder::new()
+            .schema_type(Type::Object)
+            .property(
+                "path",
+                string().description(Some(
+                    "Dotted path into the job (`truss.bays`, `gravity[1]`)",
+                )),
+            )
+            .required("path")
+            .property("values", ArrayBuilder::new().items(scalar()))
+            .property(
+                "range",
+                ArrayBuilder::new()
+                    .items(ObjectBuilder::new().schema_type(Type::Number))
+                    .min_items(Some(2))
+                    .max_items(Some(2)),
+            )
+            .property(
+                "steps",
+                ObjectBuilder::new()
+                    .schema_type(Type::Integer)
+                    .minimum(Some(0)),
+            )
+            .property("scale", string().enum_values(Some(["linear", "log"])))
+            .additional_properties(Some(closed()));
+        let sample = ObjectBuilder::new()
+            .schema_type(Type::Object)
+            .property("sample", string().enum_values(Some(["lhs", "sobol"])))
+            .property(
+                "count",
+                ObjectBuilder::new()
+                    .schema_type(Type::Integer)
+                    .minimum(Some(0)),
+            )
+            .property(
+                "seed",
+                ObjectBuilder::new()
+                    .schema_type(Type::Integer)
+                    .minimum(Some(0)),
+            )
+            .additional_properties(Some(closed()));
+        let design = OneOfBuilder::new()
+            .item(string().enum_values(Some(["grid", "zip"])))
+            .item(sample);
+        let rank = ObjectBuilder::new()
+            .schema_type(Type::Object)
+            .property("minimize", string())
+            .property("maximize", string())
+            .property("subject_to", strings())
+            .additional_properties(Some(closed()));
+        let frontier = ObjectBuilder::new()
+            .schema_type(Type::Object)
+            .property("axis", string())
+            .property("metric", string())
+            .property("tolerance", ObjectBuilder::new().schema_type(Type::Number))
+            .additional_properties(Some(closed()));
+        ObjectBuilder::new()
+            .schema_type(Type::Object)
+            .description(Some(
+                "A design study: the base job, the axes and how they combine, the metrics \
+                 read from each point's summary, the ranking and the frontier",
+            ))
+            .property("name", string())
+            .property(
+                "base",
+                ObjectBuilder::new()
+                    .schema_type(Type::Object)
+                    .description(Some("The job every point starts from")),
+            )
+            .required("base")
+            .property("axes", ArrayBuilder::new().items(axis))
+            .required("axes")
+            .property("design", design)
+            .property("metrics", strings())
+            .property("rank", rank)
+            .property("frontier", frontier)
+            .additional_properties(Some(closed()))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for StudyBody {}

@@ -27,6 +27,7 @@ use utoipa::{OpenApi, ToSchema};
 
 use super::codes::Code;
 use super::openapi::{BatchBody, ClosedJobObjects, JobLinks, SharedErrors};
+use super::studies;
 use crate::auth::{self, Authenticator, Principal};
 use crate::service::events::{DEFAULT_CHUNK_ROWS, JobEvent};
 use crate::service::{Service, ServiceError, Submitted};
@@ -214,7 +215,7 @@ impl From<BytesRejection> for ApiError {
 
 /// A bad query parameter (or request header) `field`: 400 `bad-query`, like a query of the
 /// wrong type.
-fn bad_query(field: &str, detail: String) -> ApiError {
+pub(super) fn bad_query(field: &str, detail: String) -> ApiError {
     let mut p = problem(Code::BadQuery, format!("{field}: {detail}"));
     p.problem.field = Some(field.to_string());
     p
@@ -241,9 +242,9 @@ impl IntoResponse for ApiError {
     }
 }
 
-type ApiResult<T> = Result<T, ApiError>;
+pub(super) type ApiResult<T> = Result<T, ApiError>;
 
-fn utf8(body: &Bytes) -> ApiResult<&str> {
+pub(super) fn utf8(body: &Bytes) -> ApiResult<&str> {
     std::str::from_utf8(body).map_err(|e| ServiceError::Malformed(format!("not UTF-8: {e}")).into())
 }
 
@@ -284,9 +285,9 @@ impl FinishedDocs {
 }
 
 /// The caller of a request, when the server asks for keys (see [`authenticate`]).
-type Caller = Option<Extension<Principal>>;
+pub(super) type Caller = Option<Extension<Principal>>;
 
-fn who(caller: &Caller) -> Option<&Principal> {
+pub(super) fn who(caller: &Caller) -> Option<&Principal> {
     caller.as_ref().map(|Extension(p)| p)
 }
 
@@ -359,14 +360,27 @@ pub fn router(svc: Arc<Service>, body_limit: usize, auth: Arc<Authenticator>) ->
         .route("/v1/jobs", get(list_jobs).post(submit_job))
         .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
         .route("/v1/jobs/{id}/series", get(get_series))
+        .route("/v1/jobs/{id}/net", get(get_net))
         .route("/v1/jobs/{id}/events", get(job_events))
         .route("/v1/batches", axum::routing::post(submit_batch))
         .route("/v1/batches/{id}", get(get_batch))
         .route("/v1/results/{hash}", get(get_result))
+        .route(
+            "/v1/studies",
+            get(studies::list_studies).post(studies::submit_study),
+        )
+        .route(
+            "/v1/studies/{id}",
+            get(studies::get_study).delete(studies::cancel_study),
+        )
+        .route("/v1/studies/{id}/table", get(studies::get_table))
+        .route("/v1/studies/{id}/events", get(studies::study_events))
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
         .route("/metrics", get(metrics))
         .route("/openapi.json", get(openapi))
+        .route("/", get(super::dashboard::index))
+        .route("/ui/{*file}", get(super::dashboard::asset))
         .fallback(|| async { ApiError::from(ServiceError::NotFound("route".into())) })
         .with_state(state)
         .layer(axum::middleware::from_fn_with_state(auth, authenticate))
@@ -624,6 +638,36 @@ async fn get_series(
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
+struct NetQuery {
+    /// The deployment angle [deg], in the job's range `[start, 90]` (the answer's
+    /// `phi_range_deg`).
+    phi_deg: f64,
+}
+
+/// The state of a succeeded job's cable net at one deployment angle: node positions,
+/// element tensions (0 when slack) and lengths, the net's elastic energy and the truss's
+/// joints and members, as the job's deployment continuation reaches them from the design
+/// state. Computed for each request (a generated net is form-found again), nothing cached.
+#[utoipa::path(get, path = "/v1/jobs/{id}/net", params(("id" = String, Path), NetQuery),
+    responses(
+        (status = 200, description = "The net at the angle", body = meshdeploy_engine::net_state::NetState),
+        (status = 400, description = "`phi_deg` missing or not a number", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The job has not succeeded (`no-result`), or has no cable net (`conflict`)", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "`phi_deg` outside the job's deployment range or not finite; `field` is `phi_deg`", body = Problem, content_type = "application/problem+json"),
+    ))]
+async fn get_net(
+    State(svc): State<Arc<Service>>,
+    caller: Caller,
+    Path(id): Path<String>,
+    q: Result<Query<NetQuery>, QueryRejection>,
+) -> ApiResult<Json<meshdeploy_engine::net_state::NetState>> {
+    let Query(q) = q?;
+    Ok(Json(svc.net_state(&id, who(&caller), q.phi_deg).await?))
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct EventsQuery {
     /// Rows per `series` event (default 500).
     chunk_rows: Option<usize>,
@@ -777,8 +821,15 @@ async fn metrics(State(svc): State<Arc<Service>>) -> ApiResult<Response> {
         list_jobs,
         cancel_job,
         get_series,
+        get_net,
         job_events,
         get_result,
+        studies::submit_study,
+        studies::list_studies,
+        studies::get_study,
+        studies::cancel_study,
+        studies::get_table,
+        studies::study_events,
         healthz,
         readyz,
         metrics
@@ -792,6 +843,11 @@ async fn metrics(State(svc): State<Arc<Service>>) -> ApiResult<Response> {
         Problem,
         SeriesChunkView,
         JobStatus,
+        studies::StudyAcceptedView,
+        studies::StudyListItem,
+        studies::StudyList,
+        studies::StudyView,
+        crate::service::study::StudyState,
         meshdeploy_engine::JobSpec,
         meshdeploy_engine::Summary,
         meshdeploy_engine::output::Evaluation

@@ -243,6 +243,61 @@ impl RestClient {
         )
     }
 
+    /// Submits a design study (the JSON study of `meshdeploy study`): its answer
+    /// (`{"id", "points", "cached", "to_compute", ...}`).
+    pub async fn submit_study(&self, study_json: &str) -> Result<serde_json::Value, ClientError> {
+        let request = self
+            .request(reqwest::Method::POST, self.url(&["v1", "studies"]))
+            .header(CONTENT_TYPE, "application/json")
+            .body(study_json.to_string());
+        json(self.send(request).await?)
+    }
+
+    /// A study's overview (`GET /v1/studies/{id}`): state, progress, counts, ranking,
+    /// frontier.
+    pub async fn study(&self, id: &str) -> Result<serde_json::Value, ClientError> {
+        json(
+            self.send(self.request(reqwest::Method::GET, self.url(&["v1", "studies", id])))
+                .await?,
+        )
+    }
+
+    /// Cancels a running study.
+    pub async fn cancel_study(&self, id: &str) -> Result<serde_json::Value, ClientError> {
+        json(
+            self.send(self.request(reqwest::Method::DELETE, self.url(&["v1", "studies", id])))
+                .await?,
+        )
+    }
+
+    /// A study's table as the server writes it in `format` (`json`, `csv` or `ndjson`).
+    pub async fn study_table(&self, id: &str, format: &str) -> Result<Vec<u8>, ClientError> {
+        let request = self
+            .request(
+                reqwest::Method::GET,
+                self.url(&["v1", "studies", id, "table"]),
+            )
+            .query(&[("format", format)]);
+        self.send(request).await
+    }
+
+    /// Polls a study every poll interval, calling `progress` with each overview, until it
+    /// is no longer running; answers that overview.
+    pub async fn wait_for_study(
+        &self,
+        id: &str,
+        progress: impl Fn(&serde_json::Value),
+    ) -> Result<serde_json::Value, ClientError> {
+        loop {
+            let study = self.study(id).await?;
+            progress(&study);
+            if study["state"] != "running" {
+                return Ok(study);
+            }
+            tokio::time::sleep(self.poll).await;
+        }
+    }
+
     /// The Prometheus metrics text of `GET /metrics`.
     pub async fn metrics(&self) -> Result<String, ClientError> {
         let bytes = self

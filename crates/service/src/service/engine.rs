@@ -26,6 +26,7 @@ use serde_json::Value;
 use sha2::{Digest, Sha256};
 
 use meshdeploy_engine::Phase;
+use meshdeploy_engine::net_state::NetState;
 use meshdeploy_engine::output::Series;
 
 /// A validated job: the engine's prepared job `J`, and what the queue stores besides the
@@ -67,6 +68,26 @@ pub enum RunFailure {
     Failed(String),
 }
 
+/// Why an engine gave no net state ([`Engine::net_state`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NetStateFailure {
+    /// The engine computes no net states (the default of [`Engine::net_state`]).
+    #[error("this server's engine does not compute net states")]
+    NotSupported,
+    /// The job has no cable net: why, naming `elastic.cable_net`.
+    #[error("{0}")]
+    NoNet(String),
+    /// A bad angle: the field (`phi_deg`) and why, naming the job's range.
+    #[error("{0}")]
+    Angle(InvalidJob),
+    /// The cancel flag was raised and the engine stopped.
+    #[error("cancelled")]
+    Cancelled,
+    /// The net could not be solved.
+    #[error("{0}")]
+    Failed(String),
+}
+
 /// Progress and cancellation for one run. `progress(phase, fraction)` takes the phase and
 /// the fraction of the whole job done, 0..=1; the engine stops with
 /// [`RunFailure::Cancelled`] soon after `cancel` is set.
@@ -94,6 +115,19 @@ pub trait Engine: Send + Sync + 'static {
         let _ = job;
         0
     }
+    /// The state of a prepared job's cable net at `phi_deg` [deg] (CPU-bound like
+    /// [`Engine::run`], and called off the async runtime likewise): the angle checked
+    /// first, before anything is solved; stops with [`NetStateFailure::Cancelled`] soon
+    /// after `cancel` is set. Default [`NetStateFailure::NotSupported`].
+    fn net_state(
+        &self,
+        job: &Self::Job,
+        phi_deg: f64,
+        cancel: &AtomicBool,
+    ) -> Result<NetState, NetStateFailure> {
+        let _ = (job, phi_deg, cancel);
+        Err(NetStateFailure::NotSupported)
+    }
 }
 
 /// A prepared job whose type only its engine knows, as the service carries it from
@@ -108,6 +142,12 @@ pub(crate) struct AnyJob {
 pub(crate) trait AnyEngine: Send + Sync + 'static {
     fn prepare(&self, job_json: &str) -> Result<Prepared<AnyJob>, InvalidJob>;
     fn run(&self, job: &AnyJob, hooks: &RunHooks) -> Result<Computed, RunFailure>;
+    fn net_state(
+        &self,
+        job: &AnyJob,
+        phi_deg: f64,
+        cancel: &AtomicBool,
+    ) -> Result<NetState, NetStateFailure>;
 }
 
 impl<E: Engine> AnyEngine for E {
@@ -130,12 +170,25 @@ impl<E: Engine> AnyEngine for E {
         // failed job rather than a panic.
         match job.job.downcast_ref::<E::Job>() {
             Some(job) => Engine::run(self, job, hooks),
-            None => Err(RunFailure::Failed(
-                "internal error: a job prepared by another engine".into(),
-            )),
+            None => Err(RunFailure::Failed(ANOTHER_ENGINE.into())),
+        }
+    }
+
+    fn net_state(
+        &self,
+        job: &AnyJob,
+        phi_deg: f64,
+        cancel: &AtomicBool,
+    ) -> Result<NetState, NetStateFailure> {
+        match job.job.downcast_ref::<E::Job>() {
+            Some(job) => Engine::net_state(self, job, phi_deg, cancel),
+            None => Err(NetStateFailure::Failed(ANOTHER_ENGINE.into())),
         }
     }
 }
+
+/// What a job of the wrong type answers (a bug of the service, not a panic).
+const ANOTHER_ENGINE: &str = "internal error: a job prepared by another engine";
 
 /// The parameter hash of a normalised job (see the module documentation).
 pub fn parameter_hash(normalized: &Value, model_version: &str) -> String {

@@ -37,6 +37,34 @@ pub enum JobEvent {
     Ended(JobRecord),
 }
 
+/// Waits until `id` is announced on `changes` (or notifications were lost), the service
+/// starts stopping, or `poll` has passed: the wake-up of a stream that follows one job or
+/// study.
+pub(crate) async fn wait_for_change(
+    changes: &mut tokio::sync::broadcast::Receiver<String>,
+    stopping: &mut tokio::sync::watch::Receiver<bool>,
+    id: &str,
+    poll: Duration,
+) {
+    let _ = tokio::time::timeout(poll, async {
+        loop {
+            tokio::select! {
+                changed = changes.recv() => match changed {
+                    Ok(changed) if changed == id => return,
+                    Ok(_) => {}
+                    Err(RecvError::Lagged(_)) => return,
+                    Err(RecvError::Closed) => {
+                        let _ = stopping.changed().await;
+                        return;
+                    }
+                },
+                _ = stopping.changed() => return,
+            }
+        }
+    })
+    .await;
+}
+
 impl Service {
     /// The event stream of job `id` for `who` (see the module documentation), its series
     /// from row `from_row` on.
@@ -69,23 +97,7 @@ impl Service {
                 if !svc.accepting() {
                     Err(ServiceError::ShuttingDown)?;
                 }
-                let _ = tokio::time::timeout(poll, async {
-                    loop {
-                        tokio::select! {
-                            changed = changes.recv() => match changed {
-                                Ok(changed) if changed == id => return,
-                                Ok(_) => {}
-                                Err(RecvError::Lagged(_)) => return,
-                                Err(RecvError::Closed) => {
-                                    let _ = stopping.changed().await;
-                                    return;
-                                }
-                            },
-                            _ = stopping.changed() => return,
-                        }
-                    }
-                })
-                .await;
+                wait_for_change(&mut changes, &mut stopping, &id, poll).await;
             };
             if job.status() == JobStatus::Succeeded {
                 let (job, result) = svc.job_result(&job.id, who.as_ref()).await?;

@@ -12,6 +12,8 @@
 //! the SQLite file, or the PostgreSQL schema's tables) and `meshdeploy_result_cache_bytes`
 //! (the stored results, which `--cache-size` bounds), and `meshdeploy_results_evicted_total`
 //! and `meshdeploy_jobs_expired_total` count this process's clean-ups.
+//! `meshdeploy_studies_submitted_total` and `meshdeploy_studies_done_total` count design
+//! studies accepted and completed by this process.
 
 use prometheus::{
     Encoder, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, IntGaugeVec, Opts,
@@ -45,6 +47,8 @@ pub struct Metrics {
     cache_bytes: IntGauge,
     pub evicted: IntCounter,
     pub expired: IntCounter,
+    pub studies_submitted: IntCounter,
+    pub studies_done: IntCounter,
 }
 
 impl Default for Metrics {
@@ -110,6 +114,14 @@ impl Metrics {
             "meshdeploy_jobs_expired_total",
             "Finished job records deleted after the retention.",
         );
+        let studies_submitted = counter(
+            "meshdeploy_studies_submitted_total",
+            "Design studies accepted.",
+        );
+        let studies_done = counter(
+            "meshdeploy_studies_done_total",
+            "Design studies whose every point finished.",
+        );
         let registry = Registry::new();
         for g in [&store_bytes, &cache_bytes] {
             registry
@@ -123,6 +135,8 @@ impl Metrics {
             &submitted,
             &evicted,
             &expired,
+            &studies_submitted,
+            &studies_done,
         ] {
             registry
                 .register(Box::new(c.clone()))
@@ -154,6 +168,8 @@ impl Metrics {
             cache_bytes,
             evicted,
             expired,
+            studies_submitted,
+            studies_done,
         }
     }
 

@@ -27,9 +27,11 @@ pub mod engine;
 pub mod events;
 pub mod isolation;
 pub mod metrics;
+mod net_state;
 mod notify;
 pub mod physics;
 pub mod results;
+pub mod study;
 mod worker;
 
 use std::collections::{BTreeMap, HashMap};
@@ -43,7 +45,7 @@ use tokio::sync::{Notify, broadcast, watch};
 use crate::auth::Principal;
 use crate::store::{JobRecord, JobStatus, NewJob, Store, StoreError, StoredResult, Submission};
 use engine::{AnyEngine, AnyJob};
-pub use engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks};
+pub use engine::{Computed, Engine, InvalidJob, NetStateFailure, Prepared, RunFailure, RunHooks};
 pub use metrics::Metrics;
 
 /// Settings of the service (the `serve` flags map onto these).
@@ -83,6 +85,8 @@ pub struct ServiceConfig {
     /// [`isolation`]); `None` computes on the worker threads themselves (the engines of
     /// tests, which only exist in this process).
     pub isolation: Option<isolation::Isolation>,
+    /// Most points of one design study, frontier points included (see [`study`]).
+    pub study_limit: usize,
 }
 
 impl Default for ServiceConfig {
@@ -102,6 +106,7 @@ impl Default for ServiceConfig {
             result_pin: Duration::from_secs(600),
             maintenance: Duration::from_secs(60),
             isolation: None,
+            study_limit: study::DEFAULT_STUDY_LIMIT,
         }
     }
 }
@@ -238,6 +243,8 @@ pub struct Service {
     /// submission, so that concurrent submissions of one key through this instance cannot
     /// pass the check together.
     quota_locks: Mutex<HashMap<String, Arc<tokio::sync::Mutex<()>>>>,
+    /// Design studies: parsed specs, change notifications, the driver's wake-up.
+    pub(crate) studies: study::Studies,
 }
 
 /// Most finished jobs kept in memory (the map is emptied when full).
@@ -337,6 +344,7 @@ impl Service {
             finished: Mutex::new(HashMap::new()),
             handoff: Mutex::new(Handoff::default()),
             quota_locks: Mutex::new(HashMap::new()),
+            studies: study::Studies::new(),
             config,
         });
         let handle = tokio::runtime::Handle::current();
@@ -354,6 +362,7 @@ impl Service {
         if let Some(pool) = service.store.notify_pool() {
             tokio::spawn(notify::listen(Arc::clone(&service), pool));
         }
+        tokio::spawn(study::drive(Arc::clone(&service)));
         if service.config.retention.is_some() || service.config.cache_limit.is_some() {
             tokio::spawn(maintain(Arc::clone(&service)));
         }

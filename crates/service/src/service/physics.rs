@@ -15,10 +15,13 @@
 
 use serde_json::Value;
 
-use super::engine::{Computed, Engine, InvalidJob, Prepared, RunFailure, RunHooks, parameter_hash};
+use super::engine::{
+    Computed, Engine, InvalidJob, NetStateFailure, Prepared, RunFailure, RunHooks, parameter_hash,
+};
 use meshdeploy_engine::cost::{
     ACTUAL_COLUMNS, COLUMNS, Cost, RESULT_PER_VALUE, cost, human_bytes, net_elements_bound,
 };
+use meshdeploy_engine::net_state::{NetState, NetStateError};
 use meshdeploy_engine::spec::{ElasticSpec, MAX_SAMPLES};
 use meshdeploy_engine::{
     EngineError, JobError, JobSpec, MODEL_VERSION, PreparedJob, Progress, RunContext,
@@ -215,6 +218,24 @@ impl Engine for PhysicsEngine {
     fn size_hint(&self, job: &PreparedJob) -> usize {
         job.net()
             .map_or(0, |net| net.elements() * BYTES_PER_ELEMENT)
+    }
+
+    fn net_state(
+        &self,
+        job: &PreparedJob,
+        phi_deg: f64,
+        cancel: &std::sync::atomic::AtomicBool,
+    ) -> Result<NetState, NetStateFailure> {
+        let ctx = RunContext {
+            progress: &|_| {},
+            cancel,
+        };
+        job.net_state(phi_deg, &ctx).map_err(|e| match e {
+            NetStateError::NoNet(_) => NetStateFailure::NoNet(e.to_string()),
+            NetStateError::Angle(e) => NetStateFailure::Angle(invalid(e)),
+            NetStateError::Engine(EngineError::Cancelled) => NetStateFailure::Cancelled,
+            NetStateError::Engine(e) => NetStateFailure::Failed(e.to_string()),
+        })
     }
 }
 

@@ -18,8 +18,9 @@ use sqlx::{AssertSqlSafe, ConnectOptions, Executor, PgPool, SqlitePool};
 
 use super::series::{EncodedSeries, SeriesLayout};
 use super::{
-    Claimed, Ending, Heartbeat, JobRecord, JobStatus, NewJob, NewResult, Store, StoreError,
-    StoredResult, Submission,
+    Claimed, Ending, Heartbeat, JobRecord, JobStatus, NewJob, NewPoint, NewResult, NewStudy,
+    OpenPoint, PendingPoint, PointOutcome, PointSubmission, Store, StoreError, StoredResult,
+    StudyPointRow, StudyRecord, Submission, SubmittedAs,
 };
 use crate::auth::ApiKey;
 use meshdeploy_engine::output::Series;
@@ -37,6 +38,7 @@ macro_rules! all_sql_files {
         sql_files!($dir:
             ACTIVE_JOB_BY_HASH = "active_job_by_hash",
             BATCH_JOBS = "batch_jobs",
+            BUMP_RECORDED = "bump_recorded",
             CACHE_BYTES = "cache_bytes",
             CANCEL_QUEUED = "cancel_queued",
             CLAIM_JOB = "claim_job",
@@ -49,32 +51,52 @@ macro_rules! all_sql_files {
             EXPIRE_BATCHES = "expire_batches",
             EXPIRE_JOBS = "expire_jobs",
             FINISH_JOB = "finish_job",
+            FINISH_STUDY = "finish_study",
             GET_JOB = "get_job",
             GET_RESULT = "get_result",
+            GET_STUDY = "get_study",
+            GROW_STUDY = "grow_study",
             HEARTBEAT = "heartbeat",
             INSERT_BATCH_JOB = "insert_batch_job",
+            INSERT_CACHED_JOBS = "insert_cached_jobs",
             INSERT_JOB = "insert_job",
             INSERT_KEY = "insert_key",
             INLINE_SERIES = "inline_series",
             INSERT_RESULT = "insert_result",
             INSERT_SERIES_BLOCK = "insert_series_block",
+            INSERT_STUDY = "insert_study",
+            INSERT_STUDY_POINT = "insert_study_point",
+            JOB_SPEC = "job_spec",
             KEY_BY_TOKEN_HASH = "key_by_token_hash",
             LIST_KEYS = "list_keys",
             LIST_JOBS = "list_jobs",
+            LIST_STUDIES = "list_studies",
             LIST_TENANT_JOBS = "list_tenant_jobs",
+            MARK_SHARED = "mark_shared",
             PING = "ping",
+            RECORD_POINT = "record_point",
             RECOVER_RUNNING = "recover_running",
             REQUEUE_JOB = "requeue_job",
             REQUEST_CANCEL = "request_cancel",
             RESULT_SAMPLES = "result_samples",
             RETRY_JOB = "retry_job",
             REVOKE_KEY = "revoke_key",
+            RUNNING_STUDIES = "running_studies",
             SERIES_BLOCK = "series_block",
             SERIES_CHUNK = "series_chunk",
+            SET_CACHED_POINTS = "set_cached_points",
             SET_LAYOUT = "set_layout",
+            SET_POINT_JOB = "set_point_job",
             STORE_BYTES = "store_bytes",
+            STUDY_CANCELLABLE_JOBS = "study_cancellable_jobs",
+            STUDY_OPEN_POINTS = "study_open_points",
+            STUDY_PENDING_POINTS = "study_pending_points",
+            STUDY_ROWS = "study_rows",
+            STUDY_ROWS_AFTER = "study_rows_after",
+            STUDY_STORED_COUNT = "study_stored_count",
             TENANT_HAS_HASH = "tenant_has_hash",
             TOUCH_RESULT = "touch_result",
+            TOUCH_RESULTS = "touch_results",
         );
     };
 }
@@ -235,58 +257,106 @@ macro_rules! impl_store {
                 // insert and our select, and then the next round finds its result.
                 for _ in 0..3 {
                     let mut tx = self.write.begin().await?;
-                    let samples: Option<i64> = sqlx::query_scalar($sql::RESULT_SAMPLES)
-                        .bind(&job.hash)
-                        .fetch_optional(&mut *tx)
-                        .await?;
-                    let cached = samples.is_some();
-                    let (status, progress, finished) = if cached {
-                        (JobStatus::Succeeded, 1.0, Some(now_ms))
-                    } else {
-                        (JobStatus::Queued, 0.0, None)
-                    };
-                    let inserted = sqlx::query($sql::INSERT_JOB)
-                        .bind(&job.id)
-                        .bind(&job.hash)
-                        .bind(&job.name)
-                        .bind(&job.batch_id)
-                        .bind(&job.spec)
-                        .bind(status.as_str())
-                        .bind(cached)
-                        .bind(progress)
-                        .bind(job.timeout_ms)
-                        .bind(now_ms)
-                        .bind(finished)
-                        .bind(&job.tenant)
-                        .bind(&job.key_id)
-                        .execute(&mut *tx)
-                        .await?
-                        .rows_affected();
-                    if inserted == 1 {
-                        let record = sqlx::query_as::<_, JobRecord>($sql::GET_JOB)
-                            .bind(&job.id)
-                            .fetch_one(&mut *tx)
-                            .await?;
-                        tx.commit().await?;
-                        return Ok(if cached {
-                            Submission::Cached(record)
-                        } else {
-                            Submission::Queued(record)
-                        });
-                    }
-                    let active = sqlx::query_as::<_, JobRecord>($sql::ACTIVE_JOB_BY_HASH)
-                        .bind(&job.hash)
-                        .fetch_optional(&mut *tx)
-                        .await?;
+                    let submission = submit_in!(&mut tx, $sql, job, now_ms);
                     tx.commit().await?;
-                    if let Some(active) = active {
-                        return Ok(Submission::Attached(active));
+                    if let Some(submission) = submission {
+                        return Ok(submission);
                     }
                 }
-                Err(StoreError::Sql(sqlx::Error::Protocol(format!(
-                    "submission of {} kept colliding with finishing jobs",
-                    job.hash
-                ))))
+                Err(collided(job))
+            }
+
+            async fn submit_points(
+                &self,
+                study_id: &str,
+                jobs: &[(i64, NewJob)],
+                now_ms: i64,
+            ) -> Result<Vec<PointSubmission>, StoreError> {
+                let mut out: Vec<Option<PointSubmission>> = vec![None; jobs.len()];
+                let mut tx = self.write.begin().await?;
+                // The points whose result is stored, in three statements however many
+                // they are (a study submitted again is mostly these).
+                let rows: Vec<serde_json::Value> = jobs
+                    .iter()
+                    .map(|(_, j)| {
+                        serde_json::json!({
+                            "id": j.id, "hash": j.hash, "name": j.name, "spec": j.spec,
+                            "timeout_ms": j.timeout_ms, "tenant": j.tenant, "key_id": j.key_id,
+                        })
+                    })
+                    .collect();
+                let inserted: std::collections::HashSet<String> =
+                    sqlx::query_scalar($sql::INSERT_CACHED_JOBS)
+                        .bind(serde_json::Value::Array(rows).to_string())
+                        .bind(now_ms)
+                        .fetch_all(&mut *tx)
+                        .await?
+                        .into_iter()
+                        .collect();
+                if !inserted.is_empty() {
+                    let mut hashes = Vec::with_capacity(inserted.len());
+                    let mut points = Vec::with_capacity(inserted.len());
+                    for (k, (idx, job)) in jobs.iter().enumerate() {
+                        if inserted.contains(&job.id) {
+                            hashes.push(serde_json::Value::String(job.hash.clone()));
+                            points.push(serde_json::json!({"idx": idx, "id": job.id}));
+                            out[k] = Some(PointSubmission {
+                                job_id: job.id.clone(),
+                                how: SubmittedAs::Cached,
+                            });
+                        }
+                    }
+                    sqlx::query($sql::TOUCH_RESULTS)
+                        .bind(serde_json::Value::Array(hashes).to_string())
+                        .bind(now_ms)
+                        .execute(&mut *tx)
+                        .await?;
+                    sqlx::query($sql::SET_CACHED_POINTS)
+                        .bind(study_id)
+                        .bind(serde_json::Value::Array(points).to_string())
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                // The others one by one, in the order of their hashes, so that two
+                // transactions inserting the same hashes wait for each other instead of
+                // deadlocking.
+                let mut order: Vec<usize> = (0..jobs.len()).filter(|&k| out[k].is_none()).collect();
+                order.sort_by(|&a, &b| jobs[a].1.hash.cmp(&jobs[b].1.hash));
+                for k in order {
+                    let (idx, job) = &jobs[k];
+                    let mut submission = None;
+                    for _ in 0..3 {
+                        submission = submit_in!(&mut tx, $sql, job, now_ms);
+                        if submission.is_some() {
+                            break;
+                        }
+                    }
+                    let submission = submission.ok_or_else(|| collided(job))?;
+                    let how = match &submission {
+                        Submission::Queued(_) => SubmittedAs::Queued,
+                        Submission::Attached(_) => SubmittedAs::Attached,
+                        Submission::Cached(_) => SubmittedAs::Cached,
+                    };
+                    if how == SubmittedAs::Cached {
+                        sqlx::query($sql::TOUCH_RESULT)
+                            .bind(&job.hash)
+                            .bind(now_ms)
+                            .execute(&mut *tx)
+                            .await?;
+                    }
+                    let job_id = submission.into_job().id;
+                    sqlx::query($sql::SET_POINT_JOB)
+                        .bind(study_id)
+                        .bind(*idx)
+                        .bind(&job_id)
+                        .bind(how == SubmittedAs::Queued)
+                        .bind(how == SubmittedAs::Cached)
+                        .execute(&mut *tx)
+                        .await?;
+                    out[k] = Some(PointSubmission { job_id, how });
+                }
+                tx.commit().await?;
+                Ok(out.into_iter().flatten().collect())
             }
 
             async fn add_batch(
@@ -680,10 +750,212 @@ macro_rules! impl_store {
                     .await?)
             }
 
+            async fn job_spec(&self, id: &str) -> Result<Option<String>, StoreError> {
+                Ok(sqlx::query_scalar($sql::JOB_SPEC)
+                    .bind(id)
+                    .fetch_optional(&self.read)
+                    .await?)
+            }
+
             async fn result_samples(&self, hash: &str) -> Result<Option<i64>, StoreError> {
                 Ok(sqlx::query_scalar($sql::RESULT_SAMPLES)
                     .bind(hash)
                     .fetch_optional(&self.read)
+                    .await?)
+            }
+
+            async fn insert_study(
+                &self,
+                study: &NewStudy,
+                points: &[NewPoint],
+            ) -> Result<(), StoreError> {
+                let mut tx = self.write.begin().await?;
+                sqlx::query($sql::INSERT_STUDY)
+                    .bind(&study.id)
+                    .bind(&study.tenant)
+                    .bind(&study.key_id)
+                    .bind(&study.name)
+                    .bind(&study.spec)
+                    .bind(count(points.len()))
+                    .bind(study.created_at)
+                    .execute(&mut *tx)
+                    .await?;
+                insert_points!(&mut *tx, $sql, &study.id, points);
+                tx.commit().await?;
+                Ok(())
+            }
+
+            async fn get_study(&self, id: &str) -> Result<Option<StudyRecord>, StoreError> {
+                Ok(sqlx::query_as($sql::GET_STUDY)
+                    .bind(id)
+                    .fetch_optional(&self.read)
+                    .await?)
+            }
+
+            async fn list_studies(
+                &self,
+                tenant: Option<&str>,
+                limit: i64,
+            ) -> Result<Vec<StudyRecord>, StoreError> {
+                Ok(sqlx::query_as($sql::LIST_STUDIES)
+                    .bind(tenant)
+                    .bind(limit)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn running_studies(&self) -> Result<Vec<String>, StoreError> {
+                Ok(sqlx::query_scalar($sql::RUNNING_STUDIES)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn study_open_points(&self, id: &str) -> Result<Vec<OpenPoint>, StoreError> {
+                Ok(sqlx::query_as($sql::STUDY_OPEN_POINTS)
+                    .bind(id)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn study_pending_points(
+                &self,
+                id: &str,
+                stored: bool,
+                limit: i64,
+            ) -> Result<Vec<PendingPoint>, StoreError> {
+                Ok(sqlx::query_as($sql::STUDY_PENDING_POINTS)
+                    .bind(id)
+                    .bind(stored)
+                    .bind(limit)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn set_point_job(
+                &self,
+                id: &str,
+                idx: i64,
+                job_id: &str,
+                created: bool,
+                cached: bool,
+            ) -> Result<bool, StoreError> {
+                let done = sqlx::query($sql::SET_POINT_JOB)
+                    .bind(id)
+                    .bind(idx)
+                    .bind(job_id)
+                    .bind(created)
+                    .bind(cached)
+                    .execute(&self.write)
+                    .await?;
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn record_points(
+                &self,
+                id: &str,
+                outcomes: &[PointOutcome],
+            ) -> Result<u64, StoreError> {
+                if outcomes.is_empty() {
+                    return Ok(0);
+                }
+                let mut tx = self.write.begin().await?;
+                // The study's row first: its lock orders concurrent recorders.
+                let last: i64 = sqlx::query_scalar($sql::BUMP_RECORDED)
+                    .bind(id)
+                    .bind(count(outcomes.len()))
+                    .fetch_one(&mut *tx)
+                    .await?;
+                let first = last - count(outcomes.len()) + 1;
+                let mut recorded = 0;
+                for (seq, o) in (first..).zip(outcomes) {
+                    recorded += sqlx::query($sql::RECORD_POINT)
+                        .bind(id)
+                        .bind(o.idx)
+                        .bind(o.status.as_str())
+                        .bind(&o.metrics)
+                        .bind(&o.error)
+                        .bind(&o.warnings)
+                        .bind(seq)
+                        .execute(&mut *tx)
+                        .await?
+                        .rows_affected();
+                }
+                tx.commit().await?;
+                Ok(recorded)
+            }
+
+            async fn study_rows(&self, id: &str) -> Result<Vec<StudyPointRow>, StoreError> {
+                Ok(sqlx::query_as($sql::STUDY_ROWS)
+                    .bind(id)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn study_rows_after(
+                &self,
+                id: &str,
+                after: i64,
+                limit: i64,
+            ) -> Result<Vec<StudyPointRow>, StoreError> {
+                Ok(sqlx::query_as($sql::STUDY_ROWS_AFTER)
+                    .bind(id)
+                    .bind(after)
+                    .bind(limit)
+                    .fetch_all(&self.read)
+                    .await?)
+            }
+
+            async fn grow_study(
+                &self,
+                id: &str,
+                from: i64,
+                points: &[NewPoint],
+            ) -> Result<bool, StoreError> {
+                let mut tx = self.write.begin().await?;
+                let grown = sqlx::query($sql::GROW_STUDY)
+                    .bind(id)
+                    .bind(count(points.len()))
+                    .bind(from)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                if grown == 0 {
+                    tx.rollback().await?;
+                    return Ok(false);
+                }
+                insert_points!(&mut *tx, $sql, id, points);
+                tx.commit().await?;
+                Ok(true)
+            }
+
+            async fn finish_study(
+                &self,
+                id: &str,
+                state: &str,
+                error: Option<&str>,
+                now_ms: i64,
+            ) -> Result<bool, StoreError> {
+                let done = sqlx::query($sql::FINISH_STUDY)
+                    .bind(id)
+                    .bind(state)
+                    .bind(error)
+                    .bind(now_ms)
+                    .execute(&self.write)
+                    .await?;
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn study_stored_count(&self, id: &str) -> Result<i64, StoreError> {
+                Ok(sqlx::query_scalar($sql::STUDY_STORED_COUNT)
+                    .bind(id)
+                    .fetch_one(&self.read)
+                    .await?)
+            }
+
+            async fn study_cancellable_jobs(&self, id: &str) -> Result<Vec<String>, StoreError> {
+                Ok(sqlx::query_scalar($sql::STUDY_CANCELLABLE_JOBS)
+                    .bind(id)
+                    .fetch_all(&self.read)
                     .await?)
             }
         }
@@ -738,6 +1010,89 @@ macro_rules! impl_store {
                     tx.commit().await?;
                 }
             }
+        }
+    };
+}
+
+/// One submission in the transaction `tx` (see [`Store::submit`]): `Some` submission, or
+/// `None` when the active job it collided with finished in between (try again).
+macro_rules! submit_in {
+    ($tx:expr, $sql:ident, $job:expr, $now_ms:expr) => {{
+        let job: &NewJob = $job;
+        let now_ms: i64 = $now_ms;
+        let samples: Option<i64> = sqlx::query_scalar($sql::RESULT_SAMPLES)
+            .bind(&job.hash)
+            .fetch_optional(&mut **$tx)
+            .await?;
+        let cached = samples.is_some();
+        let (status, progress, finished) = if cached {
+            (JobStatus::Succeeded, 1.0, Some(now_ms))
+        } else {
+            (JobStatus::Queued, 0.0, None)
+        };
+        let inserted = sqlx::query($sql::INSERT_JOB)
+            .bind(&job.id)
+            .bind(&job.hash)
+            .bind(&job.name)
+            .bind(&job.batch_id)
+            .bind(&job.spec)
+            .bind(status.as_str())
+            .bind(cached)
+            .bind(progress)
+            .bind(job.timeout_ms)
+            .bind(now_ms)
+            .bind(finished)
+            .bind(&job.tenant)
+            .bind(&job.key_id)
+            .execute(&mut **$tx)
+            .await?
+            .rows_affected();
+        if inserted == 1 {
+            let record = sqlx::query_as::<_, JobRecord>($sql::GET_JOB)
+                .bind(&job.id)
+                .fetch_one(&mut **$tx)
+                .await?;
+            Some(if cached {
+                Submission::Cached(record)
+            } else {
+                Submission::Queued(record)
+            })
+        } else {
+            let active = sqlx::query_as::<_, JobRecord>($sql::ACTIVE_JOB_BY_HASH)
+                .bind(&job.hash)
+                .fetch_optional(&mut **$tx)
+                .await?;
+            if let Some(active) = &active {
+                sqlx::query($sql::MARK_SHARED)
+                    .bind(&active.id)
+                    .execute(&mut **$tx)
+                    .await?;
+            }
+            active.map(Submission::Attached)
+        }
+    }};
+}
+
+/// The error of a submission that kept colliding with finishing jobs.
+fn collided(job: &NewJob) -> StoreError {
+    StoreError::Sql(sqlx::Error::Protocol(format!(
+        "submission of {} kept colliding with finishing jobs",
+        job.hash
+    )))
+}
+
+/// Inserts the points of study `id` in the transaction `tx`.
+macro_rules! insert_points {
+    ($tx:expr, $sql:ident, $id:expr, $points:expr) => {
+        for p in $points {
+            sqlx::query($sql::INSERT_STUDY_POINT)
+                .bind($id)
+                .bind(p.idx)
+                .bind(&p.kind)
+                .bind(&p.axis_values)
+                .bind(&p.hash)
+                .execute($tx)
+                .await?;
         }
     };
 }

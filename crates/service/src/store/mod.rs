@@ -155,6 +155,21 @@ pub enum Submission {
     Cached(JobRecord),
 }
 
+/// How a study point's job was submitted ([`Store::submit_points`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointSubmission {
+    pub job_id: String,
+    pub how: SubmittedAs,
+}
+
+/// The kind of a [`Submission`], without the job's record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SubmittedAs {
+    Queued,
+    Attached,
+    Cached,
+}
+
 impl Submission {
     pub fn job(&self) -> &JobRecord {
         match self {
@@ -214,6 +229,99 @@ pub enum Heartbeat {
 pub enum Ending {
     Failed,
     Cancelled,
+}
+
+/// A design study to store: its JSON and who submitted it (see
+/// [`crate::service::study`]).
+#[derive(Debug, Clone)]
+pub struct NewStudy {
+    pub id: String,
+    /// The submitting key's tenant (`""` without keys).
+    pub tenant: String,
+    pub key_id: Option<String>,
+    pub name: Option<String>,
+    /// The study JSON as submitted.
+    pub spec: String,
+    pub created_at: i64,
+}
+
+/// A point of a study to store: its place, kind, axis values and parameter hash.
+#[derive(Debug, Clone)]
+pub struct NewPoint {
+    pub idx: i64,
+    /// `grid` (a point of the design) or `frontier`.
+    pub kind: String,
+    /// JSON array, one value per axis.
+    pub axis_values: String,
+    pub hash: String,
+}
+
+/// A study row.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct StudyRecord {
+    pub id: String,
+    pub tenant: String,
+    pub key_id: Option<String>,
+    pub name: Option<String>,
+    /// The study JSON as submitted.
+    pub spec: String,
+    /// `running`, `done`, `cancelled` or `failed`.
+    pub state: String,
+    pub error: Option<String>,
+    /// Points so far (design points, then frontier points).
+    pub points: i64,
+    /// Outcomes recorded so far: the last event id of the study's stream.
+    pub recorded: i64,
+    pub created_at: i64,
+    pub finished_at: Option<i64>,
+}
+
+/// A submitted point whose outcome is not recorded yet, with its job's status (`None`
+/// when the job record has expired) and, once succeeded, the result's summary.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct OpenPoint {
+    pub idx: i64,
+    pub job_id: String,
+    pub job_status: Option<String>,
+    pub job_error: Option<String>,
+    pub summary: Option<String>,
+}
+
+/// A point not submitted yet.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct PendingPoint {
+    pub idx: i64,
+    pub axis_values: String,
+    pub hash: String,
+}
+
+/// The recorded outcome of a point whose job has finished.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointOutcome {
+    pub idx: i64,
+    pub status: JobStatus,
+    /// JSON array of the study's columns.
+    pub metrics: String,
+    pub error: Option<String>,
+    /// JSON array of strings.
+    pub warnings: String,
+}
+
+/// A point of a study as its table shows it: the recorded outcome, or the live status of
+/// its job (`job_status`) while there is none.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct StudyPointRow {
+    pub idx: i64,
+    pub kind: String,
+    pub axis_values: String,
+    pub job_id: Option<String>,
+    pub cached: bool,
+    pub status: Option<String>,
+    pub metrics: Option<String>,
+    pub error: Option<String>,
+    pub warnings: Option<String>,
+    pub done_seq: Option<i64>,
+    pub job_status: Option<String>,
 }
 
 /// A database failure (connection, SQL, migration).
@@ -364,6 +472,80 @@ pub trait Store: Send + Sync + 'static {
     ) -> Result<Option<Vec<u8>>, StoreError>;
     /// The queued or running job with this hash, if any.
     async fn active_job(&self, hash: &str) -> Result<Option<JobRecord>, StoreError>;
+    /// Stores a study and its points (none submitted yet) in one transaction.
+    async fn insert_study(&self, study: &NewStudy, points: &[NewPoint]) -> Result<(), StoreError>;
+    async fn get_study(&self, id: &str) -> Result<Option<StudyRecord>, StoreError>;
+    /// Newest first, at most `limit`; only `tenant`'s if it is given.
+    async fn list_studies(
+        &self,
+        tenant: Option<&str>,
+        limit: i64,
+    ) -> Result<Vec<StudyRecord>, StoreError>;
+    /// Ids of the studies still running, oldest first.
+    async fn running_studies(&self) -> Result<Vec<String>, StoreError>;
+    /// The submitted points of study `id` whose outcome is not recorded yet.
+    async fn study_open_points(&self, id: &str) -> Result<Vec<OpenPoint>, StoreError>;
+    /// The first `limit` points of study `id` not submitted yet whose result is stored
+    /// (`stored`) or not.
+    async fn study_pending_points(
+        &self,
+        id: &str,
+        stored: bool,
+        limit: i64,
+    ) -> Result<Vec<PendingPoint>, StoreError>;
+    /// Submits points of study `id` (its index and job each) in one transaction, each as
+    /// [`Store::submit`] would, and records each point's job; the submissions in order.
+    async fn submit_points(
+        &self,
+        study_id: &str,
+        jobs: &[(i64, NewJob)],
+        now_ms: i64,
+    ) -> Result<Vec<PointSubmission>, StoreError>;
+    /// Points of study `id` whose result is stored.
+    async fn study_stored_count(&self, id: &str) -> Result<i64, StoreError>;
+    /// Records that point `idx` of study `id` is job `job_id` (`created`: this submission
+    /// queued it; `cached`: answered from the cache); false if it already had a job.
+    async fn set_point_job(
+        &self,
+        id: &str,
+        idx: i64,
+        job_id: &str,
+        created: bool,
+        cached: bool,
+    ) -> Result<bool, StoreError>;
+    /// Records the outcomes of finished points, numbering them in order after the study's
+    /// last recorded one; an outcome already recorded stays. Returns how many were.
+    async fn record_points(&self, id: &str, outcomes: &[PointOutcome]) -> Result<u64, StoreError>;
+    /// Every point of study `id`, in order.
+    async fn study_rows(&self, id: &str) -> Result<Vec<StudyPointRow>, StoreError>;
+    /// The points of study `id` recorded after number `after`, in the order recorded.
+    async fn study_rows_after(
+        &self,
+        id: &str,
+        after: i64,
+        limit: i64,
+    ) -> Result<Vec<StudyPointRow>, StoreError>;
+    /// Adds `points` to running study `id` if it still has `from` points (false, and
+    /// nothing added, if another instance grew it first).
+    async fn grow_study(
+        &self,
+        id: &str,
+        from: i64,
+        points: &[NewPoint],
+    ) -> Result<bool, StoreError>;
+    /// Ends running study `id` with `state` (`done`, `cancelled`, `failed`); false if it
+    /// was not running.
+    async fn finish_study(
+        &self,
+        id: &str,
+        state: &str,
+        error: Option<&str>,
+        now_ms: i64,
+    ) -> Result<bool, StoreError>;
+    /// The active jobs study `id` queued that no other submission attached to.
+    async fn study_cancellable_jobs(&self, id: &str) -> Result<Vec<String>, StoreError>;
+    /// The job JSON of job `id` as submitted, if there is such a job.
+    async fn job_spec(&self, id: &str) -> Result<Option<String>, StoreError>;
     /// Sample count of the stored result of `hash`, if any.
     async fn result_samples(&self, hash: &str) -> Result<Option<i64>, StoreError>;
     /// A PostgreSQL pool to LISTEN on for job notifications (migration 0002: new work and

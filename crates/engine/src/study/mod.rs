@@ -1,6 +1,6 @@
 //! A design study: one base job, axes of values set at dotted paths of the job's JSON, a
-//! design that combines them into points, metrics read from each point's summary and a
-//! ranking of the points.
+//! design that combines them into points, metrics read from each point's summary, a
+//! ranking of the points and, on a grid, the frontier where a boolean metric flips.
 //!
 //! ```json
 //! {"name": "duration x samples",
@@ -10,19 +10,33 @@
 //!  "design": "grid",
 //!  "metrics": ["summary.peak_driving_force.value", "summary.feasibility.feasible"],
 //!  "rank": {"minimize": "summary.peak_driving_force.value",
-//!           "subject_to": ["summary.feasibility.feasible"]}}
+//!           "subject_to": ["summary.feasibility.feasible"]},
+//!  "frontier": {"axis": "motion.three_stage.duration",
+//!               "metric": "summary.feasibility.feasible", "tolerance": 10}}
 //! ```
 //!
 //! [`StudySpec::from_json`] parses a study (unknown fields and wrong types named by their
 //! JSON path) and checks its values; [`StudySpec::points`] expands the design into jobs
 //! and checks each with the job parser and [`JobSpec::validate`]. Running the points is
-//! the caller's: [`metric_values`] reads the metrics of a run and [`rank`] orders them.
+//! the caller's: [`StudySpec::row_values`] reads a run's [`columns`](StudySpec::columns)
+//! into a [`Row`], the table writers ([`StudySpec::csv`], [`StudySpec::row_json`]) and
+//! [`StudySpec::ranking`] take the rows, and [`StudySpec::frontier_round`] proposes the
+//! frontier's next points from them ([`frontier`]).
+
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::JobError;
 use crate::spec::{JobSpec, plain_words};
+
+pub mod frontier;
+pub mod sobol;
+pub mod table;
+
+pub use frontier::{Crossing, FrontierLine, FrontierRound, FrontierSpec};
+pub use table::{PointKind, Ranked, Ranking, Row};
 
 /// Default largest number of points a study may have.
 pub const DEFAULT_MAX_POINTS: usize = 10_000;
@@ -38,8 +52,8 @@ pub struct StudySpec {
     pub base: Value,
     /// What varies.
     pub axes: Vec<AxisSpec>,
-    /// How the axes combine: `"grid"` (default), `"zip"` or `{"sample": "lhs", "count":
-    /// N, "seed": S}`.
+    /// How the axes combine: `"grid"` (default), `"zip"` or `{"sample": "lhs" | "sobol",
+    /// "count": N, "seed": S}`.
     #[serde(default = "default_design")]
     pub design: Value,
     /// Dotted paths into `{"summary": ...}` of each point's result.
@@ -48,6 +62,9 @@ pub struct StudySpec {
     /// How to order the points.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rank: Option<RankSpec>,
+    /// Where a boolean metric flips along one axis of a grid, located by bisection.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frontier: Option<FrontierSpec>,
 }
 
 fn default_design() -> Value {
@@ -66,7 +83,7 @@ pub struct AxisSpec {
     /// `[a, b]`: the first and last value.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub range: Option<[f64; 2]>,
-    /// Number of values of a range, >= 2 (not for a Latin hypercube).
+    /// Number of values of a range, >= 2 (not for a sampled design).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub steps: Option<usize>,
     /// Spacing of a range: `"linear"` (default) or `"log"` (a, b > 0).
@@ -105,6 +122,16 @@ pub enum Design {
     Zip,
     /// A Latin hypercube of `count` points over range axes, from `seed`.
     Lhs { count: usize, seed: u64 },
+    /// The first `count` points of the Sobol' sequence over range axes, digitally shifted
+    /// by `seed` ([`sobol`]).
+    Sobol { count: usize, seed: u64 },
+}
+
+impl Design {
+    /// Whether the design samples the axes' ranges (a Latin hypercube or Sobol').
+    pub fn samples(self) -> bool {
+        matches!(self, Design::Lhs { .. } | Design::Sobol { .. })
+    }
 }
 
 /// One point of a study: its axis values and its job.
@@ -119,7 +146,8 @@ pub struct Point {
 }
 
 /// The ranking's direction.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Goal {
     Minimize,
     Maximize,
@@ -327,35 +355,42 @@ impl StudySpec {
                         ));
                     }
                 }
-                match o.get("sample") {
-                    Some(Value::String(s)) if s == "lhs" => {}
-                    Some(Value::String(s)) if s == "sobol" => {
-                        return Err(err(
-                            "design.sample",
-                            "\"sobol\" is not yet supported; use \"lhs\"",
-                        ));
-                    }
-                    _ => return Err(err("design.sample", "must be \"lhs\"")),
-                }
+                let is_sobol = match o.get("sample") {
+                    Some(Value::String(s)) if s == "lhs" => false,
+                    Some(Value::String(s)) if s == "sobol" => true,
+                    _ => return Err(err("design.sample", "must be \"lhs\" or \"sobol\"")),
+                };
                 let count = o
                     .get("count")
                     .and_then(Value::as_u64)
                     .filter(|&c| c >= 1)
                     .ok_or_else(|| err("design.count", "must be a whole number >= 1"))?;
+                if is_sobol && count > sobol::MAX_POINTS {
+                    return Err(err(
+                        "design.count",
+                        format!(
+                            "a Sobol' design has at most 2^32 = {} points",
+                            sobol::MAX_POINTS
+                        ),
+                    ));
+                }
                 let seed = match o.get("seed") {
                     None => 0,
                     Some(v) => v
                         .as_u64()
                         .ok_or_else(|| err("design.seed", "must be a whole number >= 0"))?,
                 };
-                Ok(Design::Lhs {
-                    count: usize::try_from(count).unwrap_or(usize::MAX),
-                    seed,
+                let count = usize::try_from(count).unwrap_or(usize::MAX);
+                Ok(if is_sobol {
+                    Design::Sobol { count, seed }
+                } else {
+                    Design::Lhs { count, seed }
                 })
             }
             _ => Err(err(
                 "design",
-                "must be \"grid\", \"zip\" or {\"sample\": \"lhs\", \"count\": N, \"seed\": S}",
+                "must be \"grid\", \"zip\" or {\"sample\": \"lhs\" | \"sobol\", \"count\": N, \
+                 \"seed\": S}",
             )),
         }
     }
@@ -410,10 +445,10 @@ impl StudySpec {
                     if axis.scale != Scale::Linear {
                         return Err(err(at("scale"), "belongs to a `range`"));
                     }
-                    if matches!(design, Design::Lhs { .. }) {
+                    if design.samples() {
                         return Err(err(
                             at("values"),
-                            "a Latin hypercube samples `range` axes only",
+                            "a sampled design takes `range` axes only",
                         ));
                     }
                 }
@@ -427,15 +462,15 @@ impl StudySpec {
                             format!("a log range needs a, b > 0, got [{a}, {b}]"),
                         ));
                     }
-                    match (design, axis.steps) {
-                        (Design::Lhs { .. }, Some(_)) => {
+                    match (design.samples(), axis.steps) {
+                        (true, Some(_)) => {
                             return Err(err(
                                 at("steps"),
-                                "has no meaning in a Latin hypercube (`design.count` sets \
-                                 the points)",
+                                "has no meaning in a sampled design (`design.count` sets the \
+                                 points)",
                             ));
                         }
-                        (Design::Lhs { .. }, None) => {}
+                        (true, None) => {}
                         (_, Some(s)) if s >= 2 => {}
                         (_, Some(s)) => {
                             return Err(err(at("steps"), format!("must be >= 2, got {s}")));
@@ -444,6 +479,16 @@ impl StudySpec {
                     }
                 }
             }
+        }
+        if matches!(design, Design::Sobol { .. }) && self.axes.len() > sobol::MAX_DIMENSIONS {
+            return Err(err(
+                "axes",
+                format!(
+                    "a Sobol' design has at most {} axes, got {}",
+                    sobol::MAX_DIMENSIONS,
+                    self.axes.len()
+                ),
+            ));
         }
         if design == Design::Zip {
             let len = self.axis_len(0);
@@ -476,7 +521,58 @@ impl StudySpec {
                 check_metric(m).map_err(|msg| err(format!("rank.subject_to[{i}]"), msg))?;
             }
         }
+        if let Some(frontier) = &self.frontier {
+            self.check_frontier(frontier, design)?;
+        }
         Ok(())
+    }
+
+    fn check_frontier(&self, f: &FrontierSpec, design: Design) -> Result<(), JobError> {
+        if design != Design::Grid {
+            return Err(err(
+                "frontier",
+                "bisects a grid: the study's `design` must be \"grid\"",
+            ));
+        }
+        let Some(i) = self.axes.iter().position(|a| a.path == f.axis) else {
+            let paths: Vec<String> = self.axes.iter().map(|a| format!("{:?}", a.path)).collect();
+            return Err(err(
+                "frontier.axis",
+                format!(
+                    "must be the path of one of the axes ({}), got {:?}",
+                    paths.join(", "),
+                    f.axis
+                ),
+            ));
+        };
+        let values = self.axes[i].values.as_deref().unwrap_or_default();
+        if let Some(k) = values.iter().position(|v| v.as_f64().is_none()) {
+            return Err(err(
+                "frontier.axis",
+                format!(
+                    "bisects a numeric axis, but axes[{i}].values[{k}] is {}",
+                    values[k]
+                ),
+            ));
+        }
+        if self.axis_len(i) < 2 {
+            return Err(err(
+                "frontier.axis",
+                format!(
+                    "needs an axis of at least two values to bracket a flip; axes[{i}] has one"
+                ),
+            ));
+        }
+        if !(f.tolerance.is_finite() && f.tolerance > 0.0) {
+            return Err(err(
+                "frontier.tolerance",
+                format!(
+                    "must be a number > 0 (in the axis's units), got {}",
+                    f.tolerance
+                ),
+            ));
+        }
+        check_metric(&f.metric).map_err(|msg| err("frontier.metric", msg))
     }
 
     /// The number of values of axis `i` in a grid or zip.
@@ -508,7 +604,7 @@ impl StudySpec {
                 .map(|i| self.axis_len(i))
                 .fold(1usize, usize::saturating_mul),
             Design::Zip => self.axis_len(0),
-            Design::Lhs { count, .. } => count,
+            Design::Lhs { count, .. } | Design::Sobol { count, .. } => count,
         })
     }
 
@@ -574,51 +670,95 @@ impl StudySpec {
                     .map(|k| columns.iter().map(|c| c[k].clone()).collect())
                     .collect()
             }
+            Design::Sobol { count, seed } => sobol::sobol_points(count, self.axes.len(), seed)
+                .into_iter()
+                .map(|t| {
+                    self.axes
+                        .iter()
+                        .zip(t)
+                        .map(|(axis, t)| {
+                            let [a, b] = axis.range.unwrap_or([0.0, 0.0]);
+                            number(spread(a, b, axis.scale, t))
+                        })
+                        .collect()
+                })
+                .collect(),
         })
     }
 
-    /// Every point: the base job with the axis values set, parsed with the job parser and
-    /// checked with [`JobSpec::validate`] (a net `file` read relative to `base_dir`). An
-    /// axis path the base job cannot take is named `axes[i].path`; an invalid point
-    /// refuses the study as `points[k] (axis values): field: reason`.
-    pub fn points(
-        &self,
-        max_points: usize,
-        base_dir: &std::path::Path,
-    ) -> Result<Vec<Point>, JobError> {
-        let paths: Vec<Vec<Step>> = self
-            .axes
+    /// The parsed path of each axis, named `axes[i].path` where one does not parse.
+    fn axis_steps(&self) -> Result<Vec<Vec<Step>>, JobError> {
+        self.axes
             .iter()
             .enumerate()
             .map(|(i, a)| parse_path(&a.path).map_err(|m| err(format!("axes[{i}].path"), m)))
-            .collect::<Result<_, _>>()?;
+            .collect()
+    }
+
+    /// Every point of the design: the base job with the axis values set, each checked as
+    /// [`StudySpec::point`] checks one (labelled `points[k]`). An axis path the base job
+    /// cannot take is named `axes[i].path`; an invalid point refuses the study as
+    /// `points[k] (axis values): field: reason`. With a frontier, a bisection point (the
+    /// midpoint of the frontier axis's first two values) is checked too, so that an axis
+    /// that takes no fractional value is refused before any point runs.
+    pub fn points(&self, max_points: usize, base_dir: &Path) -> Result<Vec<Point>, JobError> {
         // Each path is tried on the base job first, so that a path it cannot take is the
         // axis's error rather than every point's.
-        for (i, steps) in paths.iter().enumerate() {
+        for (i, steps) in self.axis_steps()?.iter().enumerate() {
             let mut probe = self.base.clone();
             set_path(&mut probe, steps, Value::Null)
                 .map_err(|m| err(format!("axes[{i}].path"), m))?;
         }
-        self.point_values(max_points)?
+        let points = self
+            .point_values(max_points)?
             .into_iter()
             .enumerate()
-            .map(|(k, values)| {
-                let mut job = self.base.clone();
-                for (i, (steps, v)) in paths.iter().zip(&values).enumerate() {
-                    set_path(&mut job, steps, v.clone())
-                        .map_err(|m| err(format!("axes[{i}].path"), m))?;
+            .map(|(k, values)| self.point(&format!("points[{k}]"), values, base_dir))
+            .collect::<Result<Vec<_>, _>>()?;
+        if let Some(f) = &self.frontier {
+            let i = self.axes.iter().position(|a| a.path == f.axis);
+            if let (Some(i), Some(first)) = (i, points.first()) {
+                let axis = self.axis_values(i);
+                let (a, b) = (axis[0].as_f64(), axis[1].as_f64());
+                if let (Some(a), Some(b)) = (a, b) {
+                    let mut values = first.values.clone();
+                    values[i] = number(0.5 * (a + b));
+                    self.point("a bisection point", values, base_dir)
+                        .map_err(|e| err("frontier.axis", e.to_string()))?;
                 }
-                let spec = check_point(&job, base_dir).map_err(|e| {
-                    let field = if e.path.is_empty() {
-                        e.message
-                    } else {
-                        e.to_string()
-                    };
-                    err(format!("points[{k}] ({})", self.describe(&values)), field)
-                })?;
-                Ok(Point { values, job, spec })
-            })
-            .collect()
+            }
+        }
+        Ok(points)
+    }
+
+    /// One point: the base job with `values` (one per axis, in axis order) set, parsed
+    /// with the job parser and checked with [`JobSpec::validate`] (a net `file` read
+    /// relative to `base_dir`). An invalid point is `label (axis values): field: reason`.
+    pub fn point(
+        &self,
+        label: &str,
+        values: Vec<Value>,
+        base_dir: &Path,
+    ) -> Result<Point, JobError> {
+        if values.len() != self.axes.len() {
+            return Err(err(
+                label,
+                format!("has {} values for {} axes", values.len(), self.axes.len()),
+            ));
+        }
+        let mut job = self.base.clone();
+        for (i, (steps, v)) in self.axis_steps()?.iter().zip(&values).enumerate() {
+            set_path(&mut job, steps, v.clone()).map_err(|m| err(format!("axes[{i}].path"), m))?;
+        }
+        let spec = check_point(&job, base_dir).map_err(|e| {
+            let field = if e.path.is_empty() {
+                e.message
+            } else {
+                e.to_string()
+            };
+            err(format!("{label} ({})", self.describe(&values)), field)
+        })?;
+        Ok(Point { values, job, spec })
     }
 
     /// `path=value, ...` of a point's axis values.
@@ -664,65 +804,6 @@ fn check_metric(path: &str) -> Result<(), String> {
 pub struct NotScalar {
     pub metric: String,
     pub what: &'static str,
-}
-
-/// The value of each metric in a run's summary (`null` where missing).
-pub fn metric_values(
-    metrics: &[String],
-    summary: &crate::Summary,
-) -> Result<Vec<Value>, NotScalar> {
-    let doc = serde_json::json!({ "summary": summary });
-    metrics.iter().map(|m| metric_value(m, &doc)).collect()
-}
-
-/// The value of one metric in `{"summary": ...}` (`null` where missing).
-pub fn metric_value(metric: &str, doc: &Value) -> Result<Value, NotScalar> {
-    let value = parse_path(metric)
-        .ok()
-        .and_then(|steps| get_path(doc, &steps).cloned())
-        .unwrap_or(Value::Null);
-    let what = match value {
-        Value::Object(_) => "an object",
-        Value::Array(_) => "an array",
-        _ => return Ok(value),
-    };
-    Err(NotScalar {
-        metric: metric.to_string(),
-        what,
-    })
-}
-
-/// A ranked point: its index and its objective.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Ranked {
-    pub index: usize,
-    pub objective: f64,
-}
-
-/// The points that satisfy every constraint (each `true`) and have a numeric objective,
-/// best first (ties by index). `points[k]` is `None` for a failed point, else its
-/// objective and constraint values.
-pub fn rank(goal: Goal, points: &[Option<(Value, Vec<Value>)>]) -> Vec<Ranked> {
-    let mut ranked: Vec<Ranked> = points
-        .iter()
-        .enumerate()
-        .filter_map(|(index, p)| {
-            let (objective, constraints) = p.as_ref()?;
-            if !constraints.iter().all(|c| c == &Value::Bool(true)) {
-                return None;
-            }
-            let objective = objective.as_f64()?;
-            Some(Ranked { index, objective })
-        })
-        .collect();
-    ranked.sort_by(|a, b| {
-        let order = match goal {
-            Goal::Minimize => a.objective.total_cmp(&b.objective),
-            Goal::Maximize => b.objective.total_cmp(&a.objective),
-        };
-        order.then(a.index.cmp(&b.index))
-    });
-    ranked
 }
 
 #[cfg(test)]
@@ -953,8 +1034,18 @@ mod tests {
                 "design",
             ),
             (
-                json!([{"path": "samples", "range": [11, 21]}]),
+                json!([{"path": "samples", "values": [11]}]),
                 json!({"sample": "sobol", "count": 4}),
+                "axes[0].values",
+            ),
+            (
+                json!([{"path": "samples", "range": [11, 21], "steps": 2}]),
+                json!({"sample": "sobol", "count": 4}),
+                "axes[0].steps",
+            ),
+            (
+                json!([{"path": "samples", "range": [11, 21]}]),
+                json!({"sample": "halton", "count": 4}),
                 "design.sample",
             ),
             (
@@ -970,12 +1061,12 @@ mod tests {
                 .unwrap_err();
             assert!(e.path.starts_with(field), "{axes}: {e}");
         }
-        let sobol = study(
-            json!([{"path": "samples", "range": [11, 21]}]),
-            json!({"sample": "sobol", "count": 4}),
-        )
-        .unwrap_err();
-        assert!(sobol.message.contains("not yet supported"), "{sobol}");
+        let many: Vec<Value> = (0..=sobol::MAX_DIMENSIONS)
+            .map(|k| json!({"path": format!("gravity{k}"), "range": [0, 1]}))
+            .collect();
+        let e = study(json!(many), json!({"sample": "sobol", "count": 4})).unwrap_err();
+        assert_eq!(e.path, "axes");
+        assert!(e.message.contains("at most 32 axes, got 33"), "{e}");
         let metric = StudySpec::from_json(
             &json!({"base": base(), "axes": [{"path": "samples", "values": [11]}],
                     "metrics": ["peak_driving_force"]})
@@ -1016,33 +1107,144 @@ mod tests {
     }
 
     #[test]
-    fn metrics_are_scalars_or_null_and_the_ranking_keeps_feasible_points_in_order() {
-        let doc = json!({"summary": {"a": {"value": 2.5}, "ok": true, "list": [1]}});
-        assert_eq!(metric_value("summary.a.value", &doc), Ok(json!(2.5)));
-        assert_eq!(metric_value("summary.missing", &doc), Ok(Value::Null));
+    fn a_sobol_design_spreads_the_shifted_sequence_over_the_ranges() {
+        let axes = json!([{"path": "motion.three_stage.duration", "range": [100, 200]},
+                          {"path": "motion.three_stage.start_deg", "range": [0.5, 5],
+                           "scale": "log"}]);
+        let s = study(
+            axes.clone(),
+            json!({"sample": "sobol", "count": 16, "seed": 3}),
+        )
+        .unwrap();
+        let points = s.point_values(100).unwrap();
+        let t = sobol::sobol_points(16, 2, 3);
+        assert_eq!(points.len(), 16);
+        for (p, t) in points.iter().zip(&t) {
+            let duration = p[0].as_f64().unwrap();
+            let start = p[1].as_f64().unwrap();
+            assert!((duration - (100.0 + 100.0 * t[0])).abs() < 1e-9, "{p:?}");
+            let want = 0.5 * 10f64.powf(t[1]);
+            assert!(((start - want) / want).abs() < 1e-12, "{p:?}");
+        }
+        // 16 = 2^4 points: one in each sixteenth of each axis (the log axis in log units).
+        let mut sixteenths: Vec<usize> = points
+            .iter()
+            .map(|p| ((p[0].as_f64().unwrap() - 100.0) / 100.0 * 16.0) as usize)
+            .collect();
+        sixteenths.sort_unstable();
+        assert_eq!(sixteenths, (0..16).collect::<Vec<_>>());
         assert_eq!(
-            metric_value("summary.a", &doc).unwrap_err().what,
-            "an object"
+            study(
+                axes.clone(),
+                json!({"sample": "sobol", "count": 16, "seed": 3})
+            )
+            .unwrap()
+            .point_values(100)
+            .unwrap(),
+            points
         );
-        assert_eq!(
-            metric_value("summary.list", &doc).unwrap_err().what,
-            "an array"
-        );
-        let points = vec![
-            Some((json!(3.0), vec![json!(true)])),
-            Some((json!(1.0), vec![json!(false)])),
-            None,
-            Some((json!(2.0), vec![json!(true)])),
-            Some((Value::Null, vec![json!(true)])),
-            Some((json!(2.0), vec![json!(true)])),
+        let other = study(axes, json!({"sample": "sobol", "count": 16, "seed": 4})).unwrap();
+        assert_ne!(other.point_values(100).unwrap(), points);
+        let jobs = s.points(100, here()).unwrap();
+        assert_eq!(duration(&jobs[5].spec), points[5][0].as_f64());
+    }
+
+    fn duration(spec: &JobSpec) -> Option<f64> {
+        match spec.motion {
+            crate::spec::MotionSpec::ThreeStage { duration, .. } => Some(duration),
+            _ => None,
+        }
+    }
+
+    fn with_frontier(frontier: Value, design: Value) -> Result<StudySpec, JobError> {
+        StudySpec::from_json(
+            &json!({"base": base(),
+                    "axes": [{"path": "motion.three_stage.duration", "values": [100, 200]},
+                             {"path": "samples", "values": [11, 21]},
+                             {"path": "name", "values": ["a", "b"]}],
+                    "design": design,
+                    "metrics": ["summary.peak_driving_force.value"],
+                    "frontier": frontier})
+            .to_string(),
+        )
+    }
+
+    #[test]
+    fn a_frontier_is_refused_naming_its_field() {
+        let ok = json!({"axis": "motion.three_stage.duration",
+                        "metric": "summary.feasibility.feasible", "tolerance": 1});
+        with_frontier(ok.clone(), json!("grid")).unwrap();
+        let cases = [
+            (
+                json!({"axis": "drive.min_tension"}),
+                "grid",
+                "frontier.axis",
+                "one of the axes",
+            ),
+            (
+                json!({"axis": "name"}),
+                "grid",
+                "frontier.axis",
+                "numeric axis",
+            ),
+            (json!({"tolerance": 0}), "grid", "frontier.tolerance", "> 0"),
+            (
+                json!({"tolerance": -1.5}),
+                "grid",
+                "frontier.tolerance",
+                "> 0",
+            ),
+            (
+                json!({"metric": "feasible"}),
+                "grid",
+                "frontier.metric",
+                "summary",
+            ),
+            (json!({}), "zip", "frontier", "\"grid\""),
+            (json!({"step": 2}), "grid", "frontier.step", "unknown field"),
+            (
+                json!({"tolerance": "1"}),
+                "grid",
+                "frontier.tolerance",
+                "number",
+            ),
         ];
-        let order = |goal| {
-            rank(goal, &points)
-                .iter()
-                .map(|r| r.index)
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(order(Goal::Minimize), [3, 5, 0]);
-        assert_eq!(order(Goal::Maximize), [0, 3, 5]);
+        for (change, design, field, want) in cases {
+            let mut f = ok.clone();
+            for (k, v) in change.as_object().unwrap() {
+                f[k] = v.clone();
+            }
+            let e = with_frontier(f, json!(design)).unwrap_err();
+            assert_eq!(e.path, field, "{change}: {e}");
+            assert!(e.message.contains(want), "{change}: {e}");
+        }
+        // An axis whose bisection point the job refuses (`samples` takes whole numbers).
+        let mut f = ok;
+        f["axis"] = json!("samples");
+        let s = StudySpec::from_json(
+            &json!({"base": base(), "axes": [{"path": "samples", "values": [11, 12]}],
+                    "frontier": f})
+            .to_string(),
+        )
+        .unwrap();
+        let e = s.points(100, here()).unwrap_err();
+        assert_eq!(e.path, "frontier.axis", "{e}");
+        assert!(e.message.contains("samples=11.5"), "{e}");
+    }
+
+    #[test]
+    fn a_point_is_the_base_with_its_values_set_and_checked() {
+        let s = study(
+            json!([{"path": "motion.three_stage.duration", "values": [100, 200]}]),
+            json!("grid"),
+        )
+        .unwrap();
+        let p = s.point("frontier[0]", vec![json!(150.5)], here()).unwrap();
+        assert_eq!(p.job["motion"]["three_stage"]["duration"], json!(150.5));
+        assert_eq!(duration(&p.spec), Some(150.5));
+        let e = s.point("frontier[1]", vec![json!(-1)], here()).unwrap_err();
+        assert_eq!(e.path, "frontier[1] (motion.three_stage.duration=-1)");
+        let e = s.point("frontier[2]", vec![], here()).unwrap_err();
+        assert!(e.message.contains("0 values for 1 axes"), "{e}");
     }
 }

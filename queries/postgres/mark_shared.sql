@@ -1,0 +1,1 @@
+UPDATE jobs SET shared = TRUE WHERE id = $1 AND NOT shared

@@ -1,0 +1,1 @@
+SELECT id FROM studies WHERE state = 'running' ORDER BY seq
