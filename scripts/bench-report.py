@@ -81,6 +81,12 @@ BENCHES = {
         "beside the same jobs run on as many threads without the service, and the "
         "submission of a 10,000-point grid to its 202 answer.",
     },
+    "dashboard": {
+        "about": "The dashboard in headless Chromium over WebDriver, against an in-process "
+        "server: a fresh load of a succeeded job's page with 100,001 samples (the paper's "
+        "18-bay example), from navigation start to the first frame with its summary and "
+        "plots drawn, as the page measures it.",
+    },
 }
 
 BEGIN = "<!-- bench-report:{}:begin -->"

@@ -13,8 +13,19 @@ use std::time::{Duration, Instant};
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{Value, json};
 
-use crate::common::process::Serve;
+use crate::common::process::{Serve, ServerProcess};
 use crate::common::start_test_server;
+
+/// A `meshdeploy serve` with `workers` workers on a SQLite file of a temporary directory
+/// (kept while the returned guard lives), logging warnings there.
+fn dashboard_server(workers: usize) -> (tempfile::TempDir, ServerProcess) {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Serve::new(&format!("sqlite:{}", dir.path().join("dash.db").display()))
+        .workers(workers)
+        .log(&dir.path().join("serve.log"), "warn")
+        .spawn();
+    (dir, server)
+}
 
 /// How long a page may take to show what a test waits for.
 const PAGE_LIMIT: Duration = Duration::from_secs(60);
@@ -43,6 +54,11 @@ struct Browser {
 
 impl Browser {
     async fn start(binary: &std::path::Path, test: &str) -> Browser {
+        Self::start_with(binary, test, &[]).await
+    }
+
+    /// A session whose browser also takes `extra` command-line flags.
+    async fn start_with(binary: &std::path::Path, test: &str, extra: &[&str]) -> Browser {
         let chromedriver = std::env::var_os("MESHDEPLOY_TEST_CHROMEDRIVER")
             .unwrap_or_else(|| "chromedriver".into());
         let port = TcpListener::bind("127.0.0.1:0")
@@ -56,12 +72,18 @@ impl Browser {
             .stderr(Stdio::null())
             .spawn()
             .unwrap_or_else(|e| panic!("starting {}: {e}", chromedriver.to_string_lossy()));
+        // WebGL without a GPU is SwiftShader's, which Chromium wants allowed by name.
+        let mut args = vec![
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",
+            "--disable-dev-shm-usage",
+            "--window-size=1280,1100",
+        ];
+        args.extend_from_slice(extra);
         let capabilities = json!({
-            "goog:chromeOptions": {
-                "binary": binary,
-                "args": ["--headless=new", "--no-sandbox", "--disable-gpu",
-                         "--disable-dev-shm-usage", "--window-size=1280,1100"]
-            }
+            "goog:chromeOptions": {"binary": binary, "args": args}
         });
         let Value::Object(capabilities) = capabilities else {
             unreachable!("a JSON object literal")
@@ -125,7 +147,24 @@ impl Browser {
     }
 
     async fn screenshot(&self, name: &str) {
-        let png = self.client.screenshot().await.expect("a screenshot");
+        self.save(name, self.client.screenshot().await.expect("a screenshot"));
+    }
+
+    /// A screenshot of the window scrolled to the element `selector`, at its top.
+    async fn screenshot_of(&self, selector: &str, name: &str) {
+        self.element(selector).await;
+        self.client
+            .execute(
+                "document.querySelector(arguments[0]).scrollIntoView({block: 'start'});
+                 return await new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(true))));",
+                vec![Value::from(selector)],
+            )
+            .await
+            .expect("scrolled");
+        self.screenshot(name).await;
+    }
+
+    fn save(&self, name: &str, png: Vec<u8>) {
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "a PNG");
         std::fs::write(self.shots.join(format!("{name}.png")), png).expect("saving it");
     }
@@ -149,11 +188,7 @@ impl Browser {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_editor_submits_the_paper_example_and_the_job_page_shows_its_result() {
     let Some(binary) = browser() else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let server = Serve::new(&format!("sqlite:{}", dir.path().join("dash.db").display()))
-        .workers(2)
-        .log(&dir.path().join("serve.log"), "warn")
-        .spawn();
+    let (_dir, server) = dashboard_server(2);
     let b = Browser::start(&binary, "editor_and_job").await;
 
     b.client
@@ -271,7 +306,7 @@ async fn the_editor_submits_the_paper_example_and_the_job_page_shows_its_result(
     // The jobs list has it, succeeded.
     b.client.goto(&format!("{}/#/", server.http)).await.unwrap();
     let row = b
-        .element(&format!("tr[data-id='{id}'] td:nth-child(2)"))
+        .element(&format!("tr[data-id='{id}'] td:nth-child(3)"))
         .await;
     assert_eq!(row.text().await.unwrap(), "succeeded");
     b.screenshot("jobs").await;
@@ -345,4 +380,333 @@ async fn the_page_and_its_files_are_served_from_the_binary() {
     assert_eq!(code, 404);
     assert_eq!(problem["type"], "urn:meshdeploy:problem:not-found");
     s.stop().await;
+}
+
+/// Pixels of the canvas in `selector` that are not the white background, and of those the
+/// ones coloured (not grey): what a drawing left on it, read back through a 2-D canvas.
+const INK: &str = "const c = document.querySelector(arguments[0]);
+     const t = document.createElement('canvas'); t.width = c.width; t.height = c.height;
+     const g = t.getContext('2d'); g.drawImage(c, 0, 0);
+     const d = g.getImageData(0, 0, t.width, t.height).data;
+     let ink = 0, colour = 0;
+     for (let i = 0; i < d.length; i += 4) {
+       const [r, gr, b] = [d[i], d[i + 1], d[i + 2]];
+       if (r < 235 || gr < 235 || b < 235) ink++;
+       if (Math.max(r, gr, b) - Math.min(r, gr, b) > 40) colour++;
+     }
+     return [ink, colour, t.width * t.height];";
+
+impl Browser {
+    /// [`INK`] of the canvas in `selector`: (inked, coloured, all) pixels.
+    async fn ink(&self, selector: &str) -> (u64, u64, u64) {
+        let v = self
+            .client
+            .execute(INK, vec![Value::from(selector)])
+            .await
+            .unwrap_or_else(|e| panic!("reading {selector}: {e}"));
+        let n = |i: usize| v[i].as_u64().unwrap();
+        (n(0), n(1), n(2))
+    }
+}
+
+/// The paper's 12-bay net with a planned motion: the jobs list follows it live from
+/// submission to `succeeded`; its page draws the net at the chosen angle (as many taut,
+/// slack and truss lines as the API's state has, in colour), the tension history by group
+/// (the summary's, value for value) and the phase plane in the plan's corridor; the slider
+/// moves the net to another solved angle; with WebGL switched off the net is drawn on a
+/// 2-D canvas instead.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_net_job_page_draws_the_net_its_group_tensions_and_the_phase_plane() {
+    let Some(binary) = browser() else { return };
+    let (_dir, server) = dashboard_server(1);
+    let b = Browser::start(&binary, "net_job").await;
+
+    // The list is open before the job exists: it appears and finishes without a reload.
+    b.client.goto(&format!("{}/#/", server.http)).await.unwrap();
+    b.until("return document.querySelector('#jobs-live')?.dataset.pages === '1'")
+        .await;
+    let example = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/paper-12-bay-net-plan.json"
+    ))
+    .unwrap();
+    let id = server.rest.submit(&example).await.unwrap().id;
+    let status = format!("tr[data-id='{id}'] td:nth-child(3)");
+    b.until(&format!(
+        "return document.querySelector(\"{status}\")?.textContent === 'succeeded'"
+    ))
+    .await;
+    let pages = b
+        .eval("return Number(document.querySelector('#jobs-live').dataset.pages);")
+        .await;
+    assert!(
+        pages.as_u64().unwrap() >= 2,
+        "the stream sent {pages} pages"
+    );
+    b.screenshot("jobs_live").await;
+
+    b.client
+        .goto(&format!("{}/#/jobs/{id}", server.http))
+        .await
+        .unwrap();
+    b.until("return window.meshdeploy.netView?.drawn != null")
+        .await;
+    let job = server.rest.job(&id).await.unwrap();
+    let summary = job.summary.expect("a summary");
+    let net = &summary["cable_net"];
+    let groups = &net["group_tensions"];
+
+    // The net at 90 deg, the slider's last solved angle: what the API's state holds.
+    let view = b.eval("return window.meshdeploy.netView;").await;
+    let renderer = view["renderer"].as_str().unwrap().to_string();
+    assert!(renderer == "webgl" || renderer == "canvas", "{view}");
+    let state = server
+        .get_json(&format!("/v1/jobs/{id}/net?phi_deg=90"))
+        .await;
+    let elements = state["elements"].as_array().unwrap();
+    let slack = elements.iter().filter(|e| e["taut"] == false).count() as u64;
+    assert_eq!(view["drawn"]["slack"].as_u64(), Some(slack), "{view}");
+    assert_eq!(
+        view["drawn"]["taut"].as_u64(),
+        Some(elements.len() as u64 - slack),
+        "{view}"
+    );
+    assert_eq!(
+        view["drawn"]["members"].as_u64(),
+        Some(state["truss"]["members"].as_array().unwrap().len() as u64)
+    );
+    let (ink, colour, all) = b.ink("#net-view canvas").await;
+    assert!(
+        ink > all / 200 && colour > 0,
+        "{renderer}: {ink} inked and {colour} coloured of {all} pixels"
+    );
+    b.screenshot_of("#net-section", "net_90").await;
+
+    // The tension by group against the angle: x the solved angles in degrees, each group's
+    // largest tension.
+    b.eval("const s = document.querySelector('#x-axis'); s.value = 'phi'; s.dispatchEvent(new Event('change')); return true;")
+        .await;
+    let plot = b
+        .eval("return window.meshdeploy.plots['net-tension'].data;")
+        .await;
+    let phi: Vec<f64> = serde_json::from_value(groups["phi"].clone()).unwrap();
+    let x: Vec<f64> = serde_json::from_value(plot[0].clone()).unwrap();
+    assert_eq!(x.len(), phi.len());
+    for (a, p) in x.iter().zip(&phi) {
+        assert!((a - p.to_degrees()).abs() <= 1e-12 * a.abs().max(1.0));
+    }
+    for (g, group) in groups["groups"].as_array().unwrap().iter().enumerate() {
+        let drawn: Vec<f64> = serde_json::from_value(plot[1 + 2 * g].clone()).unwrap();
+        let max: Vec<f64> = serde_json::from_value(group["max_tension"].clone()).unwrap();
+        assert_eq!(drawn, max, "{}", group["group"]);
+    }
+
+    // The phase plane: the corridor's bounds and the planned speed, in deg/s.
+    let phase = b.eval("return window.meshdeploy.plots.phase.data;").await;
+    let corridor = &summary["plan"]["corridor"];
+    let cx: Vec<f64> = serde_json::from_value(corridor["phi_deg"].clone()).unwrap();
+    let px: Vec<f64> = serde_json::from_value(phase[0].clone()).unwrap();
+    for v in &cx {
+        assert!(px.contains(v), "corridor angle {v} on the plot");
+    }
+    let at = px.iter().position(|v| *v == cx[cx.len() / 2]).unwrap();
+    assert_eq!(
+        phase[2][at],
+        corridor["speed_max_deg"][cx.len() / 2],
+        "the corridor's greatest speed"
+    );
+    b.screenshot_of("#plot-phase", "phase_plane").await;
+    b.screenshot_of("#plot-net-tension", "net_tension").await;
+
+    // The slider's first position: the lowest solved angle, another state of the net.
+    b.eval(
+        "const s = document.querySelector('#net-phi'); s.value = '0';
+         s.dispatchEvent(new Event('input')); return true;",
+    )
+    .await;
+    let lowest = phi[0].to_degrees();
+    b.until(&format!(
+        "return Math.abs(window.meshdeploy.netView.drawn.phi_deg - {lowest}) < 1e-9"
+    ))
+    .await;
+    let low = server
+        .get_json(&format!("/v1/jobs/{id}/net?phi_deg={lowest}"))
+        .await;
+    let slack_low = low["slack_elements"].as_u64().unwrap();
+    let view = b.eval("return window.meshdeploy.netView.drawn;").await;
+    assert_eq!(view["slack"].as_u64(), Some(slack_low), "{view}");
+    let info = b.element("#net-info").await.text().await.unwrap();
+    assert!(info.contains(&format!("{slack_low} slack")), "{info}");
+    b.screenshot_of("#net-section", "net_lowest").await;
+
+    // From the keyboard: the focused view turns with an arrow key and draws again.
+    let before = b.ink("#net-view canvas").await;
+    let canvas = b.element("#net-view canvas").await;
+    canvas
+        .send_keys(&fantoccini::key::Key::Right.to_string())
+        .await
+        .unwrap();
+    canvas
+        .send_keys(&fantoccini::key::Key::Right.to_string())
+        .await
+        .unwrap();
+    let yaw = b.eval("return window.meshdeploy.netView.view.yaw;").await;
+    assert!(
+        (yaw.as_f64().unwrap() - 0.4).abs() < 1e-9,
+        "turned by 2 x 0.1 rad: {yaw}"
+    );
+    assert_ne!(b.ink("#net-view canvas").await, before, "drawn turned");
+
+    // On a phone's width the page reflows: nothing wider than the window.
+    b.client.set_window_size(390, 844).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let wide = b
+        .eval(
+            "return [...document.querySelectorAll('body *')]
+                 .filter(e => e.getBoundingClientRect().right > window.innerWidth + 0.5)
+                 .filter(e => !e.closest('.table-wrap'))
+                 .map(e => `${e.tagName}#${e.id}.${e.className}: ${e.getBoundingClientRect().right}`)
+                 .slice(0, 10);",
+        )
+        .await;
+    assert_eq!(wide, json!([]), "wider than the {} px window", 390);
+    b.screenshot("net_job_phone").await;
+    assert_eq!(b.page_errors().await, Vec::<String>::new());
+    b.close().await;
+
+    // Without WebGL: the same net on a 2-D canvas.
+    let b = Browser::start_with(&binary, "net_canvas", &["--disable-webgl"]).await;
+    b.client
+        .goto(&format!("{}/#/jobs/{id}", server.http))
+        .await
+        .unwrap();
+    b.until("return window.meshdeploy.netView?.drawn != null")
+        .await;
+    let view = b.eval("return window.meshdeploy.netView;").await;
+    assert_eq!(view["renderer"], "canvas", "{view}");
+    let (ink, colour, all) = b.ink("#net-view canvas").await;
+    assert!(ink > all / 200 && colour > 0, "{ink} {colour} {all}");
+    b.screenshot_of("#net-section", "net_canvas").await;
+    assert_eq!(b.page_errors().await, Vec::<String>::new());
+    b.close().await;
+}
+
+/// A two-axis study: its page follows it to `done`, tabulates every point (sortable by a
+/// column, a row opening its job from the keyboard), and maps the first metric with one
+/// cell per grid point and the feasible region outlined; two of its jobs overlaid on the
+/// compare page are their series.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_study_page_tabulates_and_maps_a_study_and_jobs_compare() {
+    let Some(binary) = browser() else { return };
+    let (_dir, server) = dashboard_server(2);
+    let mut study: Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/study-paper-duration.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    // A 3 x 3 grid of the example's axes, from a short to a long deployment.
+    study["axes"][0]["range"] = json!([1000, 10000]);
+    study["axes"][0]["steps"] = json!(3);
+    assert_eq!(study["axes"][1]["values"], json!([0.5, 1.0, 2.0]));
+    let accepted = server.rest.submit_study(&study.to_string()).await.unwrap();
+    let id = accepted["id"].as_str().unwrap().to_string();
+    let b = Browser::start(&binary, "study").await;
+    b.client
+        .goto(&format!("{}/#/studies/{id}", server.http))
+        .await
+        .unwrap();
+    b.until("return document.querySelector('#study-state')?.textContent === 'done'")
+        .await;
+    let done = server.rest.study(&id).await.unwrap();
+    let points = done["points"].as_u64().unwrap();
+    assert_eq!(points, 9);
+    b.until("return window.meshdeploy.studyMap != null").await;
+    let map = b.eval("return window.meshdeploy.studyMap;").await;
+    assert_eq!(map["cells"].as_u64(), Some(points), "{map}");
+    let rows = b
+        .eval("return document.querySelectorAll('#study-table tbody tr').length;")
+        .await;
+    assert_eq!(rows.as_u64(), Some(points));
+    // The best points of the ranking, best first, as links.
+    let best = b.element("#study-best").await.text().await.unwrap();
+    let top = &done["ranking"]["points"][0];
+    assert!(
+        best.contains(&format!("point {}", top["index"])) && !best.contains("http"),
+        "{best}"
+    );
+    b.screenshot("study").await;
+    b.screenshot_of("#study-map", "study_map").await;
+
+    // Sorted by the peak force, descending: the first row is the largest.
+    let metric = "summary.peak_driving_force.value";
+    let table: Value =
+        serde_json::from_slice(&server.rest.study_table(&id, "json").await.unwrap()).unwrap();
+    let table_rows = table["rows"].as_array().unwrap();
+    let largest = table_rows
+        .iter()
+        .max_by(|a, b| {
+            a[metric]
+                .as_f64()
+                .unwrap()
+                .total_cmp(&b[metric].as_f64().unwrap())
+        })
+        .unwrap();
+    for _ in 0..2 {
+        b.element(&format!("th button[data-key='{metric}']"))
+            .await
+            .click()
+            .await
+            .unwrap();
+    }
+    let first = b
+        .eval("return Number(document.querySelector('#study-table tbody tr').dataset.index);")
+        .await;
+    assert_eq!(first, largest["index"]);
+    // Enter on a focused row opens its job.
+    b.eval(
+        "const r = document.querySelector('#study-table tbody tr'); r.focus();
+         r.dispatchEvent(new KeyboardEvent('keydown', {key: 'Enter'})); return true;",
+    )
+    .await;
+    let job = largest["job_id"].as_str().unwrap();
+    b.until(&format!("return location.hash === '#/jobs/{job}'"))
+        .await;
+    b.element("#verdict").await;
+
+    // Two of its jobs, ticked in the list and compared: each curve is its job's force.
+    let (a, c) = (
+        table_rows[0]["job_id"].as_str().unwrap(),
+        table_rows[8]["job_id"].as_str().unwrap(),
+    );
+    b.client.goto(&format!("{}/#/", server.http)).await.unwrap();
+    for j in [a, c] {
+        b.element(&format!("input[data-compare='{j}']"))
+            .await
+            .click()
+            .await
+            .unwrap();
+    }
+    b.element("#compare-selected").await.click().await.unwrap();
+    b.until("return window.meshdeploy.plots?.compare != null")
+        .await;
+    let data = b.eval("return window.meshdeploy.plots.compare.data;").await;
+    let x: Vec<f64> = serde_json::from_value(data[0].clone()).unwrap();
+    for (k, j) in [a, c].iter().enumerate() {
+        let series = server.rest.series(j).await.unwrap();
+        let (t, f) = (
+            series.f64("t").unwrap(),
+            series.f64("driving_force").unwrap(),
+        );
+        let drawn = data[k + 1].as_array().unwrap();
+        for (ti, fi) in t.iter().zip(f) {
+            let at = x.iter().position(|v| v == ti).unwrap();
+            assert_eq!(drawn[at].as_f64(), Some(*fi), "{j} at t = {ti}");
+        }
+    }
+    b.screenshot("compare").await;
+    assert_eq!(b.page_errors().await, Vec::<String>::new());
+    b.close().await;
 }

@@ -799,3 +799,77 @@ async fn results_beyond_the_cache_size_are_evicted_and_records_expire() {
     assert!(s.submit(&job("quick", 20, 3.5)).await.cached);
     s.stop().await;
 }
+
+/// `GET /v1/jobs/events` sends the first page of jobs at once and again as they change: a
+/// job submitted after it opened shows up, runs and ends `succeeded` on it without another
+/// request; a bad filter is a 400 naming the parameter before any stream starts.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_jobs_list_stream_follows_submissions_to_their_end() {
+    use futures::StreamExt;
+    let s = start_test_server(|_| {}).await;
+    let res = s
+        .raw
+        .get(format!("{}/v1/jobs/events?limit=10", s.http))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(res.status(), 200);
+    assert_eq!(res.headers()["content-type"], "text/event-stream");
+    let mut body = res.bytes_stream();
+    let mut buffer = String::new();
+    // The next `jobs` event's page.
+    let mut next_page = async || -> Value {
+        loop {
+            if let Some(end) = buffer.find("\n\n") {
+                let block: String = buffer.drain(..end + 2).collect();
+                if block.lines().any(|l| l == "event: jobs") {
+                    let data: String = block
+                        .lines()
+                        .filter_map(|l| l.strip_prefix("data: "))
+                        .collect();
+                    return serde_json::from_str(&data).unwrap();
+                }
+                continue;
+            }
+            let chunk = tokio::time::timeout(std::time::Duration::from_secs(20), body.next())
+                .await
+                .expect("an event within 20 s")
+                .expect("the stream goes on")
+                .unwrap();
+            buffer.push_str(std::str::from_utf8(&chunk).unwrap());
+        }
+    };
+    assert_eq!(next_page().await["jobs"], json!([]), "no jobs yet");
+    let id = s.submit(&job("quick", 50, 1.0)).await.id;
+    let mut seen = Vec::new();
+    loop {
+        let page = next_page().await;
+        let jobs = page["jobs"].as_array().unwrap();
+        assert_eq!(jobs.len(), 1, "{page}");
+        assert_eq!(jobs[0]["id"], id.as_str());
+        let status = jobs[0]["status"].as_str().unwrap().to_string();
+        if seen.last() != Some(&status) {
+            seen.push(status.clone());
+        }
+        if status == "succeeded" {
+            break;
+        }
+    }
+    assert_eq!(
+        seen.last().map(String::as_str),
+        Some("succeeded"),
+        "{seen:?}"
+    );
+    for (path, field) in [
+        ("/v1/jobs/events?status=nope", "status"),
+        ("/v1/jobs/events?limit=0", "limit"),
+    ] {
+        let (code, p) = s.get(path).await;
+        assert_eq!(
+            (code, p["type"].as_str(), p["field"].as_str()),
+            (400, Some("urn:meshdeploy:problem:bad-query"), Some(field)),
+            "{path}"
+        );
+    }
+    s.stop().await;
+}

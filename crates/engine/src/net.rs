@@ -101,6 +101,34 @@ pub struct PeakTension {
     pub phi: f64,
 }
 
+/// One element group's history on the solved angles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct GroupHistory {
+    /// The group (`front`, `rear`, `tie`, `edge` for a generated net; a net file's own).
+    pub group: String,
+    /// Its elements.
+    pub elements: usize,
+    /// Its largest element tension at each solved angle [N].
+    pub max_tension: Vec<f64>,
+    /// Its taut elements at each solved angle.
+    pub taut: Vec<usize>,
+}
+
+/// Every element group's largest tension and taut count on the solved angles: the net's
+/// tension history by group, which every net job's summary has (element by element
+/// histories are [`TensionHistory`], on request).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+pub struct GroupTensions {
+    /// Solved angles, increasing [rad].
+    pub phi: Vec<f64>,
+    /// First time the predesigned motion reaches each angle [s] (`null` if never).
+    pub t: Vec<Option<f64>>,
+    /// The groups, in the order of their first element.
+    pub groups: Vec<GroupHistory>,
+}
+
 /// What the summary of a run with a cable net gains.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
@@ -133,6 +161,9 @@ pub struct NetSummary {
     /// The form-finding report of a generated net.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub form_finding: Option<FormFindReport>,
+    /// The tension history by element group (absent from results stored before it was).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group_tensions: Option<GroupTensions>,
 }
 
 /// Element tension histories on the solved angles.
@@ -154,6 +185,36 @@ pub struct NetCurve {
     pub tensions: Option<TensionHistory>,
     /// The net's warnings, for the run's summary.
     pub warnings: Vec<String>,
+}
+
+/// The curve's group states as histories, group by group.
+fn group_tensions(
+    curve: &meshdeploy_model::net::DeploymentCurve,
+    net: &Net,
+    phi: &[f64],
+    motion: &Motion,
+    samples: usize,
+) -> GroupTensions {
+    let groups = curve
+        .groups
+        .iter()
+        .enumerate()
+        .map(|(g, name)| GroupHistory {
+            group: name.clone(),
+            elements: net.groups.iter().filter(|n| *n == name).count(),
+            max_tension: curve
+                .group_states
+                .iter()
+                .map(|r| r[g].max_tension)
+                .collect(),
+            taut: curve.group_states.iter().map(|r| r[g].taut).collect(),
+        })
+        .collect();
+    GroupTensions {
+        phi: phi.to_vec(),
+        t: phi.iter().map(|&p| time_at(motion, p, samples)).collect(),
+        groups,
+    }
 }
 
 fn jerr(path: &str, e: ModelError) -> JobError {
@@ -636,6 +697,7 @@ pub fn net_curve(
             .map(|p| p.state.max_residual)
             .fold(0.0, f64::max),
         form_finding: solvable.form_finding.clone(),
+        group_tensions: Some(group_tensions(&curve, net, &phi, motion, samples)),
     };
     let tensions = (!record.is_empty()).then(|| TensionHistory {
         t: phi.iter().map(|&p| time_at(motion, p, samples)).collect(),

@@ -133,6 +133,17 @@ pub struct ServerProcess {
 }
 
 impl ServerProcess {
+    /// `GET path` of the REST API, expected 200 with a JSON body.
+    pub async fn get_json(&self, path: &str) -> serde_json::Value {
+        let res = reqwest::get(format!("{}{path}", self.http))
+            .await
+            .unwrap_or_else(|e| panic!("GET {path}: {e}"));
+        assert_eq!(res.status(), 200, "GET {path}");
+        res.json()
+            .await
+            .unwrap_or_else(|e| panic!("GET {path}: {e}"))
+    }
+
     /// Starts `cmd` (a `meshdeploy serve` with stdout piped) and reads its addresses from
     /// its first line, for at most [`START_LIMIT`].
     pub fn start(mut cmd: Command, log: Option<PathBuf>) -> Self {

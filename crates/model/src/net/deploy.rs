@@ -52,7 +52,7 @@ use std::ops::ControlFlow;
 #[cfg(doc)]
 use super::observe::NoObserver;
 use super::observe::{CurveEvent, CurveObserver};
-use super::solver::{Equilibrium, EquilibriumSolver, SolveError};
+use super::solver::{Equilibrium, EquilibriumSolver, GroupState, SolveError};
 use continuation::Continuation;
 
 /// How the step control estimates the interpolation error of a cubic Hermite piece.
@@ -171,6 +171,11 @@ pub struct DeploymentCurve {
     /// Tension histories of the recorded elements [N]: `tensions[r][k]` is the tension of
     /// recorded element `r` at `points[k]`.
     pub tensions: Vec<Vec<f64>>,
+    /// The element groups' names ([`EquilibriumSolver::group_names`]).
+    pub groups: Vec<String>,
+    /// Every group's state at every point: `group_states[k][g]` is group `g` at
+    /// `points[k]` (its largest tension and taut count, for every net, recorded or not).
+    pub group_states: Vec<Vec<GroupState>>,
     /// Sparse factorisations over the whole continuation (including rejected steps).
     pub factorisations: usize,
     /// Solver iterations over the whole continuation: of every solve that returned a
@@ -248,10 +253,12 @@ impl DeploymentCurve {
 
 /// The curve, built by [`deployment_curve`]; the element count is kept for the queries.
 impl DeploymentCurve {
-    fn new(elements: usize, recorded: usize) -> Self {
+    fn new(elements: usize, recorded: usize, groups: Vec<String>) -> Self {
         Self {
             points: Vec::new(),
             tensions: vec![Vec::new(); recorded],
+            groups,
+            group_states: Vec::new(),
             factorisations: 0,
             newton_iterations: 0,
             interior_iterations: 0,

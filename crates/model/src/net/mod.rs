@@ -30,7 +30,7 @@ pub use file::{Attach, Net, NetElement, NetFile, NetNode, NetTruss, RestLengths}
 pub use formfind::{FormFindReport, FormFound, GroupTension, form_find};
 pub use generate::{EdgeCables, GenerateSpec, Paraboloid, TieLayout, generate};
 pub use observe::{Callbacks, CurveEvent, CurveObserver, NoObserver};
-pub use solver::{Equilibrium, EquilibriumSolver, SolveError, SolverOptions};
+pub use solver::{Equilibrium, EquilibriumSolver, GroupState, SolveError, SolverOptions};
 
 use crate::ModelError;
 use crate::truss::Truss;

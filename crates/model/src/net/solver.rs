@@ -211,6 +211,20 @@ pub struct EquilibriumSolver {
     /// [`SolverOptions::interior_after_repeat`]).
     last_interior: bool,
     options: SolverOptions,
+    /// The element groups' names, in the order of their first element.
+    group_names: Vec<String>,
+    /// Each element's group: an index into `group_names`.
+    group_of: Vec<usize>,
+}
+
+/// One element group's state at an angle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroupState {
+    /// Largest element tension of the group [N] (0 when it is all slack).
+    pub max_tension: f64,
+    /// Taut elements: tension above [`SLACK_FRACTION`] of the tension scale, the
+    /// complement of [`Equilibrium::slack`].
+    pub taut: usize,
 }
 
 /// An element counts as slack when its tension is at most this fraction of the net's
@@ -280,11 +294,48 @@ impl EquilibriumSolver {
     /// length (before form finding) are allowed here; solving needs rest lengths.
     pub fn new(net: &Net, truss: &Truss, options: SolverOptions) -> Result<Self, SolveError> {
         let system = NetSystem::new(net, truss, options.split_min_free, options.tension_scale)?;
+        let mut group_names: Vec<String> = Vec::new();
+        let group_of = net
+            .groups
+            .iter()
+            .map(|g| match group_names.iter().position(|n| n == g) {
+                Some(i) => i,
+                None => {
+                    group_names.push(g.clone());
+                    group_names.len() - 1
+                }
+            })
+            .collect();
         Ok(Self {
             system,
             last_interior: false,
             options,
+            group_names,
+            group_of,
         })
+    }
+
+    /// The element groups' names, in the order of their first element.
+    pub fn group_names(&self) -> &[String] {
+        &self.group_names
+    }
+    /// Per group (in [`Self::group_names`] order) at `(x, phi)`: its largest tension and
+    /// its taut elements, counted as [`Equilibrium::slack`] counts the slack ones.
+    pub fn group_states(&self, x: &[f64], phi: f64) -> Vec<GroupState> {
+        let slack_below = SLACK_FRACTION * self.system.tension_scale;
+        let mut out = vec![
+            GroupState {
+                max_tension: 0.0,
+                taut: 0,
+            };
+            self.group_names.len()
+        ];
+        for (t, &g) in self.tensions(x, phi).iter().zip(&self.group_of) {
+            let s = &mut out[g];
+            s.max_tension = s.max_tension.max(*t);
+            s.taut += usize::from(*t > slack_below);
+        }
+        out
     }
 
     /// Number of free nodes.

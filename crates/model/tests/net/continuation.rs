@@ -149,3 +149,37 @@ fn a_resumed_continuation_keeps_the_design_tension_scale() {
         fresh.options().tension_scale
     );
 }
+
+/// Every point's group states agree with the element tensions recorded at it: each group's
+/// largest tension is the largest of its elements', and the taut counts of the groups add up
+/// to the elements less the point's slack count (the solver's own count, made apart).
+#[test]
+fn group_states_agree_with_the_element_tensions() {
+    let (net, mut solver, mut x) = paper_solver(12);
+    let curve = full_curve(&mut solver, &mut x);
+    let mut names: Vec<&String> = Vec::new();
+    for g in &net.groups {
+        if !names.contains(&g) {
+            names.push(g);
+        }
+    }
+    assert_eq!(curve.groups.iter().collect::<Vec<_>>(), names);
+    assert!(names.len() >= 3, "front, rear and ties: {names:?}");
+    assert_eq!(curve.group_states.len(), curve.points.len());
+    let mut partly_slack = 0;
+    for (k, (point, states)) in curve.points.iter().zip(&curve.group_states).enumerate() {
+        let mut taut = 0;
+        for (g, name) in names.iter().enumerate() {
+            let largest = (0..net.elements.len())
+                .filter(|&e| &&net.groups[e] == name)
+                .map(|e| curve.tensions[e][k])
+                .fold(0.0, f64::max);
+            assert_eq!(states[g].max_tension, largest, "{name} at point {k}");
+            taut += states[g].taut;
+        }
+        assert_eq!(taut, net.elements.len() - point.state.slack, "point {k}");
+        partly_slack += usize::from(point.state.slack > 0 && taut > 0);
+    }
+    // The curve passes through partly slack states, so the counts are tested there too.
+    assert!(partly_slack > 0);
+}

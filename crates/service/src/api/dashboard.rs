@@ -42,10 +42,15 @@ const CSS: &str = "text/css; charset=utf-8";
 
 const ASSETS: &[Asset] = &[
     asset!("app.js", JS),
+    asset!("net-view.js", JS),
+    asset!("study-view.js", JS),
     asset!("app.css", CSS),
     asset!("vendor/uPlot.iife.min.js", JS),
     asset!("vendor/uPlot.min.css", CSS),
     asset!("vendor/LICENSE.uplot", "text/plain; charset=utf-8"),
+    asset!("vendor/three.module.min.js", JS),
+    asset!("vendor/three.core.min.js", JS),
+    asset!("vendor/LICENSE.three", "text/plain; charset=utf-8"),
 ];
 
 macro_rules! example {

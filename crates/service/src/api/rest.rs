@@ -358,6 +358,7 @@ pub fn router(svc: Arc<Service>, body_limit: usize, auth: Arc<Authenticator>) ->
     });
     Router::new()
         .route("/v1/jobs", get(list_jobs).post(submit_job))
+        .route("/v1/jobs/events", get(list_events))
         .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
         .route("/v1/jobs/{id}/series", get(get_series))
         .route("/v1/jobs/{id}/net", get(get_net))
@@ -530,24 +531,83 @@ async fn list_jobs(
     q: Result<Query<ListQuery>, QueryRejection>,
 ) -> ApiResult<Json<JobPage>> {
     let Query(q) = q?;
-    let status = match q.status.as_deref().filter(|s| !s.is_empty()) {
-        None => None,
-        Some(s) => Some(
-            s.parse::<JobStatus>()
-                .map_err(|e| bad_query("status", e.to_string()))?,
-        ),
-    };
+    let status = status_filter(q.status.as_deref())?;
     let (jobs, next_cursor) = svc
         .list(who(&caller), status, q.cursor.as_deref(), q.limit)
         .await
-        .map_err(|e| match e {
-            ServiceError::Invalid(inv) => bad_query(&inv.path, inv.message),
-            other => other.into(),
-        })?;
-    Ok(Json(JobPage {
-        jobs: jobs.into_iter().map(JobView::from_record).collect(),
-        next_cursor,
-    }))
+        .map_err(list_error)?;
+    Ok(Json(JobPage::of(jobs, next_cursor)))
+}
+
+/// The `status` filter of a listing: empty or absent for every status.
+fn status_filter(status: Option<&str>) -> ApiResult<Option<JobStatus>> {
+    match status.filter(|s| !s.is_empty()) {
+        None => Ok(None),
+        Some(s) => Ok(Some(
+            s.parse::<JobStatus>()
+                .map_err(|e| bad_query("status", e.to_string()))?,
+        )),
+    }
+}
+
+/// A listing's invalid parameter is a bad query, by name.
+fn list_error(e: ServiceError) -> ApiError {
+    match e {
+        ServiceError::Invalid(inv) => bad_query(&inv.path, inv.message),
+        other => other.into(),
+    }
+}
+
+impl JobPage {
+    fn of(jobs: Vec<JobRecord>, next_cursor: Option<String>) -> Self {
+        Self {
+            jobs: jobs.into_iter().map(JobView::from_record).collect(),
+            next_cursor,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct ListEventsQuery {
+    /// Only jobs of this status.
+    status: Option<String>,
+    /// Page size, 1..=1000 (default 100).
+    #[param(minimum = 1, maximum = 1000)]
+    limit: Option<u32>,
+}
+
+/// The first page of jobs, followed: an SSE stream whose `jobs` events each carry the
+/// page (`JobPage`, as `GET /v1/jobs` answers it), one at once and another whenever a job
+/// on it changes status or progress (at most four a second). It lasts until the client
+/// goes away or the server stops.
+#[utoipa::path(get, path = "/v1/jobs/events", params(ListEventsQuery),
+    responses((status = 200, description = "SSE: `jobs` events, each a JobPage", content_type = "text/event-stream", body = String),
+        (status = 400, description = "A bad query parameter", body = Problem, content_type = "application/problem+json")))]
+async fn list_events(
+    State(svc): State<Arc<Service>>,
+    caller: Caller,
+    q: Result<Query<ListEventsQuery>, QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    let status = status_filter(q.status.as_deref())?;
+    // The parameters are checked before the stream starts, so a bad one is a 400.
+    svc.list(who(&caller), status, None, q.limit)
+        .await
+        .map_err(list_error)?;
+    let events = svc.list_events(who(&caller).cloned(), status, q.limit).map(
+        |page| -> Result<Event, axum::Error> {
+            match page {
+                Ok((jobs, next)) => Event::default()
+                    .event("jobs")
+                    .json_data(JobPage::of(jobs, next)),
+                Err(e) => Ok(Event::default().event("error").data(e.to_string())),
+            }
+        },
+    );
+    Ok(Sse::new(events)
+        .keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
+        .into_response())
 }
 
 /// Cancel a job: a queued one at once, a running one within a second; a finished one is
@@ -823,6 +883,7 @@ async fn metrics(State(svc): State<Arc<Service>>) -> ApiResult<Response> {
         get_series,
         get_net,
         job_events,
+        list_events,
         get_result,
         studies::submit_study,
         studies::list_studies,

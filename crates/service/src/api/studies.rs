@@ -112,8 +112,62 @@ pub struct StudyView {
     /// "crossings": [{"below", "above", "estimate", "from", "to", "converged"}]}]}`.
     #[schema(value_type = Option<Object>)]
     pub frontier: Option<serde_json::Value>,
+    /// The study's layout, for drawing its table: the axes, whether the design is a grid,
+    /// the metric columns of a row, and the metrics a feasible point has `true`.
+    pub layout: StudyLayout,
     pub created_at_ms: i64,
     pub finished_at_ms: Option<i64>,
+}
+
+/// One axis of a study: its path and spacing (`linear` or `log`).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct StudyAxisView {
+    pub path: String,
+    pub scale: String,
+}
+
+/// How a study's rows are laid out (see [`StudyView::layout`]).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct StudyLayout {
+    pub axes: Vec<StudyAxisView>,
+    /// The design is `grid` (a frontier and a heatmap need one).
+    pub grid: bool,
+    /// The metric columns of each row, in table order.
+    pub columns: Vec<String>,
+    /// `rank.subject_to`, or the frontier's metric when there is no ranking constraint.
+    pub feasible_when: Vec<String>,
+}
+
+impl StudyLayout {
+    fn of(spec: &meshdeploy_engine::study::StudySpec) -> Self {
+        let subject_to = spec
+            .rank
+            .as_ref()
+            .map(|r| r.subject_to.clone())
+            .unwrap_or_default();
+        let feasible_when = if subject_to.is_empty() {
+            spec.frontier.iter().map(|f| f.metric.clone()).collect()
+        } else {
+            subject_to
+        };
+        Self {
+            axes: spec
+                .axes
+                .iter()
+                .map(|a| StudyAxisView {
+                    path: a.path.clone(),
+                    scale: match a.scale {
+                        meshdeploy_engine::study::Scale::Linear => "linear",
+                        meshdeploy_engine::study::Scale::Log => "log",
+                    }
+                    .into(),
+                })
+                .collect(),
+            grid: matches!(spec.design(), Ok(meshdeploy_engine::study::Design::Grid)),
+            columns: spec.columns(),
+            feasible_when,
+        }
+    }
 }
 
 impl StudyView {
@@ -137,6 +191,7 @@ impl StudyView {
             cached,
             ranking: ranking.and_then(|r| serde_json::to_value(r).ok()),
             frontier: frontier.and_then(|f| serde_json::to_value(f).ok()),
+            layout: StudyLayout::of(&t.spec),
             created_at_ms: t.record.created_at,
             finished_at_ms: t.record.finished_at,
         }

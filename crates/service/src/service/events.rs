@@ -37,20 +37,20 @@ pub enum JobEvent {
     Ended(JobRecord),
 }
 
-/// Waits until `id` is announced on `changes` (or notifications were lost), the service
-/// starts stopping, or `poll` has passed: the wake-up of a stream that follows one job or
-/// study.
+/// Waits until `id` (any id for `None`) is announced on `changes` (or notifications were
+/// lost), the service starts stopping, or `poll` has passed: the wake-up of a stream that
+/// follows one job or study, or a list of them.
 pub(crate) async fn wait_for_change(
     changes: &mut tokio::sync::broadcast::Receiver<String>,
     stopping: &mut tokio::sync::watch::Receiver<bool>,
-    id: &str,
+    id: Option<&str>,
     poll: Duration,
 ) {
     let _ = tokio::time::timeout(poll, async {
         loop {
             tokio::select! {
                 changed = changes.recv() => match changed {
-                    Ok(changed) if changed == id => return,
+                    Ok(changed) if id.is_none_or(|id| changed == id) => return,
                     Ok(_) => {}
                     Err(RecvError::Lagged(_)) => return,
                     Err(RecvError::Closed) => {
@@ -97,7 +97,7 @@ impl Service {
                 if !svc.accepting() {
                     Err(ServiceError::ShuttingDown)?;
                 }
-                wait_for_change(&mut changes, &mut stopping, &id, poll).await;
+                wait_for_change(&mut changes, &mut stopping, Some(&id), poll).await;
             };
             if job.status() == JobStatus::Succeeded {
                 let (job, result) = svc.job_result(&job.id, who.as_ref()).await?;
@@ -109,6 +109,50 @@ impl Service {
                 yield JobEvent::Done(job);
             } else {
                 yield JobEvent::Ended(job);
+            }
+        }
+    }
+}
+
+/// How often a list stream may query the store [ms]: bursts of changes (a worker's progress,
+/// a batch's submission) cost one query per interval.
+const LIST_INTERVAL_MS: u64 = 250;
+
+/// What a list stream compares of each job to tell a change: id, status, phase, progress.
+type JobKey = (String, JobStatus, Option<String>, u64);
+
+impl Service {
+    /// The first page of `who`'s jobs (`status` and `limit` as for [`Service::list`]), at
+    /// once and again whenever it changes: after a change of any job this process sees, or
+    /// within a second for another instance's, at most every [`LIST_INTERVAL_MS`]. It ends
+    /// when the service stops.
+    pub fn list_events(
+        self: &Arc<Self>,
+        who: Option<Principal>,
+        status: Option<JobStatus>,
+        limit: Option<u32>,
+    ) -> impl Stream<Item = Result<(Vec<JobRecord>, Option<String>), ServiceError>> + Send + 'static
+    {
+        let svc = Arc::clone(self);
+        async_stream::try_stream! {
+            let mut changes = svc.changes.subscribe();
+            let mut stopping = svc.stopping.subscribe();
+            let mut last: Option<Vec<JobKey>> = None;
+            loop {
+                let (jobs, next) = svc.list(who.as_ref(), status, None, limit).await?;
+                let key: Vec<_> = jobs
+                    .iter()
+                    .map(|j| (j.id.clone(), j.status(), j.phase.clone(), j.progress.to_bits()))
+                    .collect();
+                if last.as_ref() != Some(&key) {
+                    last = Some(key);
+                    yield (jobs, next);
+                }
+                if !svc.accepting() {
+                    break;
+                }
+                wait_for_change(&mut changes, &mut stopping, None, Duration::from_secs(1)).await;
+                tokio::time::sleep(Duration::from_millis(LIST_INTERVAL_MS)).await;
             }
         }
     }

@@ -749,7 +749,7 @@ impl Service {
                 if !svc.accepting() {
                     Err(ServiceError::ShuttingDown)?;
                 }
-                super::events::wait_for_change(&mut changes, &mut stopping, &id, Duration::from_millis(500))
+                super::events::wait_for_change(&mut changes, &mut stopping, Some(&id), Duration::from_millis(500))
                     .await;
             }
         }

@@ -6,7 +6,7 @@
 use std::ops::ControlFlow;
 
 use super::super::observe::{CurveEvent, CurveObserver, report};
-use super::super::solver::{Equilibrium, EquilibriumSolver, SolveError};
+use super::super::solver::{Equilibrium, EquilibriumSolver, GroupState, SolveError};
 use super::predict::{self, Buffers, Step};
 use super::step_control::{Piece, Verdict, judge, zero_if_slack};
 use super::{CurveError, CurveOptions, CurvePoint, DeploymentCurve, ErrorEstimate};
@@ -103,6 +103,7 @@ pub(super) struct Continuation<'a> {
     /// Accepted points and their recorded tensions, in decreasing angle.
     descending: Vec<CurvePoint>,
     tension_rows: Vec<Vec<f64>>,
+    group_rows: Vec<Vec<GroupState>>,
     /// The last accepted angle [rad] and the next step [rad].
     phi: f64,
     h: f64,
@@ -150,7 +151,7 @@ impl<'a> Continuation<'a> {
             Some(scale) if scale.is_finite() && scale > 0.0 => scale,
             _ => first.max_tension,
         });
-        let mut curve = DeploymentCurve::new(elements, record.len());
+        let mut curve = DeploymentCurve::new(elements, record.len(), solver.group_names().to_vec());
         curve.newton_iterations += first.iterations;
         curve.interior_iterations += first.interior_iterations;
         let slope = PathSlope::of(solver, x, phi, &first, options.error_estimate);
@@ -171,6 +172,7 @@ impl<'a> Continuation<'a> {
             span: (options.phi_end - options.phi_start).max(f64::MIN_POSITIVE),
             descending: Vec::new(),
             tension_rows: Vec::new(),
+            group_rows: Vec::new(),
             phi,
             h: options.initial_step.min(options.max_step),
             e_ref: first.energy.max(1e-9),
@@ -485,6 +487,8 @@ impl<'a> Continuation<'a> {
             self.record.iter().map(|&i| t[i]).collect()
         };
         self.tension_rows.push(row);
+        self.group_rows
+            .push(self.solver.group_states(self.x, self.phi));
         let event = CurveEvent::AngleSolved {
             point: &point,
             positions: self.x,
@@ -507,7 +511,9 @@ impl<'a> Continuation<'a> {
     fn finish(mut self) -> DeploymentCurve {
         self.descending.reverse();
         self.tension_rows.reverse();
+        self.group_rows.reverse();
         self.curve.points = std::mem::take(&mut self.descending);
+        self.curve.group_states = std::mem::take(&mut self.group_rows);
         for row in std::mem::take(&mut self.tension_rows) {
             for (r, t) in row.into_iter().enumerate() {
                 self.curve.tensions[r].push(t);
