@@ -19,6 +19,7 @@ use axum::{Extension, Json, Router};
 use futures::StreamExt;
 use serde::{Deserialize, Serialize};
 use serde_json::value::RawValue;
+use tower_http::CompressionLevel;
 use tower_http::compression::CompressionLayer;
 use tower_http::compression::predicate::{NotForContentType, Predicate, SizeAbove};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
@@ -386,11 +387,13 @@ pub fn router(svc: Arc<Service>, body_limit: usize, auth: Arc<Authenticator>) ->
         .with_state(state)
         .layer(axum::middleware::from_fn_with_state(auth, authenticate))
         .layer(DefaultBodyLimit::max(body_limit))
-        // gzip where it pays: series and other large bodies. The small job and summary
-        // documents that dashboards poll go uncompressed: compressing them costs more
-        // latency than it saves in transfer.
+        // Compressed where it pays: series and other large bodies. The small job and
+        // summary documents that dashboards poll go uncompressed: compressing them costs
+        // more latency than it saves in transfer. zstd for clients that take it (browsers
+        // do), gzip otherwise, both at their fastest level: a 100,001-sample series is
+        // 22 MB of JSON, which gzip's default level takes seconds of a core to compress.
         .layer(
-            CompressionLayer::new().compress_when(
+            CompressionLayer::new().quality(CompressionLevel::Fastest).compress_when(
                 SizeAbove::new(COMPRESS_ABOVE)
                     .and(NotForContentType::GRPC)
                     .and(NotForContentType::IMAGES)
