@@ -630,6 +630,32 @@ async fn the_study_page_tabulates_and_maps_a_study_and_jobs_compare() {
         .eval("return document.querySelectorAll('#study-table tbody tr').length;")
         .await;
     assert_eq!(rows.as_u64(), Some(points));
+    // The heatmap's outline and frontier on a grid whose answer is known: 3 x 3 points,
+    // feasible where x >= 2 (a 2 x 3 block: 10 cell sides on its outline), and a frontier
+    // along x crossing at 1.5 on each of the 3 lines (one chain of 3 points).
+    let drawn = b
+        .eval(
+            "return import('/ui/study-view.js').then(m => {
+             const rows = [];
+             for (const x of [1, 2, 3]) for (const y of [10, 20, 30])
+               rows.push({index: rows.length, kind: 'grid', x, y, f: x * y, ok: x >= 2,
+                          status: 'succeeded'});
+             const frontier = {axis: 'x', metric: 'ok', tolerance: 0.1, lines: [10, 20, 30]
+               .map(y => ({fixed: [null, y], crossings: [{below: 1, above: 2, estimate: 1.5,
+                           from: false, to: true, converged: true}]}))};
+             const layout = {axes: [{path: 'x', scale: 'linear'}, {path: 'y', scale: 'log'}],
+                             grid: true, columns: ['f', 'ok'], feasible_when: ['ok']};
+             return m.heatmap(document.createElement('div'), {rows, layout, frontier,
+               metric: 'f', feasible: r => r.ok === true, onOpen: () => {}, fmt: String});
+             });",
+        )
+        .await;
+    assert_eq!(
+        drawn,
+        json!({"cells": 9, "outline": 10, "frontierPoints": 3}),
+        "{drawn}"
+    );
+
     // The best points of the ranking, best first, as links.
     let best = b.element("#study-best").await.text().await.unwrap();
     let top = &done["ranking"]["points"][0];

@@ -393,12 +393,14 @@ pub fn router(svc: Arc<Service>, body_limit: usize, auth: Arc<Authenticator>) ->
         // do), gzip otherwise, both at their fastest level: a 100,001-sample series is
         // 22 MB of JSON, which gzip's default level takes seconds of a core to compress.
         .layer(
-            CompressionLayer::new().quality(CompressionLevel::Fastest).compress_when(
-                SizeAbove::new(COMPRESS_ABOVE)
-                    .and(NotForContentType::GRPC)
-                    .and(NotForContentType::IMAGES)
-                    .and(NotForContentType::SSE),
-            ),
+            CompressionLayer::new()
+                .quality(CompressionLevel::Fastest)
+                .compress_when(
+                    SizeAbove::new(COMPRESS_ABOVE)
+                        .and(NotForContentType::GRPC)
+                        .and(NotForContentType::IMAGES)
+                        .and(NotForContentType::SSE),
+                ),
         )
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(trace)
