@@ -85,24 +85,40 @@ async function follow(path, onEvent) {
   state.aborts.push(abort);
   const res = await api(path, { signal: abort.signal, headers: { Accept: "text/event-stream" } });
   const reader = res.body.pipeThrough(new TextDecoderStream()).getReader();
-  let buffer = "";
+  // The text since the last event, in pieces: a large event (a series chunk) arrives in
+  // many reads, and each read alone is searched for an event's end (with the previous
+  // read's last character, for an end that straddles two reads).
+  let pieces = [];
+  let last = "";
   for (;;) {
     const { value, done } = await reader.read();
     if (done) return;
-    buffer += value;
+    const ended = (last + value).includes("\n\n");
+    pieces.push(value);
+    last = value.slice(-1) || last;
+    if (!ended) continue;
+    let text = pieces.join("");
     let end;
-    while ((end = buffer.indexOf("\n\n")) >= 0) {
-      const block = buffer.slice(0, end);
-      buffer = buffer.slice(end + 2);
-      let name = "message";
-      const data = [];
-      for (const line of block.split("\n")) {
-        if (line.startsWith("event:")) name = line.slice(6).trim();
-        else if (line.startsWith("data:")) data.push(line.slice(5).replace(/^ /, ""));
-      }
-      if (data.length) onEvent(name, JSON.parse(data.join("\n")));
+    while ((end = text.indexOf("\n\n")) >= 0) {
+      event(text.slice(0, end), onEvent);
+      text = text.slice(end + 2);
     }
+    pieces = text ? [text] : [];
+    last = text.slice(-1);
   }
+}
+
+/** One SSE event's block: its name and JSON data to `onEvent`; an `error` event throws. */
+function event(block, onEvent) {
+  let name = "message";
+  const data = [];
+  for (const line of block.split("\n")) {
+    if (line.startsWith("event:")) name = line.slice(6).trim();
+    else if (line.startsWith("data:")) data.push(line.slice(5).replace(/^ /, ""));
+  }
+  if (data.length === 0) return;
+  if (name === "error") throw new Error(data.join("\n"));
+  onEvent(name, JSON.parse(data.join("\n")));
 }
 
 // ---- numbers ------------------------------------------------------------------------
@@ -133,6 +149,13 @@ function leave() {
 }
 
 let routed = 0;
+/** Whether the page that asks is still the one shown: a page left while it waited must not
+ * draw over the next one (each page checks after every wait). */
+function showing() {
+  const generation = routed;
+  return () => generation === routed;
+}
+
 async function route() {
   leave();
   const generation = ++routed;
@@ -234,7 +257,8 @@ async function jobsPage(main) {
   let older = [];
   let cursor = null;
   const show = () => {
-    body.replaceChildren(...first.map(row), ...older.map(row));
+    const onFirst = new Set(first.map((j) => j.id));
+    body.replaceChildren(...first.map(row), ...older.filter((j) => !onFirst.has(j.id)).map(row));
     more.hidden = !cursor;
   };
   more.addEventListener("click", async () => {
@@ -262,17 +286,23 @@ async function jobsPage(main) {
   });
   // The page is usable once the first listing is in; the stream goes on behind it.
   await Promise.race([firstListing, stream]);
-  stream.catch((e) => {
-    if (e.name !== "AbortError") {
-      live.textContent = "not live";
-      report(e.message);
-    }
-  });
+  // A stream that ends (the server stopping) or fails leaves the list as it last was.
+  stream.then(
+    () => (live.textContent = "not live: reload the page"),
+    (e) => {
+      if (e.name !== "AbortError") {
+        live.textContent = "not live: reload the page";
+        report(e.message);
+      }
+    },
+  );
 }
 
 async function jobPage(main, id) {
+  const shown = showing();
   const path = `/v1/jobs/${encodeURIComponent(id)}`;
   let job = await getJson(path);
+  if (!shown()) return;
   const head = el("div");
   const content = el("div");
   main.replaceChildren(head, content);
@@ -290,21 +320,34 @@ async function jobPage(main, id) {
       ),
     );
   showHead();
+  // A job followed to its end brings its series in the stream's chunks (in order, each
+  // row once); one already finished is read whole.
+  let series = null;
   if (job.status === "queued" || job.status === "running") {
-    await follow(`${path}/events?chunk_rows=100000`, (name, data) => {
+    let rows = 0;
+    await follow(`${path}/events?chunk_rows=20000`, (name, data) => {
       if (name === "progress" || name === "done" || name === "failed" || name === "cancelled") {
         job = data;
         showHead();
+      } else if (name === "series" && data.offset === rows) {
+        series ||= Object.fromEntries(Object.keys(data.series).map((k) => [k, []]));
+        for (const [k, column] of Object.entries(data.series)) {
+          for (const v of column) series[k].push(v);
+        }
+        rows += data.rows;
       }
     });
     job = await getJson(path);
+    if (!shown()) return;
     showHead();
+    if (series && rows !== job.samples) series = null;
   }
   if (job.status !== "succeeded") {
     content.replaceChildren(el("p", { class: "status-failed" }, job.error || job.status));
     return;
   }
-  const series = await getJson(`${path}/series?format=json`);
+  series ||= await getJson(`${path}/series?format=json`);
+  if (!shown()) return;
   renderResult(content, job, series, path);
 }
 
@@ -339,7 +382,9 @@ function setPath(obj, path, value) {
 }
 
 async function newJobPage(main) {
+  const shown = showing();
   const examples = await getJson("/ui/examples.json");
+  if (!shown()) return;
   const picker = el("select", { id: "example", "aria-label": "Example" }, examples.map((e) => el("option", { value: e }, e)));
   const editor = el("textarea", { id: "job-json", rows: "28", spellcheck: "false", "aria-label": "Job JSON" });
   const editorError = el("p", { id: "job-json-error", class: "field-error", role: "alert" });
@@ -523,7 +568,9 @@ function renderResult(content, job, series, path) {
  * from `GET /v1/jobs/{id}/net` and kept.
  */
 async function showNet(section, path, net) {
+  const shown = showing();
   const { createNetView, RAMP_CSS } = await import("/ui/net-view.js");
+  if (!shown()) return;
   const slider = el("input", { type: "range", id: "net-phi", min: "0", step: "1", "aria-label": "Deployment angle of the net view" });
   const label = el("output", { id: "net-phi-value", for: "net-phi" });
   const infoLine = el("p", { id: "net-info", class: "net-info" });
@@ -550,6 +597,7 @@ async function showNet(section, path, net) {
     return cache.get(key);
   };
   const first = await fetchState(90);
+  if (!shown()) return;
   let angles = (net.group_tensions?.phi || []).map(deg);
   if (angles.length < 2) {
     const [lo, hi] = first.phi_range_deg;
@@ -560,13 +608,13 @@ async function showNet(section, path, net) {
   angles = angles.map((a) => Math.min(first.phi_range_deg[1], Math.max(first.phi_range_deg[0], a)));
   slider.max = String(angles.length - 1);
   slider.value = String(angles.length - 1);
-  let shown = 0;
+  let ticketed = 0;
   const show = async () => {
-    const ticket = ++shown;
+    const ticket = ++ticketed;
     const phiDeg = angles[Number(slider.value)];
     label.textContent = `${fmt(phiDeg)}°`;
     const st = Number(slider.value) === angles.length - 1 && Math.abs(phiDeg - 90) < 1e-9 ? first : await fetchState(phiDeg);
-    if (ticket !== shown) return;
+    if (ticket !== ticketed || !shown()) return;
     await view.show(st, peak);
     const largest = Math.max(0, ...st.elements.map((e) => e.tension));
     infoLine.textContent = `φ = ${fmt(st.phi_deg)}°: ${st.elements.length} elements, ${st.slack_elements} slack, largest tension ${fmt(largest)} N, net energy ${fmt(st.energy)} J, residual ${fmt(st.max_residual)} N (${view.info.renderer})`;
@@ -576,6 +624,7 @@ async function showNet(section, path, net) {
     label.textContent = `${fmt(angles[Number(slider.value)])}°`;
     clearTimeout(timer);
     timer = setTimeout(() => show().catch((e) => report(e.message)), 120);
+    state.timers.push(timer);
   });
   await show();
 }
@@ -661,7 +710,7 @@ function plot(container, key, title, data, axes, curves, extra = {}) {
           stroke: c.color || COLORS[i % COLORS.length],
           width: c.width ?? 1.5,
           dash: c.dash,
-          spanGaps: true,
+          spanGaps: c.spanGaps ?? true,
           points: c.points,
           paths: c.paths,
           value: (u, v) => fmt(v),
@@ -732,9 +781,9 @@ function phasePlane(container, series, plan) {
   if (!c || c.phi_deg.length < 2) return;
   const tables = [[c.phi_deg, c.speed_min_deg, c.speed_max_deg], increasing(series.phi.map(deg), series.phi_dot.map(deg))];
   const curves = [
-    { label: "corridor least [deg/s]", color: "#7a9cc6", width: 1 },
-    { label: "corridor greatest [deg/s]", color: "#7a9cc6", width: 1 },
-    { label: "planned φ̇ [deg/s]", color: "#1f5fbf", width: 2 },
+    { label: "corridor least [deg/s]", color: "#7a9cc6", width: 1, spanGaps: false },
+    { label: "corridor greatest [deg/s]", color: "#7a9cc6", width: 1, spanGaps: false },
+    { label: "planned φ̇ [deg/s]", color: "#111111", width: 2 },
   ];
   if (series.actual_phi && series.actual_phi_dot) {
     tables.push(increasing(series.actual_phi.map(deg), series.actual_phi_dot.map(deg)));
@@ -761,7 +810,9 @@ function shadeIntervals(u, intervals) {
 // ---- studies --------------------------------------------------------------------------
 
 async function studiesPage(main) {
+  const shown = showing();
   const list = await getJson("/v1/studies?limit=100");
+  if (!shown()) return;
   const body = el(
     "tbody",
     {},
@@ -788,6 +839,7 @@ async function studiesPage(main) {
 const feasibleRow = (layout) => (row) => row.status === "succeeded" && layout.feasible_when.length > 0 && layout.feasible_when.every((m) => row[m] === true);
 
 async function studyPage(main, id) {
+  const shown = showing();
   const path = `/v1/studies/${encodeURIComponent(id)}`;
   const head = el("div");
   const mapBox = el("div", { class: "heatmap", id: "study-map" });
@@ -842,6 +894,7 @@ async function studyPage(main, id) {
     state.plots = {};
     if (metric && layout.axes.length === 2) {
       import("/ui/study-view.js").then(({ heatmap }) => {
+        if (!shown()) return;
         const drawn = heatmap(mapBox, { rows, layout, frontier: study.frontier, metric, feasible, onOpen: open, fmt });
         state.studyMap = drawn;
         if (drawn) mapBox.prepend(el("h2", {}, `${metric} (feasible region outlined${study.frontier ? ", frontier dashed" : ""})`));
@@ -852,18 +905,26 @@ async function studyPage(main, id) {
     tableBox.replaceChildren(studyTable(rows, layout, sort, render, open));
   };
   let pending = null;
+  // Refreshes may overlap (a row's, the end's): only the latest one asked is drawn.
+  let asked = 0;
   const refresh = async () => {
-    [study, { rows }] = await Promise.all([getJson(path), getJson(`${path}/table?format=json`)]);
+    const ask = ++asked;
+    const got = await Promise.all([getJson(path), getJson(`${path}/table?format=json`)]);
+    if (ask !== asked || !shown()) return;
+    [study, { rows }] = got;
     render();
   };
   // Rows arrive as events; the page reloads the study at most once a second while they do.
   const soon = () => {
-    pending ||= setTimeout(() => {
+    if (pending) return;
+    pending = setTimeout(() => {
       pending = null;
       refresh().catch((e) => report(e.message));
     }, 1000);
+    state.timers.push(pending);
   };
   await refresh();
+  if (!shown()) return;
   if (study.state === "running") {
     await follow(`${path}/events`, (name) => {
       if (name === "row") soon();
@@ -970,6 +1031,7 @@ const COMPARED = [
 ];
 
 async function comparePage(main) {
+  const shown = showing();
   const params = new URLSearchParams(location.hash.split("?")[1] || "");
   const ids = (params.get("ids") || "").split(",").filter(Boolean);
   if (ids.length === 0) {
@@ -983,6 +1045,7 @@ async function comparePage(main) {
       return { job, series };
     }),
   );
+  if (!shown()) return;
   const what = el("select", { id: "compare-what", "aria-label": "Quantity" }, COMPARED.filter(([k]) => jobs.some((j) => j.series[k])).map(([k, label]) => el("option", { value: k }, label)));
   const xChoice = el("select", { id: "compare-x", "aria-label": "Plot against" }, el("option", { value: "t" }, "against time"), el("option", { value: "phi" }, "against angle"));
   const box = el("div", { class: "compare-plot" });

@@ -26,7 +26,8 @@ export const RAMP_CSS = `linear-gradient(to right, ${RAMP.join(", ")})`;
 function webglAvailable() {
   try {
     const probe = document.createElement("canvas");
-    const gl = probe.getContext("webgl2") || probe.getContext("webgl");
+    // three.js draws with WebGL 2 only.
+    const gl = probe.getContext("webgl2");
     gl?.getExtension("WEBGL_lose_context")?.loseContext();
     return Boolean(gl);
   } catch {
@@ -102,8 +103,9 @@ export function createNetView(container) {
     return { width, height: Math.round(Math.min(520, Math.max(240, width * 0.6))) };
   };
 
+  let destroyed = false;
   const draw = () => {
-    if (!current) return;
+    if (!current || destroyed) return;
     const { width, height } = size();
     lastWidth = width;
     if (three) drawWebgl(three, current, view, width, height);
@@ -166,7 +168,8 @@ export function createNetView(container) {
   let lastWidth = 0;
   const resize = new ResizeObserver(() =>
     requestAnimationFrame(() => {
-      if (size().width !== lastWidth) draw();
+      // Small changes (a scroll bar coming and going) would resize it back and forth.
+      if (Math.abs(size().width - lastWidth) > 16) draw();
     }),
   );
   resize.observe(container);
@@ -182,10 +185,15 @@ export function createNetView(container) {
       info.drawn = { taut: segs.taut.length, slack: segs.slack.length, members: segs.members.length, phi_deg: state.phi_deg };
     },
     destroy() {
+      destroyed = true;
       resize.disconnect();
       if (three) {
-        for (const o of three.objects) o.geometry.dispose();
+        for (const o of three.objects) {
+          o.geometry.dispose();
+          o.material.dispose();
+        }
         three.renderer.dispose();
+        three.renderer.forceContextLoss();
       }
     },
   };
@@ -258,9 +266,13 @@ function drawWebgl(three, cur, view, width, height) {
   }
   if (cur.segs.taut.length) {
     const g = geometry(cur.segs.taut);
+    // The ramp's colours are sRGB; three.js takes vertex colours in its linear working
+    // space, so each is converted as the legend's CSS colour would be.
+    const colour = new THREE.Color();
     const colors = cur.segs.tensions.flatMap((t) => {
-      const c = rampColor(t / cur.peak);
-      return [...c, ...c];
+      const [r, g, b] = rampColor(t / cur.peak);
+      colour.setRGB(r, g, b, THREE.SRGBColorSpace);
+      return [colour.r, colour.g, colour.b, colour.r, colour.g, colour.b];
     });
     g.setAttribute("color", new THREE.Float32BufferAttribute(colors, 3));
     add(new THREE.LineSegments(g, new THREE.LineBasicMaterial({ vertexColors: true })));

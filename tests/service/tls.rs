@@ -145,19 +145,24 @@ async fn tls_rest_and_grpc_give_the_plain_servers_numbers() {
     }
     assert_eq!(series.rows(), 30);
 
-    // Graceful shutdown closes the TLS listeners.
-    let (http_addr, grpc_addr) = {
-        let server = s.server.as_ref().unwrap();
-        (server.http_addr, server.grpc_addr)
-    };
+    // Graceful shutdown closes the TLS listeners: neither answers a TLS client trusting the
+    // server's certificate any more. (Not a bare TCP connect: with the tests running in
+    // parallel, another test's server may already listen on a freed port.)
+    let (http, grpc_url) = (s.http.clone(), s.grpc.clone());
     tokio::time::timeout(Duration::from_secs(15), s.stop())
         .await
         .expect("the TLS server stops within 15 s");
-    for addr in [http_addr, grpc_addr] {
-        assert!(
-            tokio::net::TcpStream::connect(addr).await.is_err(),
-            "{addr} still accepts connections after shutdown"
-        );
+    let after = RestClient::connect_with(&http, Some(&ca)).unwrap();
+    assert!(
+        after.job(&done.id).await.is_err(),
+        "{http} still answers over TLS after shutdown"
+    );
+    match GrpcClient::connect_with(&grpc_url, Some(&ca)).await {
+        Err(_) => {}
+        Ok(client) => assert!(
+            client.job(&done.id).await.is_err(),
+            "{grpc_url} still answers over TLS after shutdown"
+        ),
     }
     plain.stop().await;
 }

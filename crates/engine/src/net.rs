@@ -192,8 +192,7 @@ fn group_tensions(
     curve: &meshdeploy_model::net::DeploymentCurve,
     net: &Net,
     phi: &[f64],
-    motion: &Motion,
-    samples: usize,
+    t: &[Option<f64>],
 ) -> GroupTensions {
     let groups = curve
         .groups
@@ -212,7 +211,7 @@ fn group_tensions(
         .collect();
     GroupTensions {
         phi: phi.to_vec(),
-        t: phi.iter().map(|&p| time_at(motion, p, samples)).collect(),
+        t: t.to_vec(),
         groups,
     }
 }
@@ -679,6 +678,8 @@ pub fn net_curve(
         group: net.groups[e].clone(),
         phi,
     });
+    // The first time the motion reaches each solved angle, for both kinds of history.
+    let t: Vec<Option<f64>> = phi.iter().map(|&p| time_at(motion, p, samples)).collect();
     let summary = NetSummary {
         elements: net.elements.len(),
         free_nodes: net.free_count(),
@@ -697,10 +698,10 @@ pub fn net_curve(
             .map(|p| p.state.max_residual)
             .fold(0.0, f64::max),
         form_finding: solvable.form_finding.clone(),
-        group_tensions: Some(group_tensions(&curve, net, &phi, motion, samples)),
+        group_tensions: Some(group_tensions(&curve, net, &phi, &t)),
     };
     let tensions = (!record.is_empty()).then(|| TensionHistory {
-        t: phi.iter().map(|&p| time_at(motion, p, samples)).collect(),
+        t: t.clone(),
         phi: phi.clone(),
         elements: record
             .iter()

@@ -162,13 +162,20 @@ impl RunningServer {
             .await;
         self.service.shutdown().await;
         self.stop.send_replace(true);
+        // A server whose connections outlast the grace period is aborted: its listener
+        // and connections close with it, so a stopped server never accepts again.
         let grace = Duration::from_secs(10);
-        if tokio::time::timeout(grace, self.http_task).await.is_err() {
-            tracing::warn!("HTTP connections still open after the grace period");
-        }
-        if tokio::time::timeout(grace, self.grpc_task).await.is_err() {
-            tracing::warn!("gRPC connections still open after the grace period");
-        }
+        close("HTTP", self.http_task, grace).await;
+        close("gRPC", self.grpc_task, grace).await;
         tracing::info!("meshdeploy stopped");
+    }
+}
+
+/// Waits up to `grace` for a listener's task to end, then aborts it.
+async fn close<T>(name: &str, mut task: JoinHandle<T>, grace: Duration) {
+    if tokio::time::timeout(grace, &mut task).await.is_err() {
+        tracing::warn!("{name} connections still open after the grace period: closed");
+        task.abort();
+        let _ = task.await;
     }
 }
