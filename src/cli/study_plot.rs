@@ -190,23 +190,14 @@ impl<'a> Map<'a> {
 
     /// Whether a row is feasible (see the module's doc).
     fn feasible(&self, row: &Row) -> bool {
-        let constrained = self
-            .spec
-            .rank
-            .as_ref()
-            .is_some_and(|r| !r.subject_to.is_empty());
-        match (&self.spec.frontier, constrained) {
-            (Some(f), false) => {
-                row.succeeded()
-                    && self
-                        .columns
-                        .iter()
-                        .position(|c| *c == f.metric)
-                        .and_then(|i| row.metrics.get(i))
-                        == Some(&Value::Bool(true))
-            }
-            _ => self.spec.feasible(row),
-        }
+        row.succeeded()
+            && self.spec.feasible_when().iter().all(|m| {
+                self.columns
+                    .iter()
+                    .position(|c| c == m)
+                    .and_then(|i| row.metrics.get(i))
+                    == Some(&Value::Bool(true))
+            })
     }
 
     fn mark(&self, row: &Row) -> Mark {

@@ -288,6 +288,15 @@ impl StudySpec {
         RowObject { study: self, row }
     }
 
+    /// The metrics a feasible point has `true`: `rank.subject_to`, or the frontier's metric
+    /// when the ranking constrains nothing; empty when the study has neither.
+    pub fn feasible_when(&self) -> Vec<String> {
+        match &self.rank {
+            Some(r) if !r.subject_to.is_empty() => r.subject_to.clone(),
+            _ => self.frontier.iter().map(|f| f.metric.clone()).collect(),
+        }
+    }
+
     /// Whether a row satisfies every constraint of the ranking (`subject_to` all `true`):
     /// `false` for a row that did not succeed, `true` for a succeeded row of a study
     /// without constraints.

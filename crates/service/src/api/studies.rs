@@ -140,16 +140,6 @@ pub struct StudyLayout {
 
 impl StudyLayout {
     fn of(spec: &meshdeploy_engine::study::StudySpec) -> Self {
-        let subject_to = spec
-            .rank
-            .as_ref()
-            .map(|r| r.subject_to.clone())
-            .unwrap_or_default();
-        let feasible_when = if subject_to.is_empty() {
-            spec.frontier.iter().map(|f| f.metric.clone()).collect()
-        } else {
-            subject_to
-        };
         Self {
             axes: spec
                 .axes
@@ -165,7 +155,7 @@ impl StudyLayout {
                 .collect(),
             grid: matches!(spec.design(), Ok(meshdeploy_engine::study::Design::Grid)),
             columns: spec.columns(),
-            feasible_when,
+            feasible_when: spec.feasible_when(),
         }
     }
 }
